@@ -1,0 +1,1 @@
+"""Field environment, layouts and geometry."""

@@ -1,0 +1,131 @@
+"""Batched geometry on axis-aligned rectangles: swept segment tests, containment and ray casting.
+
+Every function works on any leading batch shape. Rectangles are ``(x, y, w, h)`` (lower-left corner and
+size). *Interior* means the open rectangle: touching an edge or a corner is not a collision.
+"""
+
+from __future__ import annotations
+
+import torch
+
+#: Displacement components smaller than this are treated as exactly zero (cos(pi/2) is 6e-17, not 0).
+AXIS_EPS = 1e-9
+
+
+def segment_entry_time(
+    p0: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor, tol: float = 0.0
+) -> torch.Tensor:
+    """First time ``t`` in ``[0, 1]`` at which ``p0 + t * d`` is inside the open interior of a box.
+
+    Args:
+        p0: ``[..., 2]`` segment starts.
+        d: ``[..., 2]`` displacements (segment ends are ``p0 + d``).
+        boxes: ``[..., K, 4]`` rectangles ``(x, y, w, h)``.
+        tol: the segment must stay inside for more than ``tol`` field units to count (0: any positive
+            length); the planner uses a small ``tol`` so float round-off at touched corners is no hit.
+
+    Returns:
+        ``[..., K]`` entry times, ``inf`` where the segment never enters the interior (a segment that
+        only touches an edge or a corner, or runs along an edge, does not enter it).
+    """
+    p = p0.unsqueeze(-2)  # [..., 1, 2]
+    dd = d.unsqueeze(-2)
+    lo = boxes[..., :2]
+    hi = lo + boxes[..., 2:]
+    moving = dd.abs() > AXIS_EPS
+    safe = torch.where(moving, dd, torch.ones_like(dd))
+    t1 = (lo - p) / safe
+    t2 = (hi - p) / safe
+    inside = (p > lo) & (p < hi)  # for a non-moving axis: inside the open slab for all t, or never
+    inf = torch.full_like(t1, float("inf"))
+    t_lo = torch.where(moving, torch.minimum(t1, t2), torch.where(inside, -inf, inf))
+    t_hi = torch.where(moving, torch.maximum(t1, t2), torch.where(inside, inf, -inf))
+    enter = t_lo.amax(-1).clamp(min=0.0)
+    leave = t_hi.amin(-1).clamp(max=1.0)
+    if tol > 0:
+        hit = (leave - enter) * dd.squeeze(-2).norm(dim=-1, keepdim=True) > tol
+    else:
+        hit = enter < leave
+    return torch.where(hit, enter, torch.full_like(enter, float("inf")))
+
+
+def points_in_boxes(p: torch.Tensor, boxes: torch.Tensor, margin: float = 0.0) -> torch.Tensor:
+    """Whether points lie in the open interior of boxes grown by ``margin`` on every side.
+
+    Args:
+        p: ``[..., 2]``; boxes: ``[..., K, 4]``. Returns ``[..., K]`` bool.
+    """
+    q = p.unsqueeze(-2)
+    lo = boxes[..., :2] - margin
+    hi = boxes[..., :2] + boxes[..., 2:] + margin
+    return ((q > lo) & (q < hi)).all(-1)
+
+
+def inflate(boxes: torch.Tensor, r: float) -> torch.Tensor:
+    """Grow ``[..., K, 4]`` rectangles by ``r`` on every side (Minkowski sum with a square of half-side r)."""
+    if r == 0:
+        return boxes
+    return torch.cat([boxes[..., :2] - r, boxes[..., 2:] + 2 * r], dim=-1)
+
+
+def ray_cast(
+    p: torch.Tensor,
+    directions: torch.Tensor,
+    boxes: torch.Tensor,
+    width: float,
+    height: float,
+    max_range: float,
+) -> torch.Tensor:
+    """Distance along each ray to the first obstacle or wall, capped at ``max_range``.
+
+    Args:
+        p: ``[N, 2]`` ray origins (inside the field).
+        directions: ``[R, 2]`` unit vectors.
+        boxes: ``[N, K, 4]`` rectangles.
+        width, height: the field; its walls stop every ray.
+        max_range: readings are clipped to this.
+
+    Returns:
+        ``[N, R]`` distances in field units.
+    """
+    u = directions  # [R, 2]
+    moving = u.abs() > AXIS_EPS
+    inv = torch.where(moving, 1.0 / torch.where(moving, u, torch.ones_like(u)), torch.zeros_like(u))
+    # walls: the ray leaves [0, W] x [0, H] at t = (bound - p) / u along each moving axis
+    bound = torch.where(u > 0, torch.tensor([width, height], dtype=p.dtype), torch.zeros_like(u))  # [R, 2]
+    t_wall = torch.where(moving, (bound - p.unsqueeze(1)) * inv, torch.full((1, 1, 1), float("inf"))).amin(-1)
+    t_wall = t_wall.clamp(min=0.0)  # [N, R]
+    if boxes.shape[-2] == 0:
+        return t_wall.clamp(max=max_range)
+    # obstacles: slab method, [N, R, K]
+    lo = boxes[..., :2].unsqueeze(1) - p[:, None, None, :]  # [N, 1, K, 2]
+    hi = lo + boxes[..., 2:].unsqueeze(1)
+    inv_ = inv[None, :, None, :]  # [1, R, 1, 2]
+    mv = moving[None, :, None, :]
+    t1 = lo * inv_
+    t2 = hi * inv_
+    inside = (lo < 0) & (hi > 0)
+    big = torch.tensor(float("inf"), dtype=p.dtype)
+    t_lo = torch.where(mv, torch.minimum(t1, t2), torch.where(inside, -big, big)).amax(-1)
+    t_hi = torch.where(mv, torch.maximum(t1, t2), torch.where(inside, big, -big)).amin(-1)
+    hit = (t_lo < t_hi) & (t_hi > 0)
+    t_box = torch.where(hit, t_lo.clamp(min=0.0), big).amin(-1)  # [N, R]
+    return torch.minimum(t_wall, t_box).clamp(max=max_range)
+
+
+def segment_goal_time(p0: torch.Tensor, d: torch.Tensor, target: torch.Tensor, radius: float) -> torch.Tensor:
+    """First ``t`` in ``[0, 1]`` with ``|p0 + t d - target| <= radius``; ``inf`` if the segment misses.
+
+    Args: p0, d, target ``[..., 2]``. Returns ``[...]``.
+    """
+    f = p0 - target
+    a = (d * d).sum(-1)
+    b = 2 * (f * d).sum(-1)
+    c = (f * f).sum(-1) - radius * radius
+    inf = torch.full_like(c, float("inf"))
+    disc = b * b - 4 * a * c
+    safe_a = torch.where(a > 0, a, torch.ones_like(a))
+    t = (-b - disc.clamp(min=0).sqrt()) / (2 * safe_a)
+    t = torch.where(c <= 0, torch.zeros_like(t), t)  # already inside the goal disk
+    ok = (c <= 0) | ((a > 0) & (disc >= 0) & (t >= 0) & (t <= 1))
+    return torch.where(ok, t.clamp(0.0, 1.0), inf)
