@@ -1,3 +1,13 @@
-"""rsac_rl: Residual-like Soft Actor-Critic path planning for agricultural robots (TorchRL + Hydra)."""
+"""rsac_rl: Residual-like Soft Actor-Critic path planning for agricultural robots (TorchRL + Hydra).
+
+Importing the package registers the gymnasium environment ``rsac_rl/AgriField-v0``.
+"""
+
+import gymnasium as _gym
 
 __version__ = "0.1.0"
+
+if "rsac_rl/AgriField-v0" not in _gym.registry:
+    _gym.register(
+        id="rsac_rl/AgriField-v0", entry_point="rsac_rl.envs.gym_env:AgriFieldGymEnv", max_episode_steps=None
+    )

@@ -1,1 +1,22 @@
 """Field environment, layouts and geometry."""
+
+from rsac_rl.envs.field_env import FieldEnv, RewardConfig
+from rsac_rl.envs.layouts import (
+    Layout,
+    RandomLayoutSpec,
+    layout_from_yaml,
+    load_layout,
+    paper_layout,
+    random_layout,
+)
+
+__all__ = [
+    "FieldEnv",
+    "Layout",
+    "RandomLayoutSpec",
+    "RewardConfig",
+    "layout_from_yaml",
+    "load_layout",
+    "paper_layout",
+    "random_layout",
+]

@@ -28,12 +28,17 @@ def segment_entry_time(
         ``[..., K]`` entry times, ``inf`` where the segment never enters the interior (a segment that
         only touches an edge or a corner, or runs along an edge, does not enter it).
     """
-    p = p0.unsqueeze(-2)  # [..., 1, 2]
-    dd = d.unsqueeze(-2)
+    return entry_time(p0.unsqueeze(-2), d.unsqueeze(-2), boxes, tol)
+
+
+def entry_time(p: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor, tol: float = 0.0) -> torch.Tensor:
+    """:func:`segment_entry_time` with one segment per box: ``p, d`` ``[..., K, 2]`` (broadcastable),
+    ``boxes`` ``[..., K, 4]``; returns ``[..., K]``. Used for the swept test in a moving obstacle's frame,
+    where each obstacle sees its own relative displacement."""
     lo = boxes[..., :2]
     hi = lo + boxes[..., 2:]
-    moving = dd.abs() > AXIS_EPS
-    safe = torch.where(moving, dd, torch.ones_like(dd))
+    moving = d.abs() > AXIS_EPS
+    safe = torch.where(moving, d, torch.ones_like(d))
     t1 = (lo - p) / safe
     t2 = (hi - p) / safe
     inside = (p > lo) & (p < hi)  # for a non-moving axis: inside the open slab for all t, or never
@@ -43,7 +48,7 @@ def segment_entry_time(
     enter = t_lo.amax(-1).clamp(min=0.0)
     leave = t_hi.amin(-1).clamp(max=1.0)
     if tol > 0:
-        hit = (leave - enter) * dd.squeeze(-2).norm(dim=-1, keepdim=True) > tol
+        hit = (leave - enter) * d.norm(dim=-1) > tol
     else:
         hit = enter < leave
     return torch.where(hit, enter, torch.full_like(enter, float("inf")))

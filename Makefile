@@ -1,0 +1,60 @@
+# rsac_rl: the two README commands are `make train` and `make test`; both build .venv from nothing.
+PYTHON ?= python3.11
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+ARGS   ?=
+
+.PHONY: help install train test test-slow lint format bench sweep ablation paper notebooks clean
+
+help:
+	@echo "make train | test | test-slow | lint | format | bench | sweep | ablation | paper | notebooks | clean"
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): pyproject.toml setup.py | $(BIN)/python
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+install: $(STAMP)
+
+train: $(STAMP)
+	$(BIN)/rsac-train $(ARGS)
+
+test: $(STAMP)
+	$(BIN)/pytest -q -m "not slow" -n 2 $(ARGS)
+
+test-slow: $(STAMP)
+	$(BIN)/pytest -q -m slow $(ARGS)
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: $(STAMP)
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+bench: $(STAMP)
+	@mkdir -p benchmarks/results
+	@for b in benchmarks/*.py; do \
+	  name=$$(basename $$b .py); out=benchmarks/results/$${name}_$$(git rev-parse --short HEAD).json; \
+	  echo "== $$b -> $$out"; $(BIN)/python $$b > $$out && cat $$out; \
+	done
+
+sweep: $(STAMP)
+	$(BIN)/rsac-train -m algo.n_step=1,5,10 $(ARGS)
+
+ablation: $(STAMP)
+	$(BIN)/rsac-train -m +experiment=ablation $(ARGS)
+
+paper: $(STAMP)
+	$(BIN)/rsac-train -m +experiment=paper_static $(ARGS)
+
+notebooks: $(STAMP)
+	$(BIN)/pip install --quiet jupyterlab && $(BIN)/jupyter lab notebooks/
+
+clean:
+	rm -rf outputs multirun .pytest_cache .ruff_cache
