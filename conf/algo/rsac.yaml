@@ -1,0 +1,21 @@
+# R-SAC (the paper's method): residual-like networks (model group), offline expert experience,
+# multi-step TD targets and prioritized replay. Table 1 defaults: batch 128, buffer 2e4, gamma 0.99, lr 5e-4.
+name: rsac               # rsac | sac (dqn | d3qn: the baselines issue)
+n_step: 5                # multi-step TD (1 = single-step)
+gamma: 0.99              # discount
+batch_size: 128          # learner batch
+buffer_size: 100000      # replay capacity in transitions (Table 1: 2e4; larger keeps the demos in the buffer)
+lr: 5.0e-4               # Adam learning rate (actor, critic, temperature)
+prioritized: true        # prioritized replay (priorities from |TD error|)
+alpha: 0.6               # PER priority exponent
+beta: 0.4                # PER importance-sampling exponent, annealed to 1 over training
+expert_pretrain: true    # supervised pre-training of actor and critic on expert experience (Section 3.2)
+pretrain_steps: 3000     # gradient steps of pre-training
+expert_ratio: 0.5        # share of each RL batch drawn from the expert demonstrations (0 = none)
+bc_weight: 1.0           # weight of the behaviour-cloning term kept in the actor loss during RL (0 = pure SAC)
+utd_ratio: 0.25          # gradient updates per collected robot-step
+target_update: 0.005     # SoftUpdate tau of the target critics
+alpha_init: 0.05         # initial SAC temperature
+target_entropy: auto     # auto = -action_dim (continuous); discrete uses target_entropy_weight
+target_entropy_weight: 0.6  # discrete SAC: target entropy = weight * log(num_actions)
+grad_clip: 10.0          # max gradient norm (null = off)

@@ -1,0 +1,39 @@
+# rsac_rl main config: `rsac-train` composes this with the groups below; any key can be overridden,
+# e.g. `rsac-train env=dynamic algo.n_step=10 seed=3`, and swept with `-m`.
+defaults:
+  - env: static          # static | dynamic
+  - algo: rsac           # rsac (residual + expert + n-step + PER) | sac (plain SAC)
+  - model: residual      # residual | mlp (model.residual=false)
+  - _self_
+
+policy: null             # rsac-eval: expert (the exact-planner expert) ...
+checkpoint: null         # ... or the path of a checkpoint (checkpoints/last.pt or best.pt of a run)
+seed: 0                  # seeds torch, the env generators and the collector
+device: cpu              # torch device for networks and env
+
+collector:
+  num_envs: 16           # robots stepped together while training (the env's num_envs for training)
+  frames_per_batch: 256  # robot-steps per collector batch (over all robots)
+  total_frames: 20000    # RL frames after pre-training; 0 = pre-training only
+  init_random_frames: 0  # random-action frames before the policy acts (0: expert pre-training warms up)
+
+expert:
+  clearance: 5.0         # the demonstrations keep this distance from obstacles (optimal paths touch corners)
+  noise: 0.3             # DART: std of the heading noise (radians) injected while the expert labels clean actions
+  episodes: 256          # robots rolled out at once to collect the demonstrations
+  frames: 60000          # demonstration transitions to collect
+  random_starts: true    # demonstrations also start from random points (recovering from drift)
+  dataset: null          # path of a saved dataset (rsac-expert) to load instead of collecting
+
+eval:
+  episodes: 1            # episodes per target (one batched rollout); >1 matters for dynamic fields
+  targets: null          # list of [x, y]; null = the env's target
+  deterministic: true    # evaluate the policy's mode (mean action)
+  max_steps: null        # null = env.max_steps
+  plots: true            # write plots/path_*.png
+
+logger:
+  backend: csv           # csv | tensorboard | wandb | mlflow
+  log_interval: 1        # log train/* every this many collector batches
+
+checkpoint_interval: 5   # rsac-train: save checkpoints/last.pt (and best.pt) every this many collector batches

@@ -1,0 +1,29 @@
+# The paper's field (Section 4): 600 x 600, eight Table 2 obstacles, start (0, 0), static obstacles.
+layout: paper            # paper | random | path/to/layout.yaml (width, height, obstacles: [[x, y, w, h], ...])
+start: [0, 0]            # [x, y] or random
+target: [500, 500]       # [x, y] or random
+dynamic: false           # obstacles move every step
+obstacle_speed: 2.0      # units an obstacle moves per step (dynamic mode)
+num_envs: 16             # robots per env batch for evaluation-free uses; training uses collector.num_envs
+max_steps: 1000          # episode truncation (Table 1)
+step_length: 5.0         # the longest robot step
+goal_radius: 5.0         # the target counts as reached within this distance
+robot_radius: 0.0        # obstacles are inflated by this for a round robot
+action: continuous       # continuous (SAC) | discrete (discrete SAC, DQN, D3QN)
+num_headings: 8          # discrete headings at 2*pi*k/K
+lidar_rays: 16           # range readings around the robot
+lidar_range: 100.0       # readings are capped at (and normalised by) this range
+min_target_distance: 50.0  # random targets lie at least this far from the start
+layout_seeds: [0, 10000] # field seeds drawn by layout=random ([low, high))
+random_layout:           # how layout=random draws a field
+  num_obstacles: 8
+  min_size: 30.0
+  max_size: 120.0
+reward:                  # Section 3.3 magnitudes (see rsac_rl/envs/field_env.py)
+  progress: 1.0          # x (previous distance - distance) / step_length
+  closer: 0.0            # added when the robot got closer than at the previous step
+  farther: -0.1          # added otherwise
+  step: 0.0              # added every step
+  collision: -10.0       # replaces the reward on a collision (episode ends)
+  out_of_field: -1.0     # added when a step tries to leave the field (robot held at the boundary)
+  goal: 10.0             # added on reaching the target (episode ends)

@@ -1,0 +1,138 @@
+"""Offline expert experience for SAC (the paper's §3.2): behaviour cloning of the actor, Monte-Carlo
+regression of the critics, and a BC term that keeps the cloned behaviour during RL.
+
+A cloned actor with a randomly initialised critic collapses once RL starts (IBRL, Cal-QL): the critics are
+pre-trained too, on the discounted returns of the demonstrations, and the target critics start as copies.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torch import nn
+from torchrl.objectives import LossModule
+from tqdm.auto import tqdm
+
+log = logging.getLogger(__name__)
+
+
+def bc_loss(loss: LossModule, td: TensorDictBase, continuous: bool) -> torch.Tensor:
+    """Per-sample behaviour-cloning loss ``[B]`` of ``loss``'s actor against ``td["expert_action"]``.
+
+    Continuous: squared error of the deterministic action (``tanh`` of the mean) to the expert action;
+    discrete: cross-entropy of the action logits with the expert heading.
+    """
+    with loss.actor_network_params.to_module(loss.actor_network):
+        dist = loss.actor_network.get_dist(td)
+    target = td.get("expert_action")
+    if continuous:
+        return (dist.deterministic_sample - target).pow(2).sum(-1)
+    logits = dist.logits
+    return nn.functional.cross_entropy(
+        logits.reshape(-1, logits.shape[-1]), target.reshape(-1).long(), reduction="none"
+    )
+
+
+class ExpertRegularizedLoss(nn.Module):
+    """A SAC / discrete-SAC loss plus ``bc_weight *`` the BC loss on the expert rows of each batch.
+
+    ``forward(sample [B])`` returns the wrapped loss' terms plus ``loss_bc`` (mean over rows with
+    ``sample["is_expert"]``; zero when the batch has none). ``bc_weight = 0`` gives the wrapped loss as is.
+    """
+
+    def __init__(self, loss: LossModule, bc_weight: float, continuous: bool) -> None:
+        super().__init__()
+        self.loss = loss
+        self.bc_weight = float(bc_weight)
+        self.continuous = continuous
+        self.tensor_keys = loss.tensor_keys
+
+    def forward(self, sample: TensorDictBase) -> TensorDictBase:
+        out = self.loss(sample)
+        if self.bc_weight > 0:
+            mask = sample.get("is_expert").reshape(-1).float()
+            per = bc_loss(self.loss, sample, self.continuous)
+            out.set("loss_bc", self.bc_weight * (per * mask).sum() / mask.sum().clamp(min=1.0))
+        return out
+
+
+def _batches(n: int, batch_size: int, steps: int, generator: torch.Generator) -> Callable[[], torch.Tensor]:
+    def draw() -> torch.Tensor:
+        return torch.randint(0, n, (batch_size,), generator=generator)
+
+    return draw
+
+
+def pretrain_actor(
+    loss: LossModule,
+    demos: TensorDictBase,
+    steps: int,
+    batch_size: int,
+    lr: float,
+    continuous: bool,
+    seed: int = 0,
+    progress: bool = True,
+) -> list[float]:
+    """Behaviour cloning: ``steps`` Adam steps on :func:`bc_loss` over flat demos ``[M]``. Returns losses."""
+    params = list(loss.actor_network_params.flatten_keys().values())
+    opt = torch.optim.Adam(params, lr=lr)
+    draw = _batches(demos.shape[0], batch_size, steps, torch.Generator().manual_seed(seed))
+    history = []
+    for _ in tqdm(range(steps), desc="pretrain actor (BC)", disable=not progress, leave=False):
+        batch = demos[draw()]
+        val = bc_loss(loss, batch, continuous).mean()
+        opt.zero_grad(set_to_none=True)
+        val.backward()
+        opt.step()
+        history.append(float(val))
+    return history
+
+
+def _q_of(loss: LossModule, i: int, td: TensorDictBase, continuous: bool) -> torch.Tensor:
+    """Critic ``i``'s value ``[B]`` of the action in ``td``."""
+    with loss.qvalue_network_params[i].to_module(loss.qvalue_network):
+        out = loss.qvalue_network(td.clone(False))
+    if continuous:
+        return out.get("state_action_value").squeeze(-1)
+    q = out.get("action_value")
+    return q.gather(-1, td.get("action").long().reshape(-1, 1)).squeeze(-1)
+
+
+def pretrain_critic(
+    loss: LossModule,
+    demos: TensorDictBase,
+    returns: torch.Tensor,
+    steps: int,
+    batch_size: int,
+    lr: float,
+    continuous: bool,
+    seed: int = 0,
+    progress: bool = True,
+) -> list[float]:
+    """Regress every critic's ``Q(s, a)`` on the Monte-Carlo ``returns`` ``[M]`` of flat demos ``[M]``."""
+    params = list(loss.qvalue_network_params.flatten_keys().values())
+    opt = torch.optim.Adam(params, lr=lr)
+    draw = _batches(demos.shape[0], batch_size, steps, torch.Generator().manual_seed(seed + 1))
+    n_q = loss.qvalue_network_params.batch_size[0]
+    history = []
+    for _ in tqdm(range(steps), desc="pretrain critic (MC)", disable=not progress, leave=False):
+        idx = draw()
+        batch, g = demos[idx], returns[idx]
+        val = sum(nn.functional.mse_loss(_q_of(loss, i, batch, continuous), g) for i in range(n_q)) / n_q
+        opt.zero_grad(set_to_none=True)
+        val.backward()
+        opt.step()
+        history.append(float(val))
+    return history
+
+
+def with_expert_flag(td: TensorDictBase, flag: bool, action_like: torch.Tensor | None = None) -> TensorDict:
+    """Add ``is_expert`` ``[B]`` and, for online rows, an ``expert_action`` placeholder (so online and
+    expert batches concatenate)."""
+    td.set("is_expert", torch.full(td.batch_size, flag, dtype=torch.bool))
+    if not flag and "expert_action" not in td.keys():
+        td.set("expert_action", torch.zeros_like(td.get("action") if action_like is None else action_like))
+    return td

@@ -1,0 +1,77 @@
+"""Checkpoint files: atomic writes, and rebuilding a saved policy without any training code.
+
+A checkpoint is one ``torch.save`` dict with at least ``policy_meta`` (what :func:`build_policy` needs:
+observation size, action mode, number of headings, model config) and ``actor`` (the actor's state dict).
+Training adds the rest of its state (critics, optimizers, replay, counters) under other keys.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict.nn import TensorDictModuleBase
+from torchrl.data import Bounded, Categorical
+
+from rsac_rl.models.builders import make_discrete_actor, make_sac_actor
+
+
+def atomic_save(obj: Any, path: str | Path) -> None:
+    """``torch.save`` to a temp file in the same directory, then rename: a crash mid-write leaves the
+    previous file intact."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def policy_meta(obs_dim: int, action: str, num_headings: int, model_cfg: dict[str, Any]) -> dict[str, Any]:
+    """What :func:`build_policy` needs to rebuild an actor."""
+    return {
+        "obs_dim": int(obs_dim),
+        "action": action,
+        "num_headings": int(num_headings),
+        "model": {k: model_cfg[k] for k in ("residual", "hidden", "depth")},
+    }
+
+
+def build_policy(meta: dict[str, Any]) -> TensorDictModuleBase:
+    """A fresh actor with the architecture ``meta`` describes (reads ``observation``, writes ``action``)."""
+    m = meta["model"]
+    if meta["action"] == "continuous":
+        spec = Bounded(low=-1.0, high=1.0, shape=(2,), dtype=torch.float32)
+        return make_sac_actor(meta["obs_dim"], spec, int(m["hidden"]), int(m["depth"]), bool(m["residual"]))
+    spec = Categorical(n=int(meta["num_headings"]), shape=(), dtype=torch.int64)
+    return make_discrete_actor(meta["obs_dim"], spec, int(m["hidden"]), int(m["depth"]), bool(m["residual"]))
+
+
+def load_policy(path: str | Path) -> tuple[TensorDictModuleBase, dict[str, Any]]:
+    """The actor saved in checkpoint ``path`` and the checkpoint's ``policy_meta``.
+
+    Raises:
+        ValueError: the file is missing or is not an rsac_rl checkpoint.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"checkpoint: file {str(p)!r} does not exist")
+    try:
+        ckpt = torch.load(p, map_location="cpu", weights_only=False)
+    except Exception as e:  # noqa: BLE001 - any unreadable file gets the same clear answer
+        raise ValueError(f"checkpoint: cannot read {str(p)!r}: {e}") from None
+    if not isinstance(ckpt, dict) or "policy_meta" not in ckpt or "actor" not in ckpt:
+        raise ValueError(f"checkpoint: {str(p)!r} is not an rsac_rl checkpoint (no policy_meta/actor)")
+    actor = build_policy(ckpt["policy_meta"])
+    actor.load_state_dict(ckpt["actor"])
+    actor.eval()
+    return actor, ckpt["policy_meta"]

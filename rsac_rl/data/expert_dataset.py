@@ -1,0 +1,184 @@
+"""Offline expert experience (the paper's §3.2): roll the expert out in FieldEnv, save, load.
+
+"One exploration, many uses": :func:`collect_expert_data` rolls :class:`ExpertPolicy` out for many robots
+at once (DART noise: the executed action is perturbed, the clean action is the label), and
+:func:`save_dataset` writes the ``[robots, time]`` TensorDict as a TensorDict memmap directory plus a
+``dataset.json`` describing the env it came from; :func:`load_dataset` reads it back (memory-mapped) and checks
+it fits the env it will train.
+
+Dataset keys (batch ``[N, T]``): ``observation``, ``action`` (executed), ``expert_action`` (label),
+``position``, ``target``, ``("next", observation / reward / done / terminated / truncated / position)``,
+``episode_complete`` (the transition belongs to an episode that ended inside the rollout, so its Monte
+Carlo return is exact).
+
+CLI: ``rsac-expert expert.frames=100000 env.target=random`` writes ``<run dir>/expert_dataset``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDict
+from tqdm.auto import tqdm
+
+from rsac_rl.envs import FieldEnv
+from rsac_rl.planning.expert import ExpertPolicy
+
+log = logging.getLogger(__name__)
+
+_KEEP = ("observation", "action", "expert_action", "position", "target")
+_KEEP_NEXT = ("observation", "reward", "done", "terminated", "truncated", "position", "success", "collision")
+
+
+@torch.no_grad()
+def collect_expert_data(
+    env_kwargs: dict[str, Any],
+    frames: int,
+    num_envs: int = 256,
+    clearance: float = 5.0,
+    noise: float = 0.3,
+    random_starts: bool = True,
+    seed: int = 0,
+    progress: bool = True,
+) -> TensorDict:
+    """Roll the expert out for ``ceil(frames / num_envs)`` steps of ``num_envs`` robots.
+
+    Args:
+        env_kwargs: :class:`FieldEnv` keyword arguments (``num_envs`` is set here).
+        frames: transitions wanted (rounded up to a multiple of ``num_envs``).
+        clearance, noise: the expert's (see :class:`ExpertPolicy`).
+        random_starts: start every episode at a random free point instead of ``env.start``.
+
+    Returns:
+        TensorDict ``[num_envs, T]`` (keys in the module docstring).
+    """
+    if frames < 1 or num_envs < 1:
+        raise ValueError(f"expert.frames and expert.episodes must be >= 1, got {frames}, {num_envs}")
+    kw = {**env_kwargs, "num_envs": num_envs, "seed": seed}
+    if random_starts:
+        kw["start"] = "random"
+    env = FieldEnv(**kw)
+    expert = ExpertPolicy.for_env(env, clearance=clearance, noise=noise, seed=seed)
+    T = -(-frames // num_envs)
+    td = env.reset()
+    steps = []
+    for _ in tqdm(range(T), desc="expert demos", unit="step", disable=not progress, leave=False):
+        expert(td)
+        out, td = env.step_and_maybe_reset(td)
+        row = out.select(*_KEEP, *(("next", k) for k in _KEEP_NEXT))
+        steps.append(row)
+    data = torch.stack(steps, dim=1)  # [N, T]
+    data["episode_complete"] = _complete_mask(data["next", "done"].squeeze(-1))
+    return data
+
+
+def _complete_mask(done: torch.Tensor) -> torch.Tensor:
+    """``[N, T]`` bool: the step belongs to an episode that ends within the rollout."""
+    # a step is complete if some later-or-equal step of the same robot is done
+    rev = done.flip(-1).cumsum(-1).flip(-1)
+    return rev > 0
+
+
+def mc_returns(data: TensorDict, gamma: float) -> torch.Tensor:
+    """Discounted return-to-go ``[N, T]`` of each transition within its episode (0 after the rollout end)."""
+    r = data["next", "reward"].squeeze(-1)
+    done = data["next", "done"].squeeze(-1)
+    g = torch.zeros_like(r)
+    acc = torch.zeros(r.shape[0])
+    for t in range(r.shape[1] - 1, -1, -1):
+        acc = r[:, t] + gamma * acc * (~done[:, t]).float()
+        g[:, t] = acc
+    return g
+
+
+def dataset_meta(data: TensorDict, env_kwargs: dict[str, Any], **extra: Any) -> dict[str, Any]:
+    n, t = data.batch_size
+    return {
+        "frames": n * t,
+        "shape": [n, t],
+        "obs_dim": int(data["observation"].shape[-1]),
+        "action": env_kwargs.get("action", "continuous"),
+        "num_headings": int(env_kwargs.get("num_headings", 8)),
+        "env": env_kwargs,
+        **extra,
+    }
+
+
+def save_dataset(data: TensorDict, path: str | Path, meta: dict[str, Any]) -> Path:
+    """Write ``data`` as a TensorDict memmap directory with ``dataset.json``; returns the directory."""
+    path = Path(path)
+    data.memmap(path, num_threads=2)
+    (path / "dataset.json").write_text(json.dumps(meta, indent=1, default=str))
+    return path
+
+
+def load_dataset(path: str | Path, obs_dim: int | None = None, action: str | None = None) -> TensorDict:
+    """Load a dataset saved by :func:`save_dataset` (memory-mapped) and check it fits the env.
+
+    Raises:
+        ValueError: missing/unreadable dataset, or its observation size / action mode differ from the env's.
+    """
+    path = Path(path)
+    meta_file = path / "dataset.json"
+    if not meta_file.is_file():
+        raise ValueError(f"expert.dataset: {str(path)!r} is not an expert dataset (no dataset.json)")
+    meta = json.loads(meta_file.read_text())
+    if obs_dim is not None and meta.get("obs_dim") != obs_dim:
+        raise ValueError(
+            f"expert.dataset: {str(path)!r} has observations of size {meta.get('obs_dim')}, the env gives {obs_dim}"
+        )
+    if action is not None and meta.get("action") != action:
+        raise ValueError(
+            f"expert.dataset: {str(path)!r} has {meta.get('action')!r} actions, the env uses {action!r}"
+        )
+    return TensorDict.load_memmap(path)
+
+
+def main() -> None:
+    """Console script ``rsac-expert``: collect and save an expert dataset (Hydra app over ``conf/``)."""
+    import hydra
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import DictConfig
+
+    from rsac_rl.config import ConfigError, conf_dir, env_kwargs, validate
+
+    @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="config")
+    def _run(cfg: DictConfig) -> None:
+        try:
+            validate(cfg)
+            kw = env_kwargs(cfg.env)
+            FieldEnv(**{**kw, "num_envs": 1})  # geometry errors before any work
+        except (ConfigError, ValueError) as e:
+            log.error("%s", e)
+            sys.exit(2)
+        out = Path(HydraConfig.get().runtime.output_dir) / "expert_dataset"
+        data = collect_expert_data(
+            kw,
+            int(cfg.expert.frames),
+            int(cfg.expert.episodes),
+            float(cfg.expert.clearance),
+            float(cfg.expert.noise),
+            bool(cfg.expert.random_starts),
+            int(cfg.seed),
+        )
+        meta = dataset_meta(data, kw, clearance=cfg.expert.clearance, noise=cfg.expert.noise, seed=cfg.seed)
+        save_dataset(data, out, meta)
+        size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
+        log.info(
+            "wrote %d transitions to %s (%.1f MB, %.1f MB per 1e5)",
+            meta["frames"],
+            out,
+            size / 1e6,
+            size / 1e6 * 1e5 / meta["frames"],
+        )
+
+    _run()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,188 @@
+"""The expert policy: steer every robot along its current exact shortest path (the paper's §3.2 expert).
+
+The expert is no learner. It reads the same TensorDict a learned policy reads (``position``, ``target``,
+``obstacles``) and writes ``action`` in the env's action format, re-planning from the current position
+at every step (so moving obstacles are handled).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+
+from rsac_rl.envs.geometry import entry_time, inflate, points_in_boxes
+from rsac_rl.planning.visgraph import plan_batch
+
+
+class ExpertPolicy(TensorDictModuleBase):
+    """Exact-planner expert for :class:`~rsac_rl.envs.FieldEnv`.
+
+    Args:
+        width, height, step_length, goal_radius, robot_radius: the env's geometry (``FieldEnv.describe()``).
+        action: ``"continuous"`` (action = offset to the next waypoint / step_length, norm <= 1) or
+            ``"discrete"`` (the collision-free heading closest to the continuous expert's direction).
+        num_headings: discrete headings at ``2*pi*k/K``.
+        clearance: plan with obstacles grown by this much more than ``robot_radius`` (optimal paths touch
+            corners; a cloned policy should not learn to clip them). Falls back to zero clearance when the
+            robot is already closer than ``clearance`` to an obstacle.
+        noise: DART noise (Laskey et al. 2017). Continuous: the executed heading is rotated by
+            N(0, noise) radians; discrete: with probability ``noise`` a random heading is executed. The
+            clean action is always written to ``expert_action``, so demonstrations show recoveries.
+        seed: seed of the noise generator.
+        obstacle_speed: in a dynamic field obstacles move this far per step; the expert keeps that much
+            more distance (falling back to less when it is already closer).
+
+    TensorDict contract: reads ``position`` ``[B, 2]``, ``target`` ``[B, 2]``, ``obstacles`` ``[B, K, 4]``;
+    writes ``action`` (``[B, 2]`` float or ``[B]`` int64), ``expert_action`` (same, noise-free) and
+    ``expert_cost_to_go`` ``[B]`` (planned length to the goal disk; inf where no path exists).
+    """
+
+    def __init__(
+        self,
+        width: float,
+        height: float,
+        step_length: float = 5.0,
+        goal_radius: float = 5.0,
+        robot_radius: float = 0.0,
+        action: str = "continuous",
+        num_headings: int = 8,
+        clearance: float = 0.0,
+        noise: float = 0.0,
+        seed: int = 0,
+        obstacle_speed: float = 0.0,
+    ) -> None:
+        super().__init__()
+        if action not in ("continuous", "discrete"):
+            raise ValueError(f"action must be 'continuous' or 'discrete', got {action!r}")
+        if clearance < 0 or noise < 0:
+            raise ValueError(f"clearance and noise must be >= 0, got {clearance}, {noise}")
+        self.width, self.height = float(width), float(height)
+        self.step_length = float(step_length)
+        self.goal_radius = float(goal_radius)
+        self.robot_radius = float(robot_radius)
+        self.action_mode = action
+        self.clearance = float(clearance)
+        self.noise = float(noise)
+        self.obstacle_speed = float(obstacle_speed)
+        ang = torch.arange(num_headings, dtype=torch.float64) * (2 * math.pi / num_headings)
+        u = torch.stack([ang.cos(), ang.sin()], -1)
+        self.headings = torch.where(u.abs() < 1e-12, torch.zeros_like(u), u).float()
+        self.rng = torch.Generator().manual_seed(int(seed))
+        self.in_keys = ["position", "target", "obstacles"]
+        self.out_keys = ["action", "expert_action", "expert_cost_to_go"]
+
+    @classmethod
+    def for_env(cls, env, **kwargs) -> ExpertPolicy:
+        """An expert matching ``env``'s geometry and action mode (``kwargs``: clearance, noise, seed)."""
+        return cls(
+            env.width,
+            env.height,
+            env.step_length,
+            env.goal_radius,
+            env.robot_radius,
+            action=env.action_mode,
+            num_headings=env.num_headings,
+            obstacle_speed=env.obstacle_speed if env.dynamic else 0.0,
+            **kwargs,
+        )
+
+    def plan(self, pos: torch.Tensor, tgt: torch.Tensor, obstacles: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """Next waypoint ``[B, 2]`` and cost-to-go ``[B]``.
+
+        Plans with ``clearance + obstacle_speed`` first; robots for which that finds no path (they are
+        already closer to an obstacle) re-plan with less margin, down to zero.
+        """
+        kw = dict(
+            width=self.width, height=self.height, radius=self.robot_radius, goal_radius=self.goal_radius
+        )
+        margins = sorted({self.clearance + self.obstacle_speed, self.obstacle_speed, 0.0}, reverse=True)
+        B = pos.shape[0]
+        wp, cost = tgt.clone(), torch.full((B,), float("inf"))
+        todo = torch.arange(B)
+        for m in margins:
+            plan = plan_batch(pos[todo], tgt[todo], obstacles[todo], clearance=m, **kw)
+            ok = plan.ok
+            wp[todo[ok]] = plan.next_waypoint[ok].float()
+            cost[todo[ok]] = plan.length[ok].float()
+            todo = todo[~ok]
+            if todo.numel() == 0:
+                break
+        # no path at all: wp stays the target (head straight for it; the env reports what happens)
+        return wp, cost
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        pos, tgt, obs = td.get("position"), td.get("target"), td.get("obstacles")
+        lead = pos.shape[:-1]
+        pos, tgt = pos.reshape(-1, 2), tgt.reshape(-1, 2)
+        obs = obs.reshape(pos.shape[0], -1, 4)
+        wp, cost = self.plan(pos, tgt, obs)
+        offset = wp - pos
+        # the last leg: stop once inside the goal disk (its near edge is goal_radius before the target)
+        clean = offset / self.step_length
+        clean = clean / clean.norm(dim=-1, keepdim=True).clamp(min=1.0)
+        if self.obstacle_speed > 0:
+            clean = self._hold_if_unsafe(pos, clean * self.step_length, obs) / self.step_length
+        if self.action_mode == "continuous":
+            act = clean
+            if self.noise > 0:
+                th = torch.randn(pos.shape[0], generator=self.rng) * self.noise
+                c, s = th.cos().unsqueeze(-1), th.sin().unsqueeze(-1)
+                act = torch.cat(
+                    [c * clean[:, :1] - s * clean[:, 1:], s * clean[:, :1] + c * clean[:, 1:]], -1
+                )
+            td.set("action", act.reshape(*lead, 2))
+            td.set("expert_action", clean.reshape(*lead, 2))
+        else:
+            k = self._best_heading(pos, offset, obs)
+            act = k
+            if self.noise > 0:
+                flip = torch.rand(pos.shape[0], generator=self.rng) < self.noise
+                rand = torch.randint(0, self.headings.shape[0], (pos.shape[0],), generator=self.rng)
+                act = torch.where(flip, rand, k)
+            td.set("action", act.reshape(lead))
+            td.set("expert_action", k.reshape(lead))
+        td.set("expert_cost_to_go", cost.reshape(lead))
+        return td
+
+    def _hold_if_unsafe(self, pos: torch.Tensor, step: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        """Moving obstacles: zero the step of a robot whose step enters an obstacle grown by the obstacle
+        speed (where the obstacle could be by the end of the step) while the robot itself is outside every
+        grown obstacle. Standing still is then safe: the env never moves an obstacle over a robot."""
+        grown = inflate(obs, self.robot_radius + self.obstacle_speed)
+        unsafe = entry_time(pos.unsqueeze(1), step.unsqueeze(1), grown).isfinite().any(-1)
+        clear = ~points_in_boxes(pos, grown).any(-1)
+        return torch.where((unsafe & clear).unsqueeze(-1), torch.zeros_like(step), step)
+
+    def _best_heading(self, pos: torch.Tensor, offset: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        """The collision-free heading best aligned with ``offset`` ``[B, 2]``; returns ``[B]`` int64."""
+        steps = self.headings * self.step_length  # [H, 2]
+        boxes = inflate(obs, self.robot_radius).unsqueeze(1)  # [B, 1, K, 4]
+        p = pos[:, None, None, :]
+        hit = entry_time(p, steps[None, :, None, :], boxes).isfinite().any(-1)  # [B, H]
+        end = pos.unsqueeze(1) + steps
+        outside = ((end < 0) | (end > torch.tensor([self.width, self.height]))).any(-1)
+        score = (self.headings.unsqueeze(0) * offset.unsqueeze(1)).sum(-1) / offset.norm(
+            dim=-1, keepdim=True
+        ).clamp(min=1e-9)
+        score = torch.where(hit | outside, torch.full_like(score, -10.0), score)
+        return score.argmax(-1)
+
+
+class EnvBoundExpert:
+    """An :class:`ExpertPolicy` re-made for whatever env it is bound to (``bind_env``), for evaluators
+    that build one env per target. Keyword arguments are :class:`ExpertPolicy`'s (clearance, noise, seed)."""
+
+    def __init__(self, **kwargs) -> None:
+        self.kwargs = kwargs
+        self.expert: ExpertPolicy | None = None
+
+    def bind_env(self, env) -> None:
+        self.expert = ExpertPolicy.for_env(env, **self.kwargs)
+
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        if self.expert is None:
+            raise RuntimeError("EnvBoundExpert: call bind_env(env) first")
+        return self.expert(td)

@@ -1,0 +1,363 @@
+"""``rsac-train``: the Hydra entry point composing the R-SAC training graph (the paper's §3).
+
+Read top to bottom::
+
+    FieldEnv (+ InitTracker, RewardSum) --> actor / twin critics (residual-like) --> SACLoss | DiscreteSACLoss
+    expert demos (collected or loaded) --> BC pre-training of the actor + MC pre-training of the critics
+    Collector(actor) --> replay buffer (MultiStepTransform(n), prioritized) --+--> learner batch
+    expert demos --> demo buffer (same n-step transform) ---- expert_ratio --+     (+ BC term)
+    --> Updater (loss, Adam, grad clip, SoftUpdate) --> td_error --> priorities
+    --> logger (train/*, eval/*, time/*) · checkpoints/{last,best}.pt · eval.json · plots/path_*.png
+
+SAC, R-SAC and every ablation are this one code path; they differ only by config keys
+(``model.residual``, ``algo.expert_pretrain``, ``algo.n_step``, ``algo.prioritized``).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDict
+from torchrl.collectors import Collector
+from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
+from tqdm.auto import tqdm
+
+from rsac_rl.agents import Updater, make_discrete_sac_loss, make_optimizer, make_sac_loss
+from rsac_rl.agents.pretrain import ExpertRegularizedLoss, pretrain_actor, pretrain_critic, with_expert_flag
+from rsac_rl.checkpoint import atomic_save, policy_meta
+from rsac_rl.config import ConfigError, conf_dir, env_kwargs, to_plain, validate
+from rsac_rl.data.expert_dataset import collect_expert_data, load_dataset, mc_returns
+from rsac_rl.data.replay import anneal_beta, make_replay_buffer
+from rsac_rl.envs import FieldEnv
+from rsac_rl.evaluate import evaluate, rollout, write_eval_json
+from rsac_rl.models.builders import make_discrete_actor, make_discrete_critic, make_sac_actor, make_sac_critic
+
+log = logging.getLogger(__name__)
+
+#: The entries a learner batch needs (online and expert rows are concatenated on these).
+LOSS_KEYS = (
+    "observation",
+    "action",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+    ("next", "truncated"),
+)
+
+
+def make_env(cfg: DictConfig, num_envs: int, seed: int) -> TransformedEnv:
+    """The training env: ``FieldEnv`` with ``InitTracker`` and ``RewardSum`` (``episode_reward``)."""
+    base = FieldEnv(**env_kwargs(cfg.env, num_envs=num_envs, seed=seed))
+    return TransformedEnv(base, Compose(InitTracker(), RewardSum()))
+
+
+def make_agent(cfg: DictConfig, base: FieldEnv) -> tuple[Any, Any, Any]:
+    """Actor, loss (SAC or discrete SAC on residual-like / plain nets) and its SoftUpdate."""
+    m, a = cfg.model, cfg.algo
+    spec = base.action_spec_unbatched
+    net = dict(hidden=int(m.hidden), depth=int(m.depth), residual=bool(m.residual))
+    common = dict(tau=float(a.target_update), alpha_init=float(a.alpha_init))
+    if base.action_mode == "continuous":
+        actor = make_sac_actor(base.obs_dim, spec, **net)
+        critic = make_sac_critic(base.obs_dim, spec, **net)
+        te = a.target_entropy if a.target_entropy == "auto" else float(a.target_entropy)
+        loss, target = make_sac_loss(actor, critic, spec, float(a.gamma), target_entropy=te, **common)
+    else:
+        actor = make_discrete_actor(base.obs_dim, spec, **net)
+        critic = make_discrete_critic(base.obs_dim, spec, **net)
+        loss, target = make_discrete_sac_loss(
+            actor,
+            critic,
+            spec,
+            float(a.gamma),
+            target_entropy_weight=float(a.target_entropy_weight),
+            **common,
+        )
+    return actor, loss, target
+
+
+def expert_demos(cfg: DictConfig, base: FieldEnv) -> TensorDict:
+    """Load ``expert.dataset`` or collect demonstrations for this env config. Returns ``[N, T]``."""
+    if cfg.expert.dataset:
+        return load_dataset(cfg.expert.dataset, obs_dim=base.obs_dim, action=base.action_mode).to_tensordict()
+    return collect_expert_data(
+        env_kwargs(cfg.env),
+        frames=int(cfg.expert.frames),
+        num_envs=int(cfg.expert.episodes),
+        clearance=float(cfg.expert.clearance),
+        noise=float(cfg.expert.noise),
+        random_starts=bool(cfg.expert.random_starts),
+        seed=int(cfg.seed) + 1000,
+    )
+
+
+class RunLogger:
+    """TorchRL logger (csv/tensorboard/...) in the run dir, plus an in-memory copy for plots and tests."""
+
+    def __init__(self, backend: str, run_dir: Path) -> None:
+        from torchrl.record.loggers import get_logger
+
+        self.logger = (
+            get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name="train")
+            if backend
+            else None
+        )
+        self.history: dict[str, list[tuple[int, float]]] = {}
+
+    def log(self, metrics: dict[str, float], step: int) -> None:
+        for k, v in metrics.items():
+            v = float(v)
+            self.history.setdefault(k, []).append((step, v))
+            if self.logger is not None:
+                self.logger.log_scalar(k, v, step=step)
+
+
+def _sample(rb: Any, demo_rb: Any | None, n_online: int, n_demo: int) -> tuple[TensorDict, TensorDict | None]:
+    """One learner batch: ``n_online`` replay rows (with PER index/weights) + ``n_demo`` expert rows."""
+    parts, online = [], None
+    if n_online:
+        online = rb.sample(n_online)
+        keys = [*LOSS_KEYS, *(k for k in ("steps_to_next_obs", "priority_weight") if k in online.keys())]
+        parts.append(with_expert_flag(online.select(*keys), False))
+    if n_demo and demo_rb is not None:
+        demo = demo_rb.sample(n_demo)
+        keys = [*LOSS_KEYS, "expert_action", *(k for k in ("steps_to_next_obs",) if k in demo.keys())]
+        demo = with_expert_flag(demo.select(*keys), True)
+        if online is not None and "priority_weight" in online.keys():
+            demo.set("priority_weight", torch.ones(demo.batch_size))
+        parts.append(demo)
+    return torch.cat(parts, 0), online
+
+
+def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    """Train one config in ``run_dir``; returns the ``eval.json`` content."""
+    t_start = time.perf_counter()
+    torch.manual_seed(int(cfg.seed))
+    a, c = cfg.algo, cfg.collector
+    env = make_env(cfg, int(c.num_envs), int(cfg.seed))
+    base: FieldEnv = env.base_env
+    actor, sac_loss, target_updater = make_agent(cfg, base)
+    continuous = base.action_mode == "continuous"
+    logger = RunLogger(str(cfg.logger.backend or ""), run_dir)
+    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+    meta = policy_meta(base.obs_dim, base.action_mode, base.num_headings, to_plain(cfg.model))
+
+    # ---- offline expert experience (§3.2)
+    demos = None
+    if a.expert_pretrain or float(a.expert_ratio) > 0:
+        t0 = time.perf_counter()
+        demos = expert_demos(cfg, base)
+        logger.log({"time/expert_collect_s": time.perf_counter() - t0, "expert/frames": demos.numel()}, 0)
+    if a.expert_pretrain and demos is not None and int(a.pretrain_steps) > 0:
+        t0 = time.perf_counter()
+        flat = demos.reshape(-1)
+        steps, bs, lr = int(a.pretrain_steps), int(a.batch_size), float(a.lr)
+        bc = pretrain_actor(sac_loss, flat, steps, bs, lr, continuous, seed=int(cfg.seed))
+        g = mc_returns(demos, float(a.gamma)).reshape(-1)
+        keep = demos["episode_complete"].reshape(-1)
+        qc = pretrain_critic(sac_loss, flat[keep], g[keep], steps, bs, lr, continuous, seed=int(cfg.seed))
+        target_updater.init_()  # target critics start as copies of the pre-trained critics
+        logger.log(
+            {
+                "pretrain/bc_loss": bc[-1],
+                "pretrain/critic_loss": qc[-1],
+                "time/pretrain_s": time.perf_counter() - t0,
+            },
+            0,
+        )
+
+    # ---- learner
+    loss = ExpertRegularizedLoss(sac_loss, float(a.bc_weight) if demos is not None else 0.0, continuous)
+    optimizer = make_optimizer(sac_loss, float(a.lr))
+    keys = ["loss_actor", "loss_qvalue", "loss_alpha"] + (["loss_bc"] if loss.bc_weight > 0 else [])
+    grad_clip = None if a.grad_clip is None else float(a.grad_clip)
+    updater = Updater(loss, optimizer, target_updater, loss_keys=keys, max_grad_norm=grad_clip)
+
+    # ---- data path: collector -> n-step -> (prioritized) replay; expert demos in their own buffer
+    n_envs = int(c.num_envs)
+    rb = make_replay_buffer(
+        int(a.buffer_size),
+        int(a.batch_size),
+        int(a.n_step),
+        float(a.gamma),
+        bool(a.prioritized),
+        float(a.alpha),
+        float(a.beta),
+        num_envs=n_envs,
+    )
+    demo_rb = None
+    if demos is not None and float(a.expert_ratio) > 0:
+        demo_rb = make_replay_buffer(
+            demos.numel(), int(a.batch_size), int(a.n_step), float(a.gamma), False, num_envs=demos.shape[0]
+        )
+        demo_rb.extend(demos.select(*LOSS_KEYS, "expert_action"))
+    n_demo = int(round(int(a.batch_size) * float(a.expert_ratio))) if demo_rb is not None else 0
+    n_online = int(a.batch_size) - n_demo
+
+    total = int(c.total_frames)
+    frames, best, it = 0, None, 0
+    eval_target = to_plain(cfg.env.target)
+    eval_kw = env_kwargs(cfg.env)
+    if total > 0:
+        collector = Collector(
+            env,
+            actor,
+            frames_per_batch=int(c.frames_per_batch),
+            total_frames=total,
+            init_random_frames=int(c.init_random_frames),
+            device=cfg.device,
+            storing_device="cpu",
+        )
+        collector.set_seed(int(cfg.seed))
+        pbar = tqdm(total=total, desc="train", unit="frame")
+        t_learn = 0.0
+        for data in collector:
+            it += 1
+            frames += data.numel()
+            pbar.update(data.numel())
+            rb.extend(data)
+            done = data["next", "done"].squeeze(-1)
+            metrics: dict[str, float] = {}
+            if done.any():
+                metrics["train/episode_reward"] = float(
+                    data["next", "episode_reward"].squeeze(-1)[done].mean()
+                )
+                metrics["train/success_rate"] = float(
+                    data["next", "success"].squeeze(-1)[done].float().mean()
+                )
+                metrics["train/collision_rate"] = float(
+                    data["next", "collision"].squeeze(-1)[done].float().mean()
+                )
+            n_updates = int(data.numel() * float(a.utd_ratio)) if frames >= int(c.init_random_frames) else 0
+            t0 = time.perf_counter()
+            outs = []
+            for _ in range(n_updates):
+                if len(rb) < n_online:
+                    break
+                batch, online = _sample(rb, demo_rb, n_online, n_demo)
+                outs.append(updater(batch))
+                if a.prioritized and online is not None:
+                    online.set("td_error", batch.get("td_error")[:n_online].detach())
+                    rb.update_tensordict_priority(online)
+            t_learn += time.perf_counter() - t0
+            anneal_beta(rb, frames / total)
+            collector.update_policy_weights_()
+            if outs:
+                stacked = torch.stack(outs).float().mean()
+                for k, v in stacked.items():
+                    name = k if isinstance(k, str) else "/".join(k)
+                    metrics[f"train/{name}"] = float(v)
+            metrics["time/learn_s"] = t_learn
+            metrics["time/elapsed_s"] = time.perf_counter() - t_start
+            if it % int(cfg.logger.log_interval) == 0:
+                logger.log(metrics, frames)
+            if it % int(cfg.checkpoint_interval) == 0 or frames >= total:
+                score = _quick_eval(actor, eval_kw, eval_target, int(cfg.seed))
+                logger.log({f"eval/{k}": v for k, v in score.items()}, frames)
+                state = {
+                    "policy_meta": meta,
+                    "actor": actor.state_dict(),
+                    "loss": sac_loss.state_dict(),
+                    "frames": frames,
+                    "cfg": OmegaConf.to_container(cfg, resolve=True),
+                }
+                atomic_save(state, run_dir / "checkpoints" / "last.pt")
+                key = (score["success"], -score["path_length"])
+                if best is None or key > best:
+                    best = key
+                    atomic_save(state, run_dir / "checkpoints" / "best.pt")
+        pbar.close()
+        collector.shutdown()
+    train_wall = time.perf_counter() - t_start
+    final = {
+        "policy_meta": meta,
+        "actor": actor.state_dict(),
+        "loss": sac_loss.state_dict(),
+        "frames": frames,
+        "cfg": OmegaConf.to_container(cfg, resolve=True),
+    }
+    atomic_save(final, run_dir / "checkpoints" / "last.pt")
+    if best is None:
+        atomic_save(final, run_dir / "checkpoints" / "best.pt")
+
+    # ---- evaluation with the project's evaluator
+    result = evaluate(
+        actor,
+        eval_kw,
+        targets=to_plain(cfg.eval.targets),
+        episodes=int(cfg.eval.episodes),
+        seed=int(cfg.seed) + 7,
+        deterministic=bool(cfg.eval.deterministic),
+        max_steps=cfg.eval.max_steps,
+        keep_rollouts=bool(cfg.eval.plots),
+    )
+    for row in result["targets"].values():
+        logger.log({f"eval/final_{k}": v for k, v in row.items() if isinstance(v, int | float)}, frames)
+    out = write_eval_json(
+        result, run_dir / "eval.json", train_wall_s=round(train_wall, 2), env_frames=frames, algo=str(a.name)
+    )
+    if cfg.eval.plots:
+        from rsac_rl.plots import plot_paths
+
+        plot_paths(result["rollouts"], run_dir / "plots", FieldEnv(**{**eval_kw, "num_envs": 1}))
+    (run_dir / "curves.json").write_text(json.dumps(logger.history))
+    return out
+
+
+def _quick_eval(actor: Any, kw: dict[str, Any], target: Any, seed: int) -> dict[str, float]:
+    """One deterministic episode at the training target (random targets: 16 episodes): for best.pt."""
+    n = 16 if isinstance(target, str) else 1
+    env = FieldEnv(**{**kw, "num_envs": n, "seed": seed + 99})
+    res = rollout(env, actor, deterministic=True)
+    s = res["success"].float().mean()
+    pl = res["path_length"][res["success"]].mean() if res["success"].any() else torch.tensor(math.inf)
+    return {"success": float(s), "path_length": float(pl)}
+
+
+def main() -> None:
+    """Console script ``rsac-train`` (Hydra app over ``conf/``; ``-m`` for multirun sweeps)."""
+    import hydra
+    from hydra.core.hydra_config import HydraConfig
+
+    @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="config")
+    def _run(cfg: DictConfig) -> None:
+        run_dir = Path(HydraConfig.get().runtime.output_dir)
+        try:
+            validate(cfg)
+            FieldEnv(**env_kwargs(cfg.env, num_envs=1))  # geometry and layout errors before any work
+            if cfg.expert.dataset:
+                load_dataset(
+                    cfg.expert.dataset,
+                    obs_dim=FieldEnv(**env_kwargs(cfg.env)).obs_dim,
+                    action=str(cfg.env.action),
+                )
+        except (ConfigError, ValueError) as e:
+            log.error("%s", e)
+            sys.exit(2)
+        out = train(cfg, run_dir)
+        for key, row in out["targets"].items():
+            log.info(
+                "eval %s: success %.2f, path %.1f, optimal %.1f, ratio %s, spl %s",
+                key,
+                row["success_rate"],
+                row["mean_path_length"] or float("nan"),
+                row["optimal_path_length"] or float("nan"),
+                row["optimality_ratio"],
+                row["spl"],
+            )
+        log.info("train_wall_s %.1f, env_frames %d -> %s", out["train_wall_s"], out["env_frames"], run_dir)
+
+    _run()
+
+
+if __name__ == "__main__":
+    main()
