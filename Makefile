@@ -24,7 +24,7 @@ train: $(STAMP)
 	$(BIN)/rsac-train $(ARGS)
 
 test: $(STAMP)
-	$(BIN)/pytest -q -m "not slow" -n 2 $(ARGS)
+	OMP_NUM_THREADS=1 $(BIN)/pytest -q -m "not slow" -n 2 $(ARGS)
 
 test-slow: $(STAMP)
 	$(BIN)/pytest -q -m slow $(ARGS)

@@ -36,8 +36,7 @@ def field_rate(num_envs: int, dynamic: bool, compile: bool, seconds: float = 1.5
 
 def gym_vector_rate(num_envs: int, dynamic: bool, seconds: float = 1.5) -> float:
     venv = gymnasium.vector.SyncVectorEnv(
-        [lambda: gymnasium.make("rsac_rl/AgriField-v0", dynamic=dynamic, start="random", target="random")]
-        * num_envs
+        [lambda: gymnasium.make("rsac_rl/AgriField-v0", dynamic=dynamic, start="random", target="random")] * num_envs
     )
     venv.reset(seed=0)
     steps, t0 = 0, time.perf_counter()

@@ -8,6 +8,4 @@ import gymnasium as _gym
 __version__ = "0.1.0"
 
 if "rsac_rl/AgriField-v0" not in _gym.registry:
-    _gym.register(
-        id="rsac_rl/AgriField-v0", entry_point="rsac_rl.envs.gym_env:AgriFieldGymEnv", max_episode_steps=None
-    )
+    _gym.register(id="rsac_rl/AgriField-v0", entry_point="rsac_rl.envs.gym_env:AgriFieldGymEnv", max_episode_steps=None)

@@ -66,9 +66,7 @@ def _fail(key: str, value: Any, allowed: str) -> None:
     raise ConfigError(f"{key}={value!r} is invalid: {allowed}")
 
 
-def _num(
-    cfg: Mapping[str, Any], key: str, lo: float | None = None, hi: float | None = None, **kw: Any
-) -> None:
+def _num(cfg: Mapping[str, Any], key: str, lo: float | None = None, hi: float | None = None, **kw: Any) -> None:
     """Check ``cfg[key]`` is a number in a range (``lo``/``hi`` exclusive unless ``lo_incl``/``hi_incl``)."""
     path = kw.get("path", key)
     if key not in cfg or cfg[key] is None:

@@ -39,9 +39,7 @@ log = logging.getLogger(__name__)
 
 
 @torch.no_grad()
-def rollout(
-    env: FieldEnv, policy: Any, deterministic: bool = True, max_steps: int | None = None
-) -> TensorDict:
+def rollout(env: FieldEnv, policy: Any, deterministic: bool = True, max_steps: int | None = None) -> TensorDict:
     """Run every robot of ``env`` until its first episode ends; returns per-episode results.
 
     Returns a TensorDict with batch ``[N]``: ``start``, ``target`` ``[N, 2]``, ``obstacles_start`` and
@@ -86,9 +84,7 @@ def rollout(
                 res["timeout"] = torch.where(newly, nxt["truncated"].squeeze(-1), res["timeout"])
                 res["steps"] = torch.where(newly, nxt["steps"].squeeze(-1), res["steps"])
                 res["path_length"] = torch.where(newly, nxt["path_length"].squeeze(-1), res["path_length"])
-                res["obstacles_end"] = torch.where(
-                    newly[:, None, None], nxt["obstacles"], res["obstacles_end"]
-                )
+                res["obstacles_end"] = torch.where(newly[:, None, None], nxt["obstacles"], res["obstacles_end"])
             positions.append(torch.where(alive.unsqueeze(-1), nxt["position"], positions[-1]))
             alive &= ~done
             if not alive.any():

@@ -107,9 +107,7 @@ class RunLogger:
         from torchrl.record.loggers import get_logger
 
         self.logger = (
-            get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name="train")
-            if backend
-            else None
+            get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name="train") if backend else None
         )
         self.history: dict[str, list[tuple[int, float]]] = {}
 
@@ -204,9 +202,29 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     n_online = int(a.batch_size) - n_demo
 
     total = int(c.total_frames)
-    frames, best, it = 0, None, 0
+    frames, it = 0, 0
     eval_target = to_plain(cfg.env.target)
     eval_kw = env_kwargs(cfg.env)
+
+    def checkpoint(best: tuple[float, float] | None) -> tuple[float, float]:
+        """Quick deterministic eval, then checkpoints/last.pt and (if it improved) best.pt."""
+        score = _quick_eval(actor, eval_kw, eval_target, int(cfg.seed))
+        logger.log({f"eval/{k}": v for k, v in score.items()}, frames)
+        state = {
+            "policy_meta": meta,
+            "actor": actor.state_dict(),
+            "loss": sac_loss.state_dict(),
+            "frames": frames,
+            "cfg": OmegaConf.to_container(cfg, resolve=True),
+        }
+        atomic_save(state, run_dir / "checkpoints" / "last.pt")
+        key = (score["success"], -score["path_length"])
+        if best is None or key > best:
+            atomic_save(state, run_dir / "checkpoints" / "best.pt")
+            return key
+        return best
+
+    best = checkpoint(None)  # the pre-trained (or initial) policy
     if total > 0:
         collector = Collector(
             env,
@@ -228,15 +246,9 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
             done = data["next", "done"].squeeze(-1)
             metrics: dict[str, float] = {}
             if done.any():
-                metrics["train/episode_reward"] = float(
-                    data["next", "episode_reward"].squeeze(-1)[done].mean()
-                )
-                metrics["train/success_rate"] = float(
-                    data["next", "success"].squeeze(-1)[done].float().mean()
-                )
-                metrics["train/collision_rate"] = float(
-                    data["next", "collision"].squeeze(-1)[done].float().mean()
-                )
+                metrics["train/episode_reward"] = float(data["next", "episode_reward"].squeeze(-1)[done].mean())
+                metrics["train/success_rate"] = float(data["next", "success"].squeeze(-1)[done].float().mean())
+                metrics["train/collision_rate"] = float(data["next", "collision"].squeeze(-1)[done].float().mean())
             n_updates = int(data.numel() * float(a.utd_ratio)) if frames >= int(c.init_random_frames) else 0
             t0 = time.perf_counter()
             outs = []
@@ -261,33 +273,12 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
             if it % int(cfg.logger.log_interval) == 0:
                 logger.log(metrics, frames)
             if it % int(cfg.checkpoint_interval) == 0 or frames >= total:
-                score = _quick_eval(actor, eval_kw, eval_target, int(cfg.seed))
-                logger.log({f"eval/{k}": v for k, v in score.items()}, frames)
-                state = {
-                    "policy_meta": meta,
-                    "actor": actor.state_dict(),
-                    "loss": sac_loss.state_dict(),
-                    "frames": frames,
-                    "cfg": OmegaConf.to_container(cfg, resolve=True),
-                }
-                atomic_save(state, run_dir / "checkpoints" / "last.pt")
-                key = (score["success"], -score["path_length"])
-                if best is None or key > best:
-                    best = key
-                    atomic_save(state, run_dir / "checkpoints" / "best.pt")
+                best = checkpoint(best)
         pbar.close()
         collector.shutdown()
     train_wall = time.perf_counter() - t_start
-    final = {
-        "policy_meta": meta,
-        "actor": actor.state_dict(),
-        "loss": sac_loss.state_dict(),
-        "frames": frames,
-        "cfg": OmegaConf.to_container(cfg, resolve=True),
-    }
-    atomic_save(final, run_dir / "checkpoints" / "last.pt")
-    if best is None:
-        atomic_save(final, run_dir / "checkpoints" / "best.pt")
+    if cfg.eval.get("use_best", False):
+        actor.load_state_dict(torch.load(run_dir / "checkpoints" / "best.pt", weights_only=False)["actor"])
 
     # ---- evaluation with the project's evaluator
     result = evaluate(

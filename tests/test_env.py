@@ -62,9 +62,7 @@ def test_corner_cut_collides():
 
 
 def test_discrete_headings_and_goal():
-    env = FieldEnv(
-        layout=EMPTY, action="discrete", num_headings=8, start=[0, 0], target=[0, 12], goal_radius=5
-    )
+    env = FieldEnv(layout=EMPTY, action="discrete", num_headings=8, start=[0, 0], target=[0, 12], goal_radius=5)
     td = env.reset()
     td, nxt = step(env, td, [2])  # heading 2 of 8 = +y
     assert nxt["position"][0].tolist() == pytest.approx([0.0, 5.0])
@@ -73,9 +71,7 @@ def test_discrete_headings_and_goal():
     assert nxt["success"].item() and nxt["terminated"].item()
     assert nxt["position"][0].tolist() == pytest.approx([0.0, 7.0], abs=1e-5)
     assert nxt["path_length"].item() == pytest.approx(7.0, abs=1e-5)
-    assert nxt["reward"].item() == pytest.approx(
-        2 / 5 + env.reward_cfg.goal + env.reward_cfg.closer, abs=1e-5
-    )
+    assert nxt["reward"].item() == pytest.approx(2 / 5 + env.reward_cfg.goal + env.reward_cfg.closer, abs=1e-5)
 
 
 def test_leaving_the_field_holds_robot_at_boundary():

@@ -37,18 +37,14 @@ def test_continuous_expert_reaches_all_paper_targets_near_optimally():
 
 
 def test_discrete_expert_reaches_targets():
-    res = evaluate(
-        EnvBoundExpert(clearance=5.0), {"action": "discrete"}, targets=paper.TARGETS[:3], episodes=1
-    )
+    res = evaluate(EnvBoundExpert(clearance=5.0), {"action": "discrete"}, targets=paper.TARGETS[:3], episodes=1)
     for row in res["targets"].values():
         assert row["success_rate"] == 1.0
         assert 1.0 <= row["optimality_ratio"] <= 1.0824  # 8 headings: at most 1/cos(22.5 deg) longer
 
 
 def test_dynamic_expert_small():
-    res = evaluate(
-        EnvBoundExpert(clearance=5.0), {"dynamic": True}, targets=[(600, 600)], episodes=24, seed=3
-    )
+    res = evaluate(EnvBoundExpert(clearance=5.0), {"dynamic": True}, targets=[(600, 600)], episodes=24, seed=3)
     assert res["targets"]["600,600"]["success_rate"] >= 0.95
 
 

@@ -12,7 +12,7 @@ beta: 0.4                # PER importance-sampling exponent, annealed to 1 over 
 expert_pretrain: true    # supervised pre-training of actor and critic on expert experience (Section 3.2)
 pretrain_steps: 3000     # gradient steps of pre-training
 expert_ratio: 0.5        # share of each RL batch drawn from the expert demonstrations (0 = none)
-bc_weight: 1.0           # weight of the behaviour-cloning term kept in the actor loss during RL (0 = pure SAC)
+bc_weight: 0.4           # BC term kept in the actor loss during RL, in units of mean|Q| (TD3+BC; 0 = pure SAC)
 utd_ratio: 0.25          # gradient updates per collected robot-step
 target_update: 0.005     # SoftUpdate tau of the target critics
 alpha_init: 0.05         # initial SAC temperature

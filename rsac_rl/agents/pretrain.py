@@ -37,10 +37,13 @@ def bc_loss(loss: LossModule, td: TensorDictBase, continuous: bool) -> torch.Ten
 
 
 class ExpertRegularizedLoss(nn.Module):
-    """A SAC / discrete-SAC loss plus ``bc_weight *`` the BC loss on the expert rows of each batch.
+    """A SAC / discrete-SAC loss plus a behaviour-cloning term on the expert rows of each batch.
 
-    ``forward(sample [B])`` returns the wrapped loss' terms plus ``loss_bc`` (mean over rows with
-    ``sample["is_expert"]``; zero when the batch has none). ``bc_weight = 0`` gives the wrapped loss as is.
+    ``forward(sample [B])`` returns the wrapped loss' terms plus
+    ``loss_bc = bc_weight * mean|Q| * mean(BC)`` over the rows with ``sample["is_expert"]`` (zero when the
+    batch has none). Scaling by the critic's mean ``|Q|`` (detached) makes ``bc_weight`` independent of the
+    reward scale, as in TD3+BC (Fujimoto & Gu 2021; their alpha = 2.5 is ``bc_weight = 0.4``).
+    ``bc_weight = 0`` gives the wrapped loss as is.
     """
 
     def __init__(self, loss: LossModule, bc_weight: float, continuous: bool) -> None:
@@ -55,11 +58,13 @@ class ExpertRegularizedLoss(nn.Module):
         if self.bc_weight > 0:
             mask = sample.get("is_expert").reshape(-1).float()
             per = bc_loss(self.loss, sample, self.continuous)
-            out.set("loss_bc", self.bc_weight * (per * mask).sum() / mask.sum().clamp(min=1.0))
+            with torch.no_grad():
+                q_scale = _q_of(self.loss, 0, sample, self.continuous).abs().mean()
+            out.set("loss_bc", self.bc_weight * q_scale * (per * mask).sum() / mask.sum().clamp(min=1.0))
         return out
 
 
-def _batches(n: int, batch_size: int, steps: int, generator: torch.Generator) -> Callable[[], torch.Tensor]:
+def _batches(n: int, batch_size: int, generator: torch.Generator) -> Callable[[], torch.Tensor]:
     def draw() -> torch.Tensor:
         return torch.randint(0, n, (batch_size,), generator=generator)
 
@@ -79,7 +84,7 @@ def pretrain_actor(
     """Behaviour cloning: ``steps`` Adam steps on :func:`bc_loss` over flat demos ``[M]``. Returns losses."""
     params = list(loss.actor_network_params.flatten_keys().values())
     opt = torch.optim.Adam(params, lr=lr)
-    draw = _batches(demos.shape[0], batch_size, steps, torch.Generator().manual_seed(seed))
+    draw = _batches(demos.shape[0], batch_size, torch.Generator().manual_seed(seed))
     history = []
     for _ in tqdm(range(steps), desc="pretrain actor (BC)", disable=not progress, leave=False):
         batch = demos[draw()]
@@ -115,7 +120,7 @@ def pretrain_critic(
     """Regress every critic's ``Q(s, a)`` on the Monte-Carlo ``returns`` ``[M]`` of flat demos ``[M]``."""
     params = list(loss.qvalue_network_params.flatten_keys().values())
     opt = torch.optim.Adam(params, lr=lr)
-    draw = _batches(demos.shape[0], batch_size, steps, torch.Generator().manual_seed(seed + 1))
+    draw = _batches(demos.shape[0], batch_size, torch.Generator().manual_seed(seed + 1))
     n_q = loss.qvalue_network_params.batch_size[0]
     history = []
     for _ in tqdm(range(steps), desc="pretrain critic (MC)", disable=not progress, leave=False):

@@ -133,9 +133,7 @@ def load_dataset(path: str | Path, obs_dim: int | None = None, action: str | Non
             f"expert.dataset: {str(path)!r} has observations of size {meta.get('obs_dim')}, the env gives {obs_dim}"
         )
     if action is not None and meta.get("action") != action:
-        raise ValueError(
-            f"expert.dataset: {str(path)!r} has {meta.get('action')!r} actions, the env uses {action!r}"
-        )
+        raise ValueError(f"expert.dataset: {str(path)!r} has {meta.get('action')!r} actions, the env uses {action!r}")
     return TensorDict.load_memmap(path)
 
 

@@ -176,15 +176,11 @@ class FieldEnv(EnvBase):
         if self.random_layouts:
             spec_kw = dict(random_layout or {}) if not isinstance(random_layout, RandomLayoutSpec) else {}
             keep = tuple(p for p in (self._start, self._target) if p is not None)
-            base = (
-                random_layout if isinstance(random_layout, RandomLayoutSpec) else RandomLayoutSpec(**spec_kw)
-            )
+            base = random_layout if isinstance(random_layout, RandomLayoutSpec) else RandomLayoutSpec(**spec_kw)
             self.layout_spec = RandomLayoutSpec(**{**asdict(base), "keep_free": keep})
             lo, hi = (int(v) for v in layout_seeds)
             if not 0 <= lo < hi:
-                raise ValueError(
-                    f"env.layout_seeds must be [low, high) with 0 <= low < high, got {layout_seeds}"
-                )
+                raise ValueError(f"env.layout_seeds must be [low, high) with 0 <= low < high, got {layout_seeds}")
             self.layout_seeds = (lo, hi)
             self.width, self.height = self.layout_spec.width, self.layout_spec.height
             self.layout: Layout | None = None
@@ -282,9 +278,7 @@ class FieldEnv(EnvBase):
             inside = points_in_boxes(torch.tensor(pt, dtype=torch.float64), boxes)
             if inside.any():
                 k = int(inside.nonzero()[0])
-                raise ValueError(
-                    f"{name}={list(pt)} lies inside obstacle {k} {list(self.layout.obstacles[k])}"
-                )
+                raise ValueError(f"{name}={list(pt)} lies inside obstacle {k} {list(self.layout.obstacles[k])}")
 
     def _sample_free_points(self, boxes: torch.Tensor, avoid: torch.Tensor | None) -> torch.Tensor:
         """One collision-free point per row of ``boxes`` ``[M, K, 4]`` (at least ``min_target_distance``

@@ -12,9 +12,7 @@ import torch
 AXIS_EPS = 1e-9
 
 
-def segment_entry_time(
-    p0: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor, tol: float = 0.0
-) -> torch.Tensor:
+def segment_entry_time(p0: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor, tol: float = 0.0) -> torch.Tensor:
     """First time ``t`` in ``[0, 1]`` at which ``p0 + t * d`` is inside the open interior of a box.
 
     Args:

@@ -95,9 +95,7 @@ class ExpertPolicy(TensorDictModuleBase):
         Plans with ``clearance + obstacle_speed`` first; robots for which that finds no path (they are
         already closer to an obstacle) re-plan with less margin, down to zero.
         """
-        kw = dict(
-            width=self.width, height=self.height, radius=self.robot_radius, goal_radius=self.goal_radius
-        )
+        kw = dict(width=self.width, height=self.height, radius=self.robot_radius, goal_radius=self.goal_radius)
         margins = sorted({self.clearance + self.obstacle_speed, self.obstacle_speed, 0.0}, reverse=True)
         B = pos.shape[0]
         wp, cost = tgt.clone(), torch.full((B,), float("inf"))
@@ -130,9 +128,7 @@ class ExpertPolicy(TensorDictModuleBase):
             if self.noise > 0:
                 th = torch.randn(pos.shape[0], generator=self.rng) * self.noise
                 c, s = th.cos().unsqueeze(-1), th.sin().unsqueeze(-1)
-                act = torch.cat(
-                    [c * clean[:, :1] - s * clean[:, 1:], s * clean[:, :1] + c * clean[:, 1:]], -1
-                )
+                act = torch.cat([c * clean[:, :1] - s * clean[:, 1:], s * clean[:, :1] + c * clean[:, 1:]], -1)
             td.set("action", act.reshape(*lead, 2))
             td.set("expert_action", clean.reshape(*lead, 2))
         else:
@@ -164,9 +160,9 @@ class ExpertPolicy(TensorDictModuleBase):
         hit = entry_time(p, steps[None, :, None, :], boxes).isfinite().any(-1)  # [B, H]
         end = pos.unsqueeze(1) + steps
         outside = ((end < 0) | (end > torch.tensor([self.width, self.height]))).any(-1)
-        score = (self.headings.unsqueeze(0) * offset.unsqueeze(1)).sum(-1) / offset.norm(
-            dim=-1, keepdim=True
-        ).clamp(min=1e-9)
+        score = (self.headings.unsqueeze(0) * offset.unsqueeze(1)).sum(-1) / offset.norm(dim=-1, keepdim=True).clamp(
+            min=1e-9
+        )
         score = torch.where(hit | outside, torch.full_like(score, -10.0), score)
         return score.argmax(-1)
 

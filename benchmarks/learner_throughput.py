@@ -1,0 +1,303 @@
+"""Learner throughput: our R-SAC update (TorchRL losses) vs a hand-written plain-torch update.
+
+Prints ONE JSON object. Setup: batch 128, obs_dim 37, residual-like nets (hidden 256, depth 3), twin critics
+with delayed targets, learned temperature, one Adam over (actor, critic, alpha) groups, SoftUpdate(tau).
+Continuous SAC (2-D Tanh-Gaussian action) and discrete SAC (8 actions). "ours" is
+``rsac_rl.agents.Updater`` around ``make_sac_loss`` / ``make_discrete_sac_loss``; "plain" is the same
+update written in pure torch on the same ``ResidualMLP`` networks (two critic modules, one backward,
+critic weights detached in the actor loss, ``torch._foreach_lerp_`` target update). Both run eagerly and
+under ``torch.compile`` (mode default, the first call eager and the compile warm-up timed separately).
+
+Timings interleave the variants in chunks and report medians (this box is shared and noisy). The default
+is ONE intra-op thread: with two OpenMP threads on the shared 2-vCPU box, updates intermittently slow
+down ~50x (OpenMP barriers waiting on a busy vCPU), so 2-thread numbers are not reproducible here.
+
+usage: python benchmarks/learner_throughput.py [--threads 1] [--chunks 7] [--chunk-updates 20]
+       [--no-compile] [--compile-plain] [--out benchmarks/results/learner_throughput_<commit>.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from tensordict import TensorDict
+from torch import nn
+from torchrl.data import Bounded, Categorical
+
+from rsac_rl.agents import Updater, make_discrete_sac_loss, make_optimizer, make_sac_loss
+from rsac_rl.models import (
+    ResidualMLP,
+    make_discrete_actor,
+    make_discrete_critic,
+    make_sac_actor,
+    make_sac_critic,
+)
+
+B, OBS, ACT, N_ACT, HIDDEN, DEPTH = 128, 37, 2, 8, 256, 3
+GAMMA, TAU, LR = 0.99, 0.005, 3e-4
+POOL = 16  # distinct pre-generated batches cycled through (sampling cost excluded)
+SCALE_BIAS = math.log(math.expm1(1.0))  # NormalParamExtractor "biased_softplus_1.0"
+
+
+def make_batches(discrete: bool, seed: int = 0) -> list[TensorDict]:
+    g = torch.Generator().manual_seed(seed)
+    out = []
+    for _ in range(POOL):
+        action = torch.randint(0, N_ACT, (B,), generator=g) if discrete else torch.rand(B, ACT, generator=g) * 2 - 1
+        term = torch.rand(B, 1, generator=g) < 0.05
+        out.append(
+            TensorDict(
+                {
+                    "observation": torch.randn(B, OBS, generator=g),
+                    "action": action,
+                    ("next", "observation"): torch.randn(B, OBS, generator=g),
+                    ("next", "reward"): torch.randn(B, 1, generator=g),
+                    ("next", "done"): term.clone(),
+                    ("next", "terminated"): term,
+                },
+                batch_size=[B],
+            )
+        )
+    return out
+
+
+# ----------------------------------------------------------------------------------------------------------
+# ours: TorchRL losses + rsac_rl.agents.Updater
+def make_ours(discrete: bool, compile: bool) -> Updater:
+    torch.manual_seed(0)
+    if discrete:
+        spec = Categorical(N_ACT)
+        actor = make_discrete_actor(OBS, spec, HIDDEN, DEPTH, True)
+        critic = make_discrete_critic(OBS, spec, HIDDEN, DEPTH, True)
+        loss, target = make_discrete_sac_loss(actor, critic, spec, GAMMA, tau=TAU)
+    else:
+        spec = Bounded(-1.0, 1.0, shape=(ACT,))
+        actor = make_sac_actor(OBS, spec, HIDDEN, DEPTH, True)
+        critic = make_sac_critic(OBS, spec, HIDDEN, DEPTH, True)
+        loss, target = make_sac_loss(actor, critic, spec, GAMMA, tau=TAU)
+    return Updater(loss, make_optimizer(loss, LR), target, compile=compile, compile_warmup=1)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# plain torch reference on the same networks
+class PlainSAC:
+    """Hand-written SAC / discrete SAC update (no TorchRL): same nets, losses, optimizer and target rule."""
+
+    def __init__(self, discrete: bool) -> None:
+        torch.manual_seed(0)
+        self.discrete = discrete
+        q_in, q_out = (OBS, N_ACT) if discrete else (OBS + ACT, 1)
+        self.actor = ResidualMLP(OBS, N_ACT if discrete else 2 * ACT, HIDDEN, DEPTH, True)
+        self.q1, self.q2 = (ResidualMLP(q_in, q_out, HIDDEN, DEPTH, True) for _ in range(2))
+        self.q1_t, self.q2_t = (ResidualMLP(q_in, q_out, HIDDEN, DEPTH, True) for _ in range(2))
+        for tgt, src in ((self.q1_t, self.q1), (self.q2_t, self.q2)):
+            tgt.load_state_dict(src.state_dict())
+            tgt.requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.zeros(()))
+        self.target_entropy = 0.6 * math.log(N_ACT) if discrete else -float(ACT)
+        self.critic_params = list(self.q1.parameters()) + list(self.q2.parameters())
+        self.target_params = list(self.q1_t.parameters()) + list(self.q2_t.parameters())
+        self.opt = torch.optim.Adam(
+            [
+                {"params": list(self.actor.parameters())},
+                {"params": self.critic_params},
+                {"params": [self.log_alpha]},
+            ],
+            lr=LR,
+        )
+
+    def _pi(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        loc, raw = self.actor(obs).chunk(2, -1)
+        scale = F.softplus(raw + SCALE_BIAS).clamp_min(1e-4)
+        u = loc + scale * torch.randn_like(loc)
+        normal_lp = -0.5 * ((u - loc) / scale) ** 2 - scale.log() - 0.5 * math.log(2 * math.pi)
+        log_det = 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))  # log(1 - tanh(u)^2)
+        return torch.tanh(u), (normal_lp - log_det).sum(-1)
+
+    @staticmethod
+    def _detached_call(net: nn.Module, *args: torch.Tensor) -> torch.Tensor:
+        params = {k: v.detach() for k, v in net.named_parameters()}
+        return torch.func.functional_call(net, params, args)
+
+    def update(self, obs, action, next_obs, reward, terminated) -> torch.Tensor:
+        alpha = self.log_alpha.detach().exp()
+        not_term = (~terminated).float()
+        if self.discrete:
+            with torch.no_grad():
+                next_logp = torch.log_softmax(self.actor(next_obs), -1)
+                next_q = torch.minimum(self.q1_t(next_obs), self.q2_t(next_obs))
+                v_next = (next_logp.exp() * (next_q - alpha * next_logp)).sum(-1, keepdim=True)
+                y = (reward + GAMMA * not_term * v_next).squeeze(-1)
+            q1_all, q2_all = self.q1(obs), self.q2(obs)
+            idx = action.unsqueeze(-1)
+            q1, q2 = q1_all.gather(-1, idx).squeeze(-1), q2_all.gather(-1, idx).squeeze(-1)
+            logp = torch.log_softmax(self.actor(obs), -1)
+            p = logp.exp()
+            min_q = torch.minimum(q1_all, q2_all).detach()
+            loss_actor = (p * (alpha * logp - min_q)).sum(-1).mean()
+            entropy_term = (p * logp).sum(-1).detach()
+        else:
+            with torch.no_grad():
+                a_next, logp_next = self._pi(next_obs)
+                q_next = torch.minimum(self.q1_t(next_obs, a_next), self.q2_t(next_obs, a_next)).squeeze(-1)
+                y = reward.squeeze(-1) + GAMMA * not_term.squeeze(-1) * (q_next - alpha * logp_next)
+            q1, q2 = self.q1(obs, action).squeeze(-1), self.q2(obs, action).squeeze(-1)
+            a_new, logp = self._pi(obs)
+            q_pi = torch.minimum(
+                self._detached_call(self.q1, obs, a_new), self._detached_call(self.q2, obs, a_new)
+            ).squeeze(-1)
+            loss_actor = (alpha * logp - q_pi).mean()
+            entropy_term = logp.detach()
+        loss_q = ((q1 - y) ** 2 + (q2 - y) ** 2).mean()
+        loss_alpha = (-self.log_alpha * (entropy_term + self.target_entropy)).mean()
+        total = loss_q + loss_actor + loss_alpha
+        total.backward()
+        self.opt.step()
+        self.opt.zero_grad(set_to_none=True)
+        with torch.no_grad():
+            torch._foreach_lerp_(self.target_params, self.critic_params, TAU)
+        td_error = torch.maximum((q1 - y).abs(), (q2 - y).abs()).detach()
+        return torch.stack([loss_q.detach(), loss_actor.detach(), loss_alpha.detach(), td_error.mean()])
+
+
+def plain_fn(plain: PlainSAC, compile: bool) -> Callable[[TensorDict], torch.Tensor]:
+    step = torch.compile(plain.update) if compile else plain.update
+    calls = [0]
+
+    def run(td: TensorDict) -> torch.Tensor:
+        calls[0] += 1
+        fn = step if calls[0] > 1 else plain.update  # first call eager, like Updater(compile_warmup=1)
+        return fn(td["observation"], td["action"], td["next", "observation"], td["next", "reward"],
+                  td["next", "terminated"])  # fmt: skip
+
+    return run
+
+
+# ----------------------------------------------------------------------------------------------------------
+def timed(fn: Callable[[TensorDict], object], batches: list[TensorDict], n: int, start: int = 0) -> float:
+    """Wall time of ``n`` updates cycling through ``batches``."""
+    t0 = time.perf_counter()
+    for i in range(start, start + n):
+        fn(batches[i % len(batches)])
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (0: leave default)")
+    parser.add_argument("--chunks", type=int, default=7)
+    parser.add_argument("--chunk-updates", type=int, default=20)
+    parser.add_argument("--warmup", type=int, default=10, help="post-compile warm-up updates per variant")
+    parser.add_argument("--no-compile", action="store_true", help="eager variants only")
+    parser.add_argument("--compile-plain", action="store_true", help="also compile the plain reference (+~1 min)")
+    parser.add_argument(
+        "--warm-cache", action="store_true", help="reuse the inductor cache (default: fresh, cold compile)"
+    )
+    parser.add_argument("--out", type=Path, default=None, help="also write the JSON to this file")
+    args = parser.parse_args()
+    if not args.warm_cache:  # time a cold compile, as a fresh training run pays it
+        os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="inductor_bench_")
+    if args.threads > 0:
+        torch.set_num_threads(args.threads)
+    warnings.filterwarnings("ignore")
+    t_start = time.perf_counter()
+
+    modes = ["eager"] if args.no_compile else ["eager", "compile"]
+    result: dict[str, object] = {
+        "benchmark": "learner_throughput",
+        "commit": _git("rev-parse", "--short", "HEAD"),
+        "dirty": bool(_git("status", "--porcelain", "--untracked-files=no")),
+        "torch": torch.__version__,
+        "torchrl": _version("torchrl"),
+        "tensordict": _version("tensordict"),
+        "python": platform.python_version(),
+        "device": "cpu",
+        "cpu": platform.processor() or platform.machine(),
+        "threads": torch.get_num_threads(),
+        "inductor_cache": "warm" if args.warm_cache else "cold",
+        "config": {
+            "batch": B,
+            "obs_dim": OBS,
+            "hidden": HIDDEN,
+            "depth": DEPTH,
+            "residual": True,
+            "twin_critics": True,
+            "discrete_actions": N_ACT,
+            "chunks": args.chunks,
+            "chunk_updates": args.chunk_updates,
+        },  # fmt: skip
+        "unit": "updates/s (median over interleaved chunks)",
+    }
+    for algo in ("sac", "discrete_sac"):
+        discrete = algo == "discrete_sac"
+        batches = make_batches(discrete)
+        variants: dict[str, Callable[[TensorDict], object]] = {}
+        warm: dict[str, dict[str, float]] = {}
+        for mode in modes:
+            compile = mode == "compile"
+            ours = make_ours(discrete, compile)
+            variants[f"ours_{mode}"] = ours
+            if not compile or args.compile_plain:
+                variants[f"plain_{mode}"] = plain_fn(PlainSAC(discrete), compile)
+        for name, fn in variants.items():  # warm-up (includes the compile of compiled variants)
+            first = timed(fn, batches, 1)
+            second = timed(fn, batches, 1, start=1)  # compiles here for compiled variants
+            rest = timed(fn, batches, args.warmup, start=2)
+            warm[name] = {"first_call_s": round(first, 3), "second_call_s": round(second, 3),
+                          "warmup_updates_s": round(rest, 3)}  # fmt: skip
+        per_update: dict[str, list[float]] = {name: [] for name in variants}
+        for _ in range(args.chunks):
+            for name, fn in variants.items():
+                dt = timed(fn, batches, args.chunk_updates)
+                per_update[name].append(dt / args.chunk_updates)
+        med = {name: statistics.median(v) for name, v in per_update.items()}
+        entry: dict[str, object] = {
+            name: {"updates_per_s": round(1.0 / med[name], 1), "ms_per_update": round(1e3 * med[name], 2),
+                   "ms_per_update_chunks": [round(1e3 * x, 2) for x in per_update[name]], **warm[name]}
+            for name in variants
+        }  # fmt: skip
+        for mode in modes:
+            if f"plain_{mode}" in med:
+                entry[f"ratio_time_ours_over_plain_{mode}"] = round(med[f"ours_{mode}"] / med[f"plain_{mode}"], 3)
+        if "compile" in modes:
+            entry["ratio_time_ours_compile_over_plain_eager"] = round(med["ours_compile"] / med["plain_eager"], 3)
+            entry["compile_warmup_s"] = {k: warm[k]["second_call_s"] for k in variants if k.endswith("_compile")}
+        result[algo] = entry
+    result["total_wall_s"] = round(time.perf_counter() - t_start, 1)
+    text = json.dumps(result, indent=1)
+    print(text)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text + "\n")
+
+
+def _git(*cmd: str) -> str:
+    try:
+        return subprocess.run(["git", *cmd], capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def _version(pkg: str) -> str:
+    try:
+        return __import__(pkg).__version__
+    except ImportError:
+        return "missing"
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,126 @@
+"""Algorithm-agnostic learner update shared by SAC, discrete SAC and DQN / D3QN.
+
+One :meth:`Updater.update` call is one gradient step on one replay sample::
+
+    out = loss(sample)                  # TorchRL loss; writes sample[priority_key] ("td_error") in place
+    sum(out[k] for k in loss_keys).backward()
+    clip_grad_norm_(params, max_grad_norm)   # optional (max_grad_norm=None: off)
+    optimizer.step(); optimizer.zero_grad(set_to_none=True)
+    target_updater.step()               # SoftUpdate / HardUpdate
+
+and returns a detached TensorDict of the loss terms (``loss_*``), their sum (``loss``), whatever scalar the
+loss reports (``alpha``, ``entropy`` for SAC), ``td_error`` = mean ``|td_error|`` over the sample, and
+``grad_norm`` (pre-clip total norm) when clipping is on. The whole step can be wrapped in
+``torch.compile``; the first ``compile_warmup`` calls run eagerly so that lazily-created state (Adam moments,
+SACLoss' target-entropy buffer, cached parameter views) exists before tracing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.objectives import LossModule
+from torchrl.objectives.utils import TargetNetUpdater
+
+__all__ = ["Updater"]
+
+
+class Updater:
+    """Callable gradient step ``sample [B] -> metrics []`` for a TorchRL loss module.
+
+    Args:
+        loss_module: a TorchRL :class:`~torchrl.objectives.LossModule` (SACLoss, DiscreteSACLoss, DQNLoss...).
+        optimizer: optimizer over the loss' trainable parameters (e.g. from ``make_optimizer``).
+        target_updater: ``SoftUpdate`` / ``HardUpdate`` stepped after every optimizer step (None: none).
+
+    Keyword Args:
+        loss_keys: output entries summed into the objective; default: every output key starting with
+            ``"loss"`` (fixed at the first call).
+        max_grad_norm: clip the total gradient norm of the optimizer's parameters to this value
+            (``None``: no clipping).
+        compile: wrap the step in ``torch.compile``.
+        compile_mode: ``torch.compile`` mode (``None`` = "default").
+        compile_warmup: number of eager calls before the compiled step is used (>= 1 recommended).
+
+    Shape contract: ``sample`` is a TensorDict with batch size ``[B]`` holding the loss' in_keys (and
+    ``priority_weight [B]`` when it comes from a prioritized buffer: TorchRL losses then weight the loss
+    terms automatically). After the call ``sample[priority_key]`` holds the per-sample TD error (``[B]``
+    for SAC, ``[B, 1]`` for DQN), ready for ``buffer.update_tensordict_priority(sample)``.
+    """
+
+    def __init__(
+        self,
+        loss_module: LossModule,
+        optimizer: torch.optim.Optimizer,
+        target_updater: TargetNetUpdater | None = None,
+        *,
+        loss_keys: Sequence[str] | None = None,
+        max_grad_norm: float | None = None,
+        compile: bool = False,
+        compile_mode: str | None = None,
+        compile_warmup: int = 1,
+    ) -> None:
+        self.loss_module = loss_module
+        self.optimizer = optimizer
+        self.target_updater = target_updater
+        self.loss_keys: tuple[str, ...] | None = tuple(loss_keys) if loss_keys is not None else None
+        self.max_grad_norm = max_grad_norm
+        self.priority_key = getattr(getattr(loss_module, "tensor_keys", None), "priority", "td_error")
+        self._params = [p for group in optimizer.param_groups for p in group["params"]]
+        self.compile_mode = compile_mode
+        self.compile_warmup = max(int(compile_warmup), 0)
+        self._calls = 0
+        self._compiled: Callable[[TensorDictBase], TensorDictBase] | None = None
+        if compile:
+            self._compiled = torch.compile(self._step, mode=compile_mode)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the step is wrapped in ``torch.compile``."""
+        return self._compiled is not None
+
+    def _step(self, sample: TensorDictBase) -> TensorDictBase:
+        out = self.loss_module(sample)
+        keys = self.loss_keys
+        assert keys is not None
+        total = out[keys[0]]
+        for key in keys[1:]:
+            total = total + out[key]
+        total.backward()
+        metrics: dict[str, Any] = {}
+        if self.max_grad_norm is not None:
+            metrics["grad_norm"] = torch.nn.utils.clip_grad_norm_(self._params, self.max_grad_norm).detach()
+        self.optimizer.step()
+        self.optimizer.zero_grad(set_to_none=True)
+        if self.target_updater is not None:
+            self.target_updater.step()
+        for key, value in out.items():
+            metrics[key] = value.detach()
+        metrics["loss"] = total.detach()
+        td_error = sample.get(self.priority_key, None)
+        if td_error is not None:
+            metrics["td_error"] = td_error.detach().abs().mean()
+        return TensorDict(metrics, batch_size=[])
+
+    def update(self, sample: TensorDictBase) -> TensorDictBase:
+        """Run one gradient step on ``sample`` and return the detached metrics (see class docstring)."""
+        if self.loss_keys is None:
+            self._set_loss_keys(sample)
+        self._calls += 1
+        if self._compiled is not None and self._calls > self.compile_warmup:
+            if self.compile_mode is not None and "reduce-overhead" in self.compile_mode:
+                torch.compiler.cudagraph_mark_step_begin()
+            return self._compiled(sample)
+        return self._step(sample)
+
+    __call__ = update
+
+    def _set_loss_keys(self, sample: TensorDictBase) -> None:
+        out_keys = getattr(self.loss_module, "out_keys", None)
+        keys = [k for k in (out_keys or []) if isinstance(k, str) and k.startswith("loss")]
+        if not keys:
+            raise ValueError("cannot infer loss_keys from the loss module's out_keys; pass loss_keys=")
+        self.loss_keys = tuple(keys)

@@ -1,0 +1,194 @@
+"""SAC / discrete SAC losses, optimizer groups, gradient isolation and the shared Updater."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.data import Bounded, Categorical
+
+from rsac_rl.agents import Updater, make_discrete_sac_loss, make_optimizer, make_sac_loss
+from rsac_rl.models import make_discrete_actor, make_discrete_critic, make_sac_actor, make_sac_critic
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _single_thread():
+    """One intra-op thread: on a shared 2-core box two OpenMP threads can be 30x slower (spin-waits)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+OBS, B, N_ACT = 6, 32, 4
+CONT = Bounded(-1.0, 1.0, shape=(2,))
+DISC = Categorical(N_ACT)
+
+
+def _sample(discrete: bool, batch: int = B) -> TensorDict:
+    g = torch.Generator().manual_seed(1)
+    action = torch.randint(0, N_ACT, (batch,), generator=g) if discrete else torch.rand(batch, 2, generator=g) * 2 - 1
+    term = torch.rand(batch, 1, generator=g) < 0.2
+    return TensorDict(
+        {
+            "observation": torch.randn(batch, OBS, generator=g),
+            "action": action,
+            ("next", "observation"): torch.randn(batch, OBS, generator=g),
+            ("next", "reward"): torch.randn(batch, 1, generator=g),
+            ("next", "done"): term.clone(),
+            ("next", "terminated"): term,
+        },
+        batch_size=[batch],
+    )
+
+
+def _build(discrete: bool, residual: bool = True, **kw):
+    torch.manual_seed(0)
+    if discrete:
+        actor, critic = (
+            make_discrete_actor(OBS, DISC, 16, 3, residual),
+            make_discrete_critic(OBS, DISC, 16, 3),
+        )
+        return make_discrete_sac_loss(actor, critic, DISC, gamma=0.9, **kw)
+    actor, critic = make_sac_actor(OBS, CONT, 16, 3, residual), make_sac_critic(OBS, CONT, 16, 3, residual)
+    return make_sac_loss(actor, critic, CONT, gamma=0.9, **kw)
+
+
+def _grads(params) -> list[torch.Tensor | None]:
+    return [p.grad for p in params.flatten_keys().values()]
+
+
+def _all_none_or_zero(grads: list[torch.Tensor | None]) -> bool:
+    return all(g is None or not g.abs().gt(0).any() for g in grads)
+
+
+def _any_nonzero(grads: list[torch.Tensor | None]) -> bool:
+    return any(g is not None and g.abs().gt(0).any() for g in grads)
+
+
+@pytest.mark.parametrize("discrete", [False, True], ids=["sac", "discrete_sac"])
+def test_gradient_isolation(discrete: bool) -> None:
+    loss, _ = _build(discrete)
+    targets = list(loss.target_qvalue_network_params.flatten_keys().values())
+    assert targets and all(not t.requires_grad for t in targets)
+
+    loss(_sample(discrete))["loss_actor"].backward()
+    assert _any_nonzero(_grads(loss.actor_network_params))
+    assert _all_none_or_zero(_grads(loss.qvalue_network_params))
+    assert loss.log_alpha.grad is None
+    loss.zero_grad(set_to_none=True)
+
+    loss(_sample(discrete))["loss_qvalue"].backward()
+    assert _any_nonzero(_grads(loss.qvalue_network_params))
+    assert _all_none_or_zero(_grads(loss.actor_network_params))
+    assert loss.log_alpha.grad is None
+    loss.zero_grad(set_to_none=True)
+
+    loss(_sample(discrete))["loss_alpha"].backward()
+    assert loss.log_alpha.grad is not None and loss.log_alpha.grad.abs() > 0
+    assert _all_none_or_zero(_grads(loss.actor_network_params) + _grads(loss.qvalue_network_params))
+    assert all(t.grad is None for t in targets)
+
+
+def test_loss_configuration() -> None:
+    loss, updater = _build(False)
+    assert loss.num_qvalue_nets == 2 and loss.loss_function == "l2" and loss.delay_qvalue
+    assert loss.target_entropy.item() == -2.0
+    assert loss.value_estimator.gamma.item() == pytest.approx(0.9)
+    assert float(updater.eps) == pytest.approx(0.995)
+    # twin critics are stacked (vmapped): leading dim 2 on every critic parameter
+    assert all(p.shape[0] == 2 for p in loss.qvalue_network_params.flatten_keys().values())
+
+    dloss, _ = _build(True, tau=0.01)
+    assert dloss.action_space == "categorical"
+    assert dloss.target_entropy.item() == pytest.approx(0.6 * math.log(N_ACT))
+
+
+@pytest.mark.parametrize("discrete", [False, True], ids=["sac", "discrete_sac"])
+def test_optimizer_groups_cover_trainable_params(discrete: bool) -> None:
+    loss, _ = _build(discrete)
+    opt = make_optimizer(loss, 1e-3, critic_lr=2e-3, alpha_lr=3e-3)
+    assert [g["lr"] for g in opt.param_groups] == [1e-3, 2e-3, 3e-3]
+    in_opt = {id(p) for g in opt.param_groups for p in g["params"]}
+    trainable = {id(p) for p in loss.parameters() if p.requires_grad}
+    assert in_opt == trainable
+
+    fixed, _ = _build(discrete, fixed_alpha=True)
+    assert len(make_optimizer(fixed, 1e-3).param_groups) == 2
+
+
+@pytest.mark.parametrize("discrete", [False, True], ids=["sac", "discrete_sac"])
+def test_updater_step(discrete: bool) -> None:
+    loss, target_updater = _build(discrete)
+    up = Updater(loss, make_optimizer(loss, 1e-2), target_updater)
+    online = loss.qvalue_network_params.flatten_keys().clone().detach()
+    target = loss.target_qvalue_network_params.flatten_keys().clone()
+    actor = loss.actor_network_params.flatten_keys().clone().detach()
+    sample = _sample(discrete)
+    metrics = up.update(sample)
+
+    assert up.loss_keys == ("loss_actor", "loss_qvalue", "loss_alpha")
+    assert {"loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy", "loss", "td_error"} <= set(metrics.keys())
+    assert all(not v.requires_grad and v.shape == () for v in metrics.values())
+    assert sample["td_error"].shape == (B,)
+    assert metrics["td_error"].item() == pytest.approx(sample["td_error"].abs().mean().item())
+    total = metrics["loss_actor"] + metrics["loss_qvalue"] + metrics["loss_alpha"]
+    assert metrics["loss"].item() == pytest.approx(total.item(), rel=1e-5)
+
+    new_online = loss.qvalue_network_params.flatten_keys()
+    new_target = loss.target_qvalue_network_params.flatten_keys()
+    for key in online.keys():
+        assert not torch.equal(new_online[key], online[key])  # optimizer stepped
+        expected = target[key] + 0.005 * (new_online[key].detach() - target[key])  # SoftUpdate after step
+        assert torch.allclose(new_target[key], expected, atol=1e-6)
+    assert any(not torch.equal(v, actor[k]) for k, v in loss.actor_network_params.flatten_keys().items())
+    assert all(p.grad is None for p in loss.parameters())  # zero_grad(set_to_none=True)
+
+
+def test_updater_grad_clipping_and_priority_weights() -> None:
+    loss, target_updater = _build(False)
+    up = Updater(loss, make_optimizer(loss, 1e-3), target_updater, max_grad_norm=1e-3)
+    sample = _sample(False)
+    sample["priority_weight"] = torch.rand(B)  # what a prioritized buffer adds; the loss weights by it
+    metrics = up(sample)
+    assert metrics["grad_norm"].item() > 1e-3  # pre-clip norm is reported
+    assert torch.isfinite(metrics["loss"])
+
+    no_clip = Updater(loss, make_optimizer(loss, 1e-3), target_updater)
+    assert "grad_norm" not in no_clip(_sample(False)).keys()
+
+
+def test_updater_learns_a_constant_target() -> None:
+    """Smoke check of the whole step: Q regresses toward r / (1 - gamma) on terminal-free data."""
+    loss, target_updater = _build(False)
+    up = Updater(loss, make_optimizer(loss, 3e-3), target_updater)
+    sample = _sample(False, batch=64)
+    sample["next", "reward"] = torch.ones(64, 1)
+    sample["next", "terminated"] = sample["next", "done"] = torch.ones(64, 1, dtype=torch.bool)
+    first = up(sample.clone())["loss_qvalue"].item()
+    for _ in range(150):
+        last = up(sample.clone())["loss_qvalue"].item()
+    assert last < 0.05 * first
+
+
+@pytest.mark.slow
+def test_updater_torch_compile_matches_eager() -> None:
+    """One torch.compile of the update (CPU inductor); compare against eager on identical copies."""
+    import copy
+
+    loss_e, tu_e = _build(True)
+    loss_c = copy.deepcopy(loss_e)
+    from torchrl.objectives import SoftUpdate
+
+    tu_c = SoftUpdate(loss_c, tau=0.005)
+    eager = Updater(loss_e, make_optimizer(loss_e, 1e-3), tu_e)
+    compiled = Updater(loss_c, make_optimizer(loss_c, 1e-3), tu_c, compile=True, compile_warmup=1)
+    for _ in range(3):
+        s_e, s_c = _sample(True), _sample(True)
+        m_e, m_c = eager(s_e), compiled(s_c)
+        assert torch.allclose(s_e["td_error"], s_c["td_error"], atol=1e-4)
+        assert torch.allclose(m_e["loss"], m_c["loss"], atol=1e-4)
+    for k, v in loss_e.qvalue_network_params.flatten_keys().items():
+        assert torch.allclose(v, loss_c.qvalue_network_params.flatten_keys()[k], atol=1e-4)

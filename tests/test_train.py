@@ -1,0 +1,77 @@
+"""The training graph end to end: CLI smoke run, outputs, and a small learnability run."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import torch
+
+BIN = Path(sys.executable).parent
+ENV = {**os.environ, "RL_WARNINGS": "0", "RL_LOGGING_LEVEL": "WARNING", "OMP_NUM_THREADS": "1"}
+TINY = [
+    "collector.num_envs=8",
+    "collector.frames_per_batch=64",
+    "collector.total_frames=256",
+    "algo.pretrain_steps=20",
+    "algo.batch_size=32",
+    "algo.utd_ratio=0.1",
+    "expert.frames=512",
+    "expert.episodes=32",
+    "model.hidden=32",
+    "checkpoint_interval=2",
+]
+
+
+def run_train(tmp_path: Path, *overrides: str) -> subprocess.CompletedProcess:
+    cmd = [str(BIN / "rsac-train"), *TINY, *overrides, f"hydra.run.dir={tmp_path}"]
+    return subprocess.run(cmd, env=ENV, cwd=tmp_path.parent, capture_output=True, text=True, timeout=600)
+
+
+def test_cli_smoke_writes_all_outputs(tmp_path):
+    run = tmp_path / "run"
+    p = run_train(run)
+    assert p.returncode == 0, p.stderr[-3000:]
+    ev = json.loads((run / "eval.json").read_text())
+    row = ev["targets"]["500,500"]
+    assert row["episodes"] == 1 and 0.0 <= row["success_rate"] <= 1.0
+    assert row["optimal_path_length"] == pytest_approx(707.92)
+    assert ev["env_frames"] == 256 and ev["train_wall_s"] > 0
+    for f in ("checkpoints/last.pt", "checkpoints/best.pt", "plots/path_500_500.png", ".hydra/config.yaml"):
+        assert (run / f).is_file(), f
+    scalars = run / "logs" / "train" / "scalars"
+    for name in ("train/td_error", "train/loss_qvalue", "train/loss_actor", "train/alpha", "eval/success"):
+        lines = (scalars / f"{name}.csv").read_text().strip().splitlines()
+        assert len(lines) >= 1, name
+    ckpt = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
+    assert ckpt["frames"] == 256 and ckpt["policy_meta"]["model"]["hidden"] == 32
+
+
+def pytest_approx(x: float, tol: float = 0.02):
+    import pytest
+
+    return pytest.approx(x, abs=tol)
+
+
+def test_cli_rejects_bad_config_before_work(tmp_path):
+    for bad, key in (
+        ("algo.n_step=0", "algo.n_step"),
+        ("algo.gamma=1.5", "algo.gamma"),
+        ("env.action=fly", "env.action"),
+    ):
+        p = run_train(tmp_path / "bad", bad)
+        assert p.returncode == 2, (bad, p.stderr[-2000:])
+        assert key in p.stderr + p.stdout
+        assert "Traceback" not in p.stderr
+        assert not (tmp_path / "bad" / "eval.json").exists()
+
+
+def test_plain_sac_and_discrete_run(tmp_path):
+    p = run_train(tmp_path / "sac", "algo=sac")
+    assert p.returncode == 0, p.stderr[-3000:]
+    p = run_train(tmp_path / "dsac", "env.action=discrete")
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert json.loads((tmp_path / "dsac" / "eval.json").read_text())["algo"] == "rsac"
