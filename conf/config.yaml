@@ -2,14 +2,15 @@
 # e.g. `rsac-train env=dynamic algo.n_step=10 seed=3`, and swept with `-m`.
 defaults:
   - env: static          # static | dynamic
-  - algo: rsac           # rsac (residual + expert + n-step + PER) | sac (plain SAC)
   - model: residual      # residual | mlp (model.residual=false)
+  - algo: rsac           # rsac (residual + expert + n-step + PER) | sac (plain SAC, selects model=mlp)
   - _self_
 
 policy: null             # rsac-eval: expert (the exact-planner expert) ...
 checkpoint: null         # ... or the path of a checkpoint (checkpoints/last.pt or best.pt of a run)
 seed: 0                  # seeds torch, the env generators and the collector
 device: cpu              # torch device for networks and env
+threads: 1               # torch CPU threads; 1 is fastest on a 2-core machine (2 threads make OpenMP spin)
 
 collector:
   num_envs: 16           # robots stepped together while training (the env's num_envs for training)

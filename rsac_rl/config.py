@@ -92,6 +92,7 @@ def validate(cfg: DictConfig) -> None:
     The env itself re-checks geometry (start/target inside an obstacle, layout files) when it is built,
     which :func:`rsac_rl.envs.FieldEnv` does in the same early phase.
     """
+    _num(cfg, "threads", 0, integer=True, optional=True)
     env = cfg.env
     for key in ("step_length", "goal_radius", "lidar_range"):
         _num(env, key, 0, path=f"env.{key}")

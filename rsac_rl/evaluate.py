@@ -241,6 +241,8 @@ def main() -> None:
         except (ConfigError, ValueError) as e:
             log.error("%s", e)
             sys.exit(2)
+        if cfg.get("threads"):
+            torch.set_num_threads(int(cfg.threads))
         targets = to_plain(cfg.eval.targets)
         out_dir = Path(HydraConfig.get().runtime.output_dir)
         result = evaluate(

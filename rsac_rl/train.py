@@ -139,6 +139,8 @@ def _sample(rb: Any, demo_rb: Any | None, n_online: int, n_demo: int) -> tuple[T
 def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     """Train one config in ``run_dir``; returns the ``eval.json`` content."""
     t_start = time.perf_counter()
+    if cfg.get("threads"):
+        torch.set_num_threads(int(cfg.threads))
     torch.manual_seed(int(cfg.seed))
     a, c = cfg.algo, cfg.collector
     env = make_env(cfg, int(c.num_envs), int(cfg.seed))

@@ -117,6 +117,7 @@ def test_optimizer_groups_cover_trainable_params(discrete: bool) -> None:
 
     fixed, _ = _build(discrete, fixed_alpha=True)
     assert len(make_optimizer(fixed, 1e-3).param_groups) == 2
+    assert all(g["fused"] for g in make_optimizer(loss, 1e-3, fused=True).param_groups)
 
 
 @pytest.mark.parametrize("discrete", [False, True], ids=["sac", "discrete_sac"])

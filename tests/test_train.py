@@ -75,3 +75,28 @@ def test_plain_sac_and_discrete_run(tmp_path):
     p = run_train(tmp_path / "dsac", "env.action=discrete")
     assert p.returncode == 0, p.stderr[-3000:]
     assert json.loads((tmp_path / "dsac" / "eval.json").read_text())["algo"] == "rsac"
+
+
+def test_learnability_plain_sac_reaches_target_on_simple_field(tmp_path):
+    """Pure RL (no expert, no n-step, no PER): SAC learns to go around one obstacle in < 1 min here."""
+    layout = Path(__file__).parent / "data" / "simple_field.yaml"
+    overrides = [
+        "algo=sac",
+        f"env.layout={layout}",
+        "env.target=[150,150]",
+        "env.max_steps=200",
+        "model.hidden=64",
+        "collector.num_envs=8",
+        "collector.frames_per_batch=128",
+        "collector.total_frames=6000",
+        "collector.init_random_frames=512",
+        "algo.utd_ratio=0.5",
+        "algo.alpha_init=0.2",
+        "algo.lr=1e-3",
+        f"hydra.run.dir={tmp_path / 'learn'}",
+    ]
+    p = subprocess.run([str(BIN / "rsac-train"), *overrides], env=ENV, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    row = json.loads((tmp_path / "learn" / "eval.json").read_text())["targets"]["150,150"]
+    assert row["success_rate"] == 1.0, row
+    assert row["optimality_ratio"] <= 1.3, row  # a random policy essentially never arrives in 200 steps

@@ -154,6 +154,8 @@ def main() -> None:
         except (ConfigError, ValueError) as e:
             log.error("%s", e)
             sys.exit(2)
+        if cfg.get("threads"):
+            torch.set_num_threads(int(cfg.threads))
         out = Path(HydraConfig.get().runtime.output_dir) / "expert_dataset"
         data = collect_expert_data(
             kw,

@@ -144,13 +144,27 @@ class ExpertPolicy(TensorDictModuleBase):
         return td
 
     def _hold_if_unsafe(self, pos: torch.Tensor, step: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
-        """Moving obstacles: zero the step of a robot whose step enters an obstacle grown by the obstacle
-        speed (where the obstacle could be by the end of the step) while the robot itself is outside every
-        grown obstacle. Standing still is then safe: the env never moves an obstacle over a robot."""
+        """Moving obstacles: make the step safe against where obstacles could be by its end.
+
+        A step that enters an obstacle grown by the obstacle speed is replaced: by standing still when the
+        robot is outside every grown obstacle (safe: the env never moves an obstacle over a robot), else by
+        a full step straight away from the obstacles it is too close to (they follow at most ``speed`` <
+        ``step_length``), or by standing still if that escape step would hit something itself.
+        """
         grown = inflate(obs, self.robot_radius + self.obstacle_speed)
         unsafe = entry_time(pos.unsqueeze(1), step.unsqueeze(1), grown).isfinite().any(-1)
-        clear = ~points_in_boxes(pos, grown).any(-1)
-        return torch.where((unsafe & clear).unsqueeze(-1), torch.zeros_like(step), step)
+        close = points_in_boxes(pos, grown)  # [B, K]
+        near = close.any(-1)
+        lo, hi = obs[..., :2] - self.robot_radius, obs[..., :2] + obs[..., 2:] + self.robot_radius
+        nearest = torch.minimum(torch.maximum(pos.unsqueeze(1), lo), hi)  # closest point of each box
+        away = ((pos.unsqueeze(1) - nearest) * close.unsqueeze(-1)).sum(1)
+        away = away / away.norm(dim=-1, keepdim=True).clamp(min=1e-6) * self.step_length
+        blocked = entry_time(pos.unsqueeze(1), away.unsqueeze(1), inflate(obs, self.robot_radius)).isfinite().any(-1)
+        end = pos + away
+        blocked |= ((end < 0) | (end > torch.tensor([self.width, self.height]))).any(-1)
+        escape = torch.where(blocked.unsqueeze(-1), torch.zeros_like(step), away)
+        step = torch.where((unsafe & near).unsqueeze(-1), escape, step)
+        return torch.where((unsafe & ~near).unsqueeze(-1), torch.zeros_like(step), step)
 
     def _best_heading(self, pos: torch.Tensor, offset: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
         """The collision-free heading best aligned with ``offset`` ``[B, 2]``; returns ``[B]`` int64."""
