@@ -64,7 +64,7 @@ def main() -> None:
     for mode in ("static", "dynamic"):
         dyn = mode == "dynamic"
         out["field_env"][mode] = {str(n): round(field_rate(n, dyn, False)) for n in sizes}
-        out["field_env_compiled"][mode] = {str(n): round(field_rate(n, dyn, True)) for n in sizes if n >= 256}
+        out["field_env_compiled"][mode] = {str(n): round(field_rate(n, dyn, True)) for n in sizes if n >= 4096}
         out["gym_sync_vector"][mode] = {str(n): round(gym_vector_rate(n, dyn)) for n in (1, 16)}
     print(json.dumps(out, indent=1))
 
