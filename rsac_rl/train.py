@@ -302,6 +302,8 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         from rsac_rl.plots import plot_paths
 
         plot_paths(result["rollouts"], run_dir / "plots", FieldEnv(**{**eval_kw, "num_envs": 1}))
+        # the evaluated episodes (positions, obstacles, outcomes) for reports and notebooks
+        torch.save({k: v.to_dict() for k, v in result["rollouts"].items()}, run_dir / "rollouts.pt")
     (run_dir / "curves.json").write_text(json.dumps(logger.history))
     return out
 

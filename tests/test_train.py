@@ -48,6 +48,21 @@ def test_cli_smoke_writes_all_outputs(tmp_path):
         assert len(lines) >= 1, name
     ckpt = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
     assert ckpt["frames"] == 256 and ckpt["policy_meta"]["model"]["hidden"] == 32
+    # the saved policy is scored by the evaluator alone, on another env config
+    ev_dir = tmp_path / "eval"
+    cmd = [str(BIN / "rsac-eval"), f"checkpoint={run / 'checkpoints' / 'last.pt'}", "env.target=[300,500]",
+           "eval.episodes=4", "env.dynamic=true", f"hydra.run.dir={ev_dir}"]
+    p = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    row = json.loads((ev_dir / "eval.json").read_text())["targets"]["300,500"]
+    assert row["episodes"] == 4 and row["optimal_path_length"] > 0
+
+
+def test_tensorboard_backend(tmp_path):
+    run = tmp_path / "tb"
+    p = run_train(run, "logger.backend=tensorboard", "collector.total_frames=128")
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert list((run / "logs").rglob("events.out.tfevents.*"))
 
 
 def pytest_approx(x: float, tol: float = 0.02):

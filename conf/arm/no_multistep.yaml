@@ -1,0 +1,5 @@
+# @package _global_
+# Ablation arm "w/o Multi-step TD-error": single-step TD targets.
+arm: no_multistep
+algo:
+  n_step: 1

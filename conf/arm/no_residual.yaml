@@ -1,0 +1,5 @@
+# @package _global_
+# Ablation arm "w/o Residual-like Network": a plain MLP of the same width and depth.
+arm: no_residual
+model:
+  residual: false

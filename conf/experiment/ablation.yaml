@@ -1,0 +1,14 @@
+# @package _global_
+# Table 7 / Figs. 15-16: Full vs w/o expert experience vs w/o residual-like network vs w/o multi-step TD,
+# static field, target (500, 500), 3 seeds. Each arm differs from Full by config keys only (conf/arm/).
+# Run: rsac-train -m +experiment=ablation   (12 jobs, about 3 min each here -> ~40 min; make ablation)
+experiment: ablation
+collector:
+  total_frames: 12000
+hydra:
+  sweep:
+    dir: multirun/ablation/${now:%Y-%m-%d_%H-%M-%S}
+  sweeper:
+    params:
+      +arm: full,no_expert,no_residual,no_multistep
+      seed: 0,1,2

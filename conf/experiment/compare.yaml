@@ -1,0 +1,14 @@
+# @package _global_
+# Tables 4 and 6 / Figs. 9 and 12: DQN vs D3QN vs R-SAC at (500, 500), static and dynamic, 2 seeds.
+# Run: rsac-train -m +experiment=compare   (12 jobs, about 3-4 min each here -> ~45 min)
+experiment: compare
+collector:
+  total_frames: 12000
+hydra:
+  sweep:
+    dir: multirun/compare/${now:%Y-%m-%d_%H-%M-%S}
+  sweeper:
+    params:
+      algo: dqn,d3qn,rsac
+      env: static,dynamic
+      seed: 0,1

@@ -1,0 +1,17 @@
+# @package _global_
+# Table 5 / Fig. 10: R-SAC on the paper's 7 targets, moving obstacles, 2 seeds.
+# Run: rsac-train -m +experiment=paper_dynamic   (14 jobs, about 3 min each here -> ~45 min)
+experiment: paper_dynamic
+defaults:
+  - override /env: dynamic
+eval:
+  episodes: 100           # dynamic fields: 100 seeded episodes per target
+collector:
+  total_frames: 12000
+hydra:
+  sweep:
+    dir: multirun/paper_dynamic/${now:%Y-%m-%d_%H-%M-%S}
+  sweeper:
+    params:
+      env.target: "[500,500],[600,600],[400,400],[600,100],[200,400],[300,500],[600,300]"
+      seed: 0,1
