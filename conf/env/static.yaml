@@ -14,6 +14,7 @@ num_headings: 8          # discrete headings at 2*pi*k/K
 lidar_rays: 16           # range readings around the robot
 lidar_range: 100.0       # readings are capped at (and normalised by) this range
 min_target_distance: 50.0  # random targets lie at least this far from the start
+edge_target_prob: 0.0    # share of random targets placed on the field boundary (e.g. (600, 600))
 layout_seeds: [0, 10000] # field seeds drawn by layout=random ([low, high))
 random_layout:           # how layout=random draws a field
   num_obstacles: 8

@@ -99,6 +99,8 @@ class FieldEnv(EnvBase):
         random_layout: :class:`RandomLayoutSpec` fields for ``layout="random"``.
         layout_seeds: ``[low, high)`` range of field seeds drawn by ``layout="random"``.
         min_target_distance: a random target is at least this far from the start.
+        edge_target_prob: share of random targets placed on the field's boundary (edges and corners, such as
+            (600, 600)), which uniform sampling almost never produces.
         seed: seed of the env's own generator (the global torch RNG is never touched).
         compile: run the step's tensor math through ``torch.compile`` (faster for thousands of robots).
 
@@ -135,6 +137,7 @@ class FieldEnv(EnvBase):
         random_layout: RandomLayoutSpec | Mapping[str, Any] | None = None,
         layout_seeds: Sequence[int] = (0, 10_000),
         min_target_distance: float = 50.0,
+        edge_target_prob: float = 0.0,
         seed: int | None = 0,
         compile: bool = False,
         device: str | torch.device = "cpu",
@@ -168,6 +171,9 @@ class FieldEnv(EnvBase):
         self.num_headings = num_headings
         self.lidar_rays = lidar_rays
         self.min_target_distance = float(min_target_distance)
+        if not 0.0 <= edge_target_prob <= 1.0:
+            raise ValueError(f"env.edge_target_prob must be in [0, 1], got {edge_target_prob!r}")
+        self.edge_target_prob = float(edge_target_prob)
         self.reward_cfg = RewardConfig.from_any(reward)
         self._start = as_point(start, "env.start")
         self._target = as_point(target, "env.target")
@@ -293,6 +299,13 @@ class FieldEnv(EnvBase):
                 return out
             C = 32
             cand = torch.rand(idx.numel(), C, 2, generator=self.rng, device=self.device) * self._field
+            if avoid is not None and self.edge_target_prob > 0:  # targets: some on the boundary
+                u = torch.rand(idx.numel(), C, 3, generator=self.rng, device=self.device)
+                snap = u[..., 0] < self.edge_target_prob
+                axis = (u[..., 1] < 0.5).long()  # which coordinate goes to the wall
+                wall = torch.where(u[..., 2] < 0.5, 0.0, self._field[axis])
+                snapped = cand.scatter(-1, axis.unsqueeze(-1), wall.unsqueeze(-1))
+                cand = torch.where(snap.unsqueeze(-1), snapped, cand)
             ok = ~points_in_boxes(cand, grown[idx].unsqueeze(1)).any(-1)  # [m, C]
             if avoid is not None:
                 ok &= (cand - avoid[idx].unsqueeze(1)).norm(dim=-1) >= max(

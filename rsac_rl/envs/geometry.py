@@ -100,18 +100,19 @@ def ray_cast(
     t_wall = t_wall.clamp(min=0.0)  # [N, R]
     if boxes.shape[-2] == 0:
         return t_wall.clamp(max=max_range)
-    # obstacles: slab method, [N, R, K]
-    lo = boxes[..., :2].unsqueeze(1) - p[:, None, None, :]  # [N, 1, K, 2]
+    # obstacles: slab method per axis on [N, R, K] tensors. An axis the ray does not move along has
+    # inv = +-inf, so its slab times are +-inf (outside the slab: no hit) or NaN (exactly on a slab
+    # boundary, i.e. grazing an edge: NaN compares false, so no hit, as touching is allowed)
+    inv_full = 1.0 / u  # [R, 2], +-inf where a component is exactly 0
+    lo = (boxes[..., :2] - p.unsqueeze(1)).unsqueeze(1)  # [N, 1, K, 2]
     hi = lo + boxes[..., 2:].unsqueeze(1)
-    inv_ = inv[None, :, None, :]  # [1, R, 1, 2]
-    mv = moving[None, :, None, :]
-    t1 = lo * inv_
-    t2 = hi * inv_
-    inside = (lo < 0) & (hi > 0)
-    big = torch.tensor(float("inf"), dtype=p.dtype)
-    t_lo = torch.where(mv, torch.minimum(t1, t2), torch.where(inside, -big, big)).amax(-1)
-    t_hi = torch.where(mv, torch.maximum(t1, t2), torch.where(inside, big, -big)).amin(-1)
+    ix, iy = inv_full[None, :, None, 0], inv_full[None, :, None, 1]  # [1, R, 1]
+    tx1, tx2 = lo[..., 0] * ix, hi[..., 0] * ix  # [N, R, K]
+    ty1, ty2 = lo[..., 1] * iy, hi[..., 1] * iy
+    t_lo = torch.maximum(torch.minimum(tx1, tx2), torch.minimum(ty1, ty2))
+    t_hi = torch.minimum(torch.maximum(tx1, tx2), torch.maximum(ty1, ty2))
     hit = (t_lo < t_hi) & (t_hi > 0)
+    big = torch.tensor(float("inf"), dtype=p.dtype)
     t_box = torch.where(hit, t_lo.clamp(min=0.0), big).amin(-1)  # [N, R]
     return torch.minimum(t_wall, t_box).clamp(max=max_range)
 

@@ -1,0 +1,22 @@
+# @package _global_
+# Beyond the paper: one R-SAC policy for every start and target on the paper map. Expert demonstrations
+# from many random start/target pairs, BC + MC pre-training, then RL on random targets.
+# Evaluated on the 7 paper targets from (0, 0) and on 500 random start/target pairs.
+# Run: rsac-train +experiment=generalist
+experiment: generalist
+env:
+  start: random
+  target: random
+  edge_target_prob: 0.15   # some targets on the boundary, like (600, 600) and (600, 100)
+expert:
+  frames: 200000
+  episodes: 512
+algo:
+  pretrain_steps: 10000
+  buffer_size: 200000
+collector:
+  total_frames: 20000
+eval:
+  targets: [[500, 500], [600, 600], [400, 400], [600, 100], [200, 400], [300, 500], [600, 300], random]
+  start: [0, 0]
+  random_episodes: 500

@@ -1,0 +1,442 @@
+"""``rsac-report`` and the run-dir helpers: synthetic run dirs with known numbers, plus one real tiny multirun."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDict
+
+from rsac_rl import paper
+from rsac_rl.report import (
+    ablation_label,
+    arm_labels,
+    bootstrap_ci,
+    curve_band,
+    main,
+    paper_reference,
+)
+from rsac_rl.runs import find_runs, load_rollouts, load_run
+
+FIGURES = ("paths.png", "reward_curves.png", "td_error_curves.png")
+
+
+def base_config(seed: int = 0, **over: Any) -> dict[str, Any]:
+    """A composed-config-like dict (the keys the report reads); ``over``: dotted keys -> values."""
+    cfg = OmegaConf.create(
+        {
+            "seed": seed,
+            "device": "cpu",
+            "env": {
+                "layout": "paper",
+                "start": [0, 0],
+                "target": [500, 500],
+                "dynamic": False,
+                "goal_radius": 5.0,
+                "robot_radius": 0.0,
+                "action": "continuous",
+            },
+            "algo": {"name": "rsac", "n_step": 5, "expert_pretrain": True, "prioritized": True, "lr": 5e-4},
+            "model": {"residual": True, "hidden": 256, "depth": 3},
+            "collector": {"total_frames": 1000},
+            "eval": {"episodes": 1, "targets": None, "plots": True},
+            "logger": {"backend": "csv"},
+        }
+    )
+    for k, v in over.items():
+        OmegaConf.update(cfg, k, v, force_add=True)
+    return OmegaConf.to_container(cfg)
+
+
+def eval_row(steps: float | None, length: float | None, success: float = 1.0, target=(500, 500), **kw) -> dict:
+    opt = paper.OPTIMAL_LENGTH.get(paper.target_key(target), 500.0) - 5.0
+    return {
+        "episodes": 1,
+        "success_rate": success,
+        "collision_rate": 1.0 - success,
+        "out_of_field_rate": 0.0,
+        "timeout_rate": 0.0,
+        "mean_steps": steps,
+        "mean_path_length": length,
+        "optimal_path_length": opt,
+        "optimality_ratio": None if length is None else length / opt,
+        "spl": 0.0 if length is None else success * opt / max(length, opt),
+        "unreachable": 0,
+        "mean_reward_sum": 1.0,
+        "target": [float(v) for v in target],
+        **kw,
+    }
+
+
+def fake_rollouts(targets: list[tuple[float, float]], n: int = 2, T: int = 12, dynamic: bool = False) -> dict:
+    out = {}
+    obs = torch.tensor(paper.OBSTACLES, dtype=torch.float32)
+    for tgt in targets:
+        tt = torch.tensor(tgt, dtype=torch.float32)
+        frac = torch.linspace(0, 1, T + 1)[:, None]
+        path = frac * tt  # straight line, never mind the obstacles
+        moved = obs + torch.tensor([10.0, 5.0, 0.0, 0.0]) if dynamic else obs
+        td = TensorDict(
+            {
+                "start": torch.zeros(n, 2),
+                "target": tt.expand(n, 2).clone(),
+                "obstacles_start": obs.expand(n, -1, -1).clone(),
+                "obstacles_end": moved.expand(n, -1, -1).clone(),
+                "steps": torch.full((n,), T, dtype=torch.long),
+                "path_length": torch.full((n,), float(tt.norm())),
+                "success": torch.tensor([True] + [False] * (n - 1)),
+                "collision": torch.tensor([False] + [True] * (n - 1)),
+                "out_of_field": torch.zeros(n, dtype=torch.bool),
+                "timeout": torch.zeros(n, dtype=torch.bool),
+                "reward_sum": torch.ones(n),
+                "positions": path.expand(n, -1, -1).clone(),
+                "rewards": torch.ones(n, T),
+                "optimal_path_length": torch.full((n,), 700.0),
+            },
+            batch_size=[n],
+        )
+        out[paper.target_key(tgt)] = td.to_dict()
+    return out
+
+
+def make_run(
+    path: Path,
+    cfg: dict[str, Any],
+    rows: dict[str, dict],
+    curves: dict[str, list] | None = None,
+    rollouts: bool = True,
+) -> Path:
+    """Write a run dir like ``rsac-train`` does (``.hydra/config.yaml``, eval.json, curves.json, rollouts.pt)."""
+    (path / ".hydra").mkdir(parents=True, exist_ok=True)
+    (path / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(cfg)))
+    (path / ".hydra" / "overrides.yaml").write_text(f"- seed={cfg.get('seed', 0)}\n")
+    ev = {"targets": rows, "eval_wall_s": 0.1, "train_wall_s": 1.0, "env_frames": 1000, "algo": cfg["algo"]["name"]}
+    (path / "eval.json").write_text(json.dumps(ev))
+    if curves is None:
+        s = int(cfg.get("seed", 0))
+        steps = np.arange(1, 11) * 100
+        curves = {
+            "train/episode_reward": [[int(x), float(np.log(x) + s)] for x in steps],
+            "train/td_error": [[int(x), float(1.0 / x + 0.01 * s)] for x in steps],
+        }
+    if curves:
+        (path / "curves.json").write_text(json.dumps(curves))
+    if rollouts:
+        targets = [tuple(float(v) for v in k.split(",")) for k in rows if k != "random"]
+        torch.save(fake_rollouts(targets, dynamic=cfg["env"]["dynamic"]), path / "rollouts.pt")
+    return path
+
+
+def report_json(out: Path) -> dict:
+    return json.loads((out / "report.json").read_text())
+
+
+def rows_of(data: dict, arm: str, target: str = "500,500", section: str | None = None) -> dict:
+    found = [
+        r
+        for r in data["rows"]
+        if r["arm"] == arm and r["target"] == target and (section is None or r["section"] == section)
+    ]
+    assert len(found) == 1, (arm, target, [(r["arm"], r["target"]) for r in data["rows"]])
+    return found[0]
+
+
+def assert_figures(out: Path, names=FIGURES) -> None:
+    import matplotlib.image as mpimg
+
+    for name in names:
+        p = out / name
+        assert p.is_file() and p.stat().st_size > 1000, name
+        assert mpimg.imread(p).ndim == 3
+
+
+# --------------------------------------------------------------------------------------------- bootstrap CI
+def test_bootstrap_ci_hand_cases():
+    # resample means of [1, 2, 3] lie in [1, 3]; all-1 / all-3 resamples have p = 1/27 > 2.5 % each
+    assert bootstrap_ci([1.0, 2.0, 3.0]) == (2.0, 1.0, 3.0)
+    assert bootstrap_ci([7.5]) == (7.5, 7.5, 7.5)
+    assert bootstrap_ci([4.0, 4.0, 4.0]) == (4.0, 4.0, 4.0)
+    assert bootstrap_ci([2.0, None, float("nan"), 4.0])[0] == 3.0  # non-finite values dropped
+    assert all(math.isnan(v) for v in bootstrap_ci([]))
+    assert bootstrap_ci([1, 5, 9, 2], seed=3) == bootstrap_ci([1, 5, 9, 2], seed=3)
+    # large normal sample: close to the normal-theory interval mean +- 1.96 sd / sqrt(n)
+    x = np.random.default_rng(0).normal(10.0, 2.0, size=400)
+    m, lo, hi = bootstrap_ci(x, n_resamples=4000)
+    half = 1.96 * x.std(ddof=1) / math.sqrt(x.size)
+    assert m == pytest.approx(x.mean())
+    assert lo == pytest.approx(m - half, abs=0.05) and hi == pytest.approx(m + half, abs=0.05)
+
+
+def test_curve_band_interpolates_onto_a_common_grid():
+    a = np.array([[0, 0.0], [10, 10.0]])
+    b = np.array([[0, 2.0], [5, 7.0], [10, 12.0]])
+    band = curve_band([a, b], n_points=11, n_resamples=500)
+    assert band["x"][0] == 0 and band["x"][-1] == 10
+    np.testing.assert_allclose(band["mean"], band["x"] + 1.0)
+    assert np.all(band["lo"] <= band["mean"]) and np.all(band["hi"] >= band["mean"])
+    assert np.all(band["n"] == 2)
+    one = curve_band([a])
+    np.testing.assert_allclose(one["lo"], one["mean"])
+    assert curve_band([np.zeros((0, 2))])["x"].size == 0
+
+
+# ------------------------------------------------------------------------------------------------ naming
+def test_arm_names_follow_the_paper_ablation():
+    full = base_config()
+    cfgs = [
+        base_config(**{"algo.expert_pretrain": False}),
+        base_config(**{"model.residual": False}),
+        base_config(**{"algo.n_step": 1}),
+        full,
+    ]
+    from rsac_rl.report import flatten_config
+
+    flat = [flatten_config(c) for c in cfgs]
+    assert arm_labels(flat) == list(paper.ABLATION)
+    # a pure n-step sweep (the paper's multi-step comparison) keeps key names
+    ns = [flatten_config(base_config(**{"algo.n_step": n})) for n in (1, 5, 10)]
+    assert arm_labels(ns) == ["algo.n_step=1", "algo.n_step=5", "algo.n_step=10"]
+    # algorithms: the paper's names
+    algos = [flatten_config(base_config(**{"algo.name": n})) for n in ("dqn", "d3qn", "rsac")]
+    assert arm_labels(algos) == ["DQN", "D3QN", "R-SAC"]
+    # explicit arm keys (conf/arm/*.yaml)
+    arms = [flatten_config(base_config(arm=a)) for a in ("full", "no_expert", "no_residual", "no_multistep")]
+    assert arm_labels(arms) == ["Full", "w/o Expert Experience", "w/o Residual-like Network", "w/o Multi-step TD-error"]
+    # duplicates are told apart by the keys that differ
+    dup = [flatten_config(base_config(**{"algo.lr": lr})) for lr in (1e-3, 5e-4)]
+    assert arm_labels(dup) == ["algo.lr=0.001", "algo.lr=0.0005"]
+    assert ablation_label(flatten_config(base_config(**{"algo.n_step": 1, "model.residual": False}))) is None
+
+
+def test_ablation_names_from_the_real_arm_configs():
+    from hydra import compose, initialize_config_dir
+
+    from rsac_rl.config import conf_dir
+    from rsac_rl.report import flatten_config
+
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        cfgs = [
+            compose("config", overrides=[f"+arm={a}"]) for a in ("no_residual", "full", "no_multistep", "no_expert")
+        ]
+    flat = [flatten_config(c) for c in cfgs]
+    assert arm_labels(flat) == ["w/o Residual-like Network", "Full", "w/o Multi-step TD-error", "w/o Expert Experience"]
+    ref = paper_reference(flat[3], "500,500", dynamic=False)
+    assert (ref.steps, ref.path_length, ref.source) == (192, 967.56, "Table 7")
+    assert paper_reference(flat[3], "500,500", dynamic=True) is None  # the paper has no dynamic ablation
+
+
+# ----------------------------------------------------------------------------------------------- tables
+def test_table_values_mean_ci_and_paper_column(tmp_path):
+    steps = [170.0, 172.0, 180.0]
+    lengths = [855.0, 861.0, 900.0]
+    for s, (st, pl) in enumerate(zip(steps, lengths, strict=True)):
+        rows = {"500,500": eval_row(st, pl), "200,400": eval_row(130.0 + s, 650.0 + s, target=(200, 400))}
+        make_run(tmp_path / "sweep" / str(s), base_config(seed=s), rows)
+    out = tmp_path / "out"
+    assert main([str(tmp_path / "sweep"), "--out", str(out)]) == 0
+    data = report_json(out)
+    assert [a["label"] for a in data["arms"]] == ["R-SAC"] and data["arms"][0]["seeds"] == [0, 1, 2]
+    row = rows_of(data, "R-SAC")
+    st, pl = row["metrics"]["steps"], row["metrics"]["path_length"]
+    assert st["mean"] == pytest.approx(np.mean(steps)) and st["n"] == 3
+    assert pl["mean"] == pytest.approx(np.mean(lengths))
+    assert st["lo"] <= st["mean"] <= st["hi"] and st["lo"] >= min(steps) and st["hi"] <= max(steps)
+    assert pl["lo"] < pl["mean"] < pl["hi"]
+    assert row["paper"] == {"steps": 171, "path_length": 860.87, "source": "Tables 3, 4, 7"}
+    assert row["optimum"] == paper.OPTIMAL_LENGTH["500,500"]
+    row2 = rows_of(data, "R-SAC", "200,400")
+    assert row2["paper"]["steps"] == paper.RSAC_STATIC["200,400"][0] and row2["paper"]["source"] == "Table 3"
+    md = (out / "report.md").read_text()
+    assert f"| (500, 500) | R-SAC | 3 | {np.mean(steps):.1f} [" in md
+    assert "| 171 | 860.87 | Tables 3, 4, 7 | 712.92 |" in md
+    assert "| (200, 400) | R-SAC | 3 | 131.0 [" in md
+    assert md.index("(500, 500) | R-SAC") < md.index("(200, 400) | R-SAC")  # the paper's target order
+    assert "optimum − `env.goal_radius`" in md  # the goal-disk note
+    assert_figures(out)
+
+
+def test_one_seed_prints_plain_values_and_missing_success(tmp_path):
+    make_run(tmp_path / "a", base_config(seed=0), {"500,500": eval_row(150.0, 760.5)})
+    make_run(tmp_path / "b", base_config(seed=0, **{"algo.n_step": 1}), {"500,500": eval_row(None, None, 0.0)})
+    assert main([str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "o")]) == 0
+    md = (tmp_path / "o" / "report.md").read_text()
+    assert "| (500, 500) | algo.n_step=5 | 1 | 150.0 | 760.50 | 171 | 860.87 |" in md
+    assert "| (500, 500) | algo.n_step=1 | 1 | — | — | 174 | 876.42 | Table 7 |" in md
+
+
+def test_ablation_report_uses_paper_labels_and_table7(tmp_path):
+    arms = {
+        "w/o Expert Experience": {"algo.expert_pretrain": False},
+        "w/o Residual-like Network": {"model.residual": False},
+        "w/o Multi-step TD-error": {"algo.n_step": 1},
+        "Full": {},
+    }
+    job = 0
+    for over in arms.values():
+        for seed in (0, 1):
+            make_run(tmp_path / "m" / str(job), base_config(seed, **over), {"500,500": eval_row(175.0 + seed, 880.0)})
+            job += 1
+    assert main([str(tmp_path / "m")]) == 0  # OUT defaults to the first DIR
+    data = report_json(tmp_path / "m")
+    assert [a["label"] for a in data["arms"]] == list(arms)
+    for label, (s, p) in paper.ABLATION.items():
+        row = rows_of(data, label)
+        assert (row["paper"]["steps"], row["paper"]["path_length"]) == (s, p)
+        assert row["metrics"]["steps"]["mean"] == pytest.approx(175.5)
+    md = (tmp_path / "m" / "report.md").read_text()
+    assert "| (500, 500) | w/o Expert Experience | 2 | 175.5 [175.0, 176.0] |" in md
+    assert_figures(tmp_path / "m")
+
+
+def test_compare_static_and_dynamic_sections(tmp_path):
+    job = 0
+    for dyn in (False, True):
+        for name in ("dqn", "d3qn", "rsac"):
+            cfg = base_config(0, **{"algo.name": name, "env.dynamic": dyn})
+            make_run(tmp_path / "c" / str(job), cfg, {"500,500": eval_row(200.0, 1000.0)})
+            job += 1
+    out = tmp_path / "out"
+    assert main([str(tmp_path / "c"), "--out", str(out)]) == 0
+    data = report_json(out)
+    assert rows_of(data, "DQN", section="static")["paper"]["steps"] == 195
+    assert rows_of(data, "DQN", section="dynamic")["paper"] == {
+        "steps": 218,
+        "path_length": 1097.56,
+        "source": "Table 6",
+    }
+    assert rows_of(data, "R-SAC", section="dynamic")["paper"]["source"] == "Tables 5, 6"
+    md = (out / "report.md").read_text()
+    assert md.index("## Static obstacles") < md.index("## Dynamic obstacles")
+    assert_figures(out, ("paths_static.png", "paths_dynamic.png", "reward_curves.png", "td_error_curves.png"))
+    assert not (out / "paths.png").exists()
+
+
+def test_target_sweep_is_one_arm_with_a_row_per_target(tmp_path):
+    # +experiment=paper_static sweeps env.target: each run trains and evaluates one target
+    from rsac_rl.report import _first_episodes, group_runs
+
+    job = 0
+    for tgt in ((500, 500), (600, 100), (300, 500)):
+        for seed in (0, 1):
+            cfg = base_config(seed, **{"env.target": list(tgt)})
+            make_run(tmp_path / "p" / str(job), cfg, {paper.target_key(tgt): eval_row(150.0 + seed, 700.0, target=tgt)})
+            job += 1
+    assert main([str(tmp_path / "p")]) == 0
+    data = report_json(tmp_path / "p")
+    assert [a["label"] for a in data["arms"]] == ["R-SAC"]
+    assert [r["target"] for r in data["rows"]] == ["500,500", "600,100", "300,500"]  # the paper's order
+    for r in data["rows"]:
+        assert r["seeds"] == 2 and r["metrics"]["steps"]["mean"] == pytest.approx(150.5)
+        assert (r["paper"]["steps"], r["paper"]["path_length"]) == paper.RSAC_STATIC[r["target"]]
+    (sec,) = group_runs([load_run(p, rollouts=False) for p in find_runs(tmp_path / "p")])
+    eps = _first_episodes(sec.arms[0])
+    assert sorted(eps) == ["300,500", "500,500", "600,100"]
+    assert all(run.seed == 0 and td.batch_size[0] == 1 for run, td in eps.values())
+
+
+def test_random_rows_and_eval_start(tmp_path):
+    # +experiment=generalist: random training targets, evaluation from (0, 0) on fixed targets and "random"
+    cfg = base_config(0, **{"env.start": "random", "env.target": "random", "eval.start": [0, 0]})
+    rows = {"random": eval_row(80.0, 400.0, target=(0, 0)), "500,500": eval_row(150.0, 720.0)}
+    rows["random"]["target"] = "random"
+    make_run(tmp_path / "g", cfg, rows)
+    assert main([str(tmp_path / "g")]) == 0
+    data = report_json(tmp_path / "g")
+    assert [r["target"] for r in data["rows"]] == ["500,500", "random"]
+    assert data["rows"][0]["paper"]["steps"] == 171 and data["rows"][1]["paper"] is None
+    assert data["rows"][1]["optimum"] is None
+    assert_figures(tmp_path / "g")
+
+
+def test_runs_without_curves_or_rollouts_still_count(tmp_path):
+    make_run(tmp_path / "r" / "0", base_config(0), {"500,500": eval_row(170.0, 850.0)})
+    make_run(tmp_path / "r" / "1", base_config(1), {"500,500": eval_row(180.0, 870.0)}, curves={}, rollouts=False)
+    make_run(tmp_path / "r" / "2", base_config(2, **{"algo.n_step": 1}), {"500,500": eval_row(190.0, 950.0)}, {}, False)
+    out = tmp_path / "o"
+    assert main([str(tmp_path / "r"), "--out", str(out)]) == 0
+    data = report_json(out)
+    assert rows_of(data, "algo.n_step=5")["metrics"]["steps"]["mean"] == pytest.approx(175.0)
+    assert rows_of(data, "algo.n_step=1")["metrics"]["path_length"]["mean"] == pytest.approx(950.0)
+    md = (out / "report.md").read_text()
+    assert "No `train/episode_reward` logged by: static/algo.n_step=1" in md
+    assert_figures(out)
+
+
+def test_no_runs_is_an_error(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    assert main([str(tmp_path / "empty")]) == 2
+    err = capsys.readouterr().err
+    assert "rsac-report: error:" in err and "no runs found" in err
+    assert main([str(tmp_path / "missing")]) == 2
+    assert "no such directory" in capsys.readouterr().err
+    make_run(tmp_path / "ok", base_config(0), {"500,500": eval_row(170.0, 850.0)})
+    assert main([str(tmp_path / "ok"), str(tmp_path / "empty")]) == 2  # every DIR must hold runs
+
+
+# ---------------------------------------------------------------------------------------------- run helpers
+def test_runs_helpers(tmp_path):
+    for j in (10, 2, 0):
+        make_run(tmp_path / "m" / str(j), base_config(j), {"500,500": eval_row(170.0, 850.0)})
+    (tmp_path / "m" / "multirun.yaml").write_text("hydra: {}\n")
+    found = find_runs(tmp_path / "m")
+    assert [p.name for p in found] == ["0", "2", "10"]
+    assert find_runs(tmp_path / "m" / "2", tmp_path / "m") == [found[1], found[0], found[2]]
+    run = load_run(found[2])
+    assert run.seed == 10 and run.config.algo.name == "rsac" and run.overrides == ["seed=10"]
+    assert run.eval["targets"]["500,500"]["mean_steps"] == 170.0
+    assert run.curves["train/td_error"].shape == (10, 2)
+    td = run.rollouts["500,500"]
+    assert isinstance(td, TensorDict) and td.batch_size == torch.Size([2])
+    assert td["positions"].shape == (2, 13, 2) and td["success"].dtype == torch.bool
+    assert load_rollouts(found[0] / "rollouts.pt").keys() == run.rollouts.keys()
+    assert load_run(found[0], rollouts=False).rollouts is None
+    with pytest.raises(FileNotFoundError):
+        load_run(tmp_path)
+
+
+# ------------------------------------------------------------------------------------------ real multirun
+def test_report_from_a_real_tiny_multirun(tmp_path):
+    exe = Path(sys.executable).parent
+    sweep = tmp_path / "sweep"
+    cmd = [
+        str(exe / "rsac-train"),
+        "-m",
+        "seed=0",
+        "algo.n_step=1,5",
+        "collector.num_envs=8",
+        "collector.frames_per_batch=64",
+        "collector.total_frames=128",
+        "algo.pretrain_steps=10",
+        "algo.batch_size=32",
+        "algo.utd_ratio=0.1",
+        "expert.frames=256",
+        "expert.episodes=16",
+        "model.hidden=16",
+        "eval.max_steps=100",
+        f"hydra.sweep.dir={sweep}",
+    ]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert len(find_runs(sweep)) == 2
+    proc = subprocess.run(
+        [str(exe / "rsac-report"), str(sweep)], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.strip().endswith("report.md")
+    data = report_json(sweep)
+    assert sorted(a["label"] for a in data["arms"]) == ["algo.n_step=1", "algo.n_step=5"]
+    assert {r["arm"] for r in data["rows"]} == {"algo.n_step=1", "algo.n_step=5"}
+    assert rows_of(data, "algo.n_step=5")["paper"]["steps"] == 171
+    md = (sweep / "report.md").read_text()
+    assert "### Steps and path length" in md and "| (500, 500) | algo.n_step=1 | 1 |" in md
+    assert_figures(sweep)
