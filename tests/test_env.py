@@ -242,11 +242,13 @@ def test_gymnasium_env_passes_checker():
     dynamic=st.booleans(),
     speed=st.floats(0.5, 8.0),
     radius=st.sampled_from([0.0, 3.0]),
+    action=st.sampled_from(["continuous", "discrete"]),
 )
-def test_property_no_robot_inside_obstacle_or_outside_field(seed, dynamic, speed, radius):
+def test_property_no_robot_inside_obstacle_or_outside_field(seed, dynamic, speed, radius, action):
     N = 32
     env = FieldEnv(
         num_envs=N,
+        action=action,
         layout="random",
         start="random",
         target="random",
@@ -261,7 +263,10 @@ def test_property_no_robot_inside_obstacle_or_outside_field(seed, dynamic, speed
     path = torch.zeros(N)
     for _ in range(60):
         # biased random walks push robots into walls and obstacles often
-        td["action"] = (torch.rand(N, 2, generator=g) * 2 - 1) * 1.5
+        if action == "continuous":
+            td["action"] = (torch.rand(N, 2, generator=g) * 2 - 1) * 1.5
+        else:
+            td["action"] = torch.randint(0, 8, (N,), generator=g)
         prev = td["position"].clone()
         out, td = env.step_and_maybe_reset(td)
         nxt = out["next"]
