@@ -1,0 +1,68 @@
+"""Crash-safe training state: everything a killed ``rsac-train`` needs to continue where it stopped.
+
+``checkpoints/state.pt`` (written atomically with every checkpoint) holds the loss module (actor, critics,
+target critics, temperature), the optimizer, the replay buffer (storage, priorities, writer position), the
+frame and iteration counters, the best score so far, the in-memory curves, exploration state and the RNG
+states (torch global and the training env's generator). Re-running the same command in the same run dir
+(``hydra.run.dir=...``, automatic: no flag needed; ``resume=false`` starts over) restores it, so at most one
+checkpoint interval of work is lost. Rows the logger wrote after that checkpoint are dropped from the CSV
+files, so the curves continue without a gap or a duplicate.
+
+What is not restored: robots that were mid-episode start a fresh episode, and the n-step transform's last
+``n_step`` held-back steps of each robot are lost (a few transitions).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from rsac_rl.checkpoint import atomic_save
+
+log = logging.getLogger(__name__)
+
+STATE_FILE = "state.pt"
+
+
+def save_state(run_dir: Path, state: dict[str, Any]) -> None:
+    """Atomically write the training state to ``run_dir/checkpoints/state.pt``."""
+    atomic_save(state, Path(run_dir) / "checkpoints" / STATE_FILE)
+
+
+def load_state(run_dir: Path) -> dict[str, Any] | None:
+    """The saved training state of ``run_dir``, or None when there is none (a fresh run)."""
+    path = Path(run_dir) / "checkpoints" / STATE_FILE
+    if not path.is_file():
+        return None
+    return torch.load(path, map_location="cpu", weights_only=False)
+
+
+def rng_state(env_rng: torch.Generator) -> dict[str, torch.Tensor]:
+    """Torch's global RNG state and the env generator's."""
+    return {"torch": torch.get_rng_state(), "env": env_rng.get_state()}
+
+
+def set_rng_state(state: dict[str, torch.Tensor], env_rng: torch.Generator) -> None:
+    torch.set_rng_state(state["torch"])
+    env_rng.set_state(state["env"])
+
+
+def truncate_csv_logs(log_dir: Path, max_step: int) -> int:
+    """Drop the rows with ``step > max_step`` from every ``scalars/**.csv`` under ``log_dir``; returns how
+    many rows were dropped (the logger appends, so a resumed run continues the same files)."""
+    dropped = 0
+    for f in Path(log_dir).rglob("*.csv"):
+        lines = f.read_text().splitlines()
+        keep = [ln for ln in lines if ln and float(ln.split(",", 1)[0]) <= max_step]
+        if len(keep) != len(lines):
+            dropped += len(lines) - len(keep)
+            f.write_text("".join(ln + "\n" for ln in keep))
+    return dropped
+
+
+def truncate_history(history: dict[str, list[tuple[int, float]]], max_step: int) -> dict[str, list]:
+    """The in-memory curves restricted to ``step <= max_step``."""
+    return {k: [(s, v) for s, v in rows if s <= max_step] for k, rows in history.items()}
