@@ -25,8 +25,18 @@ def main() -> None:
     ev = json.loads((run / "eval.json").read_text())
     curves = json.loads((run / "curves.json").read_text())
     phases = {k: v[-1][1] for k, v in curves.items() if k.startswith("time/") and v}
-    print(json.dumps({"benchmark": "train_main", "overrides": sys.argv[1:], "command_wall_s": round(wall, 1),
-                      "phases_s": phases, "eval": ev}, indent=1))
+    print(
+        json.dumps(
+            {
+                "benchmark": "train_main",
+                "overrides": sys.argv[1:],
+                "command_wall_s": round(wall, 1),
+                "phases_s": phases,
+                "eval": ev,
+            },
+            indent=1,
+        )
+    )
 
 
 if __name__ == "__main__":

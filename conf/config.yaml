@@ -3,7 +3,7 @@
 defaults:
   - env: static          # static | dynamic
   - model: residual      # residual | mlp (model.residual=false)
-  - algo: rsac           # rsac (residual + expert + n-step + PER) | sac (plain SAC, selects model=mlp)
+  - algo: rsac           # rsac (residual + expert + n-step + PER) | sac (plain SAC, selects model=mlp) | dqn | d3qn (baselines: select env.action=discrete + model=mlp)
   - _self_
 
 policy: null             # rsac-eval: expert (the exact-planner expert) ...
@@ -28,7 +28,9 @@ expert:
 
 eval:
   episodes: 1            # episodes per target (one batched rollout); >1 matters for dynamic fields
-  targets: null          # list of [x, y]; null = the env's target
+  targets: null          # list of [x, y] and/or "random" (random start/target pairs); null = the env's target
+  start: null            # start of the fixed-target episodes; null = env.start
+  random_episodes: null  # episodes of a "random" target row; null = eval.episodes
   deterministic: true    # evaluate the policy's mode (mean action)
   max_steps: null        # null = env.max_steps
   plots: true            # write plots/path_*.png

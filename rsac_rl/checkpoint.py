@@ -1,8 +1,10 @@
 """Checkpoint files: atomic writes, and rebuilding a saved policy without any training code.
 
 A checkpoint is one ``torch.save`` dict with at least ``policy_meta`` (what :func:`build_policy` needs:
-observation size, action mode, number of headings, model config) and ``actor`` (the actor's state dict).
+observation size, action mode, number of headings, model config, algorithm family) and ``actor`` (the
+state dict of the policy that is evaluated: the SAC actor, or the greedy Q-value actor of DQN / D3QN).
 Training adds the rest of its state (critics, optimizers, replay, counters) under other keys.
+``policy_meta`` written before the DQN baselines has no ``algo``/``dueling`` entries and means a SAC actor.
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.data import Bounded, Categorical
 
-from rsac_rl.models.builders import make_discrete_actor, make_sac_actor
+from rsac_rl.config import DQN_ALGOS
+from rsac_rl.models.builders import make_discrete_actor, make_qnet, make_sac_actor
 
 
 def atomic_save(obj: Any, path: str | Path) -> None:
@@ -36,19 +39,38 @@ def atomic_save(obj: Any, path: str | Path) -> None:
         raise
 
 
-def policy_meta(obs_dim: int, action: str, num_headings: int, model_cfg: dict[str, Any]) -> dict[str, Any]:
-    """What :func:`build_policy` needs to rebuild an actor."""
+def policy_meta(
+    obs_dim: int,
+    action: str,
+    num_headings: int,
+    model_cfg: dict[str, Any],
+    algo: str = "rsac",
+    dueling: bool = False,
+) -> dict[str, Any]:
+    """What :func:`build_policy` needs to rebuild an actor (``algo`` in ``dqn``/``d3qn``: a Q-value actor)."""
     return {
         "obs_dim": int(obs_dim),
         "action": action,
         "num_headings": int(num_headings),
         "model": {k: model_cfg[k] for k in ("residual", "hidden", "depth")},
+        "algo": str(algo),
+        "dueling": bool(dueling),
     }
 
 
 def build_policy(meta: dict[str, Any]) -> TensorDictModuleBase:
-    """A fresh actor with the architecture ``meta`` describes (reads ``observation``, writes ``action``)."""
+    """A fresh actor with the architecture ``meta`` describes (reads ``observation``, writes ``action``).
+
+    SAC family (or no ``algo`` entry): the tanh-Gaussian / categorical actor; DQN family: the greedy
+    :class:`~torchrl.modules.QValueActor` (dueling head when ``meta["dueling"]``).
+    """
     m = meta["model"]
+    if meta.get("algo", "rsac") in DQN_ALGOS:
+        if meta["action"] != "discrete":
+            raise ValueError(f"checkpoint: algo {meta['algo']!r} needs a discrete action mode, got {meta['action']!r}")
+        spec = Categorical(n=int(meta["num_headings"]), shape=(), dtype=torch.int64)
+        net = (int(m["hidden"]), int(m["depth"]), bool(m["residual"]))
+        return make_qnet(meta["obs_dim"], spec, *net, dueling=bool(meta.get("dueling", False)))
     if meta["action"] == "continuous":
         spec = Bounded(low=-1.0, high=1.0, shape=(2,), dtype=torch.float32)
         return make_sac_actor(meta["obs_dim"], spec, int(m["hidden"]), int(m["depth"]), bool(m["residual"]))

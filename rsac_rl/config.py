@@ -10,6 +10,11 @@ from typing import Any
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
+#: Every ``algo.name``; the DQN family trains a greedy Q-network instead of a SAC actor.
+SAC_ALGOS = ("rsac", "sac")
+DQN_ALGOS = ("dqn", "d3qn")
+ALGOS = SAC_ALGOS + DQN_ALGOS
+
 
 class ConfigError(ValueError):
     """A config value is invalid; the message names the key, the value and what is allowed."""
@@ -49,6 +54,7 @@ ENV_KEYS = (
     "random_layout",
     "layout_seeds",
     "min_target_distance",
+    "edge_target_prob",
 )
 
 
@@ -105,8 +111,8 @@ def validate(cfg: DictConfig) -> None:
         _fail("env.action", env.action, "one of continuous, discrete")
     if "algo" in cfg:
         a = cfg.algo
-        if a.name not in ("rsac", "sac"):
-            _fail("algo.name", a.name, "one of rsac, sac")
+        if a.name not in ALGOS:
+            _fail("algo.name", a.name, "one of " + ", ".join(ALGOS))
         _num(a, "n_step", 0, integer=True, path="algo.n_step")
         _num(a, "gamma", 0, 1, hi_incl=True, path="algo.gamma")
         _num(a, "batch_size", 0, integer=True, path="algo.batch_size")
@@ -117,11 +123,14 @@ def validate(cfg: DictConfig) -> None:
         _num(a, "utd_ratio", 0, path="algo.utd_ratio")
         _num(a, "target_update", 0, 1, path="algo.target_update")
         _num(a, "expert_ratio", 0, 1, lo_incl=True, path="algo.expert_ratio")
-        _num(a, "bc_weight", 0, lo_incl=True, path="algo.bc_weight")
         _num(a, "pretrain_steps", 0, lo_incl=True, integer=True, path="algo.pretrain_steps")
-        _num(a, "alpha_init", 0, path="algo.alpha_init")
-        _num(a, "target_entropy_weight", 0, 1, path="algo.target_entropy_weight")
         _num(a, "grad_clip", 0, optional=True, path="algo.grad_clip")
+        if a.name in DQN_ALGOS:
+            _validate_dqn(a, env)
+        else:
+            _num(a, "bc_weight", 0, lo_incl=True, path="algo.bc_weight")
+            _num(a, "alpha_init", 0, path="algo.alpha_init")
+            _num(a, "target_entropy_weight", 0, 1, path="algo.target_entropy_weight")
     if "model" in cfg:
         _num(cfg.model, "hidden", 0, integer=True, path="model.hidden")
         _num(cfg.model, "depth", 0, integer=True, path="model.depth")
@@ -141,3 +150,21 @@ def validate(cfg: DictConfig) -> None:
         _num(cfg.expert, "frames", 0, integer=True, path="expert.frames")
     if "logger" in cfg and cfg.logger.backend not in ("csv", "tensorboard", "wandb", "mlflow", "", None):
         _fail("logger.backend", cfg.logger.backend, "one of csv, tensorboard, wandb, mlflow")
+
+
+def _validate_dqn(a: Mapping[str, Any], env: Mapping[str, Any]) -> None:
+    """The DQN / D3QN keys of ``conf/algo/dqn.yaml``."""
+    if env.get("action") != "discrete":
+        _fail("env.action", env.get("action"), f"algo.name={a['name']} acts on headings: must be discrete")
+    for key in ("eps_init", "eps_end"):
+        _num(a, key, 0, 1, lo_incl=True, path=f"algo.{key}")
+    if a["eps_end"] > a["eps_init"]:
+        _fail("algo.eps_end", a["eps_end"], f"must be <= algo.eps_init={a['eps_init']} (epsilon only decreases)")
+    _num(a, "eps_annealing_frames", 1, lo_incl=True, integer=True, path="algo.eps_annealing_frames")
+    _num(a, "hard_update_interval", 1, lo_incl=True, integer=True, optional=True, path="algo.hard_update_interval")
+    _num(a, "margin", 0, lo_incl=True, path="algo.margin")
+    for key in ("double", "dueling", "expert_pretrain", "prioritized"):
+        if not isinstance(a.get(key), bool):
+            _fail(f"algo.{key}", a.get(key), "must be true or false")
+    if a.get("loss_function", "l2") not in ("l2", "l1", "smooth_l1"):
+        _fail("algo.loss_function", a.get("loss_function"), "one of l2, l1, smooth_l1")

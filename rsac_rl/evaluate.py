@@ -153,6 +153,8 @@ def evaluate(
     deterministic: bool = True,
     max_steps: int | None = None,
     keep_rollouts: bool = False,
+    start: Sequence[float] | str | None = None,
+    random_episodes: int | None = None,
 ) -> dict[str, Any]:
     """Score ``policy`` on each target (or on the env's own target / random targets).
 
@@ -163,6 +165,9 @@ def evaluate(
         episodes: episodes per target, all in one batched rollout.
         seed: env seed (random starts/targets, moving obstacles); the same seed gives the same episodes.
         keep_rollouts: also return the raw rollouts (for plots and notebooks) under ``"rollouts"``.
+        start: start of the fixed-target episodes (None: ``env_kwargs["start"]``); a ``"random"`` target
+            always gets random starts (random start/target pairs).
+        random_episodes: episodes of a ``"random"`` target (None: ``episodes``).
 
     Returns:
         ``{"targets": {key: row}, "eval_wall_s": ..., ["rollouts": {key: TensorDict}]}``.
@@ -173,7 +178,13 @@ def evaluate(
     rollouts: dict[str, TensorDict] = {}
     t0 = time.perf_counter()
     for tgt in targets:
-        kw = {**env_kwargs, "num_envs": int(episodes), "target": tgt, "seed": seed}
+        rand = isinstance(tgt, str)
+        n = int(random_episodes if rand and random_episodes else episodes)
+        kw = {**env_kwargs, "num_envs": n, "target": tgt, "seed": seed}
+        if rand:
+            kw["start"] = "random"
+        elif start is not None:
+            kw["start"] = start
         env = FieldEnv(**kw)
         if hasattr(policy, "bind_env"):
             policy.bind_env(env)
@@ -250,6 +261,8 @@ def main() -> None:
             kw,
             targets=targets,
             episodes=int(cfg.eval.episodes),
+            start=to_plain(cfg.eval.get("start")),
+            random_episodes=cfg.eval.get("random_episodes"),
             seed=int(cfg.seed),
             deterministic=bool(cfg.eval.deterministic),
             max_steps=cfg.eval.max_steps,

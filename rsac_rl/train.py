@@ -11,6 +11,13 @@ Read top to bottom::
 
 SAC, R-SAC and every ablation are this one code path; they differ only by config keys
 (``model.residual``, ``algo.expert_pretrain``, ``algo.n_step``, ``algo.prioritized``).
+
+The baselines DQN and D3QN (``algo=dqn`` / ``algo=d3qn``, discrete headings) share the same graph with the
+agent swapped (:func:`make_dqn_agent`): the collector runs ``TensorDictSequential(qnet, EGreedyModule)``
+(epsilon annealed by ``algo.eps_*``), the learner is ``DQNLoss`` (double-DQN target for D3QN) with its
+Soft/HardUpdate, priorities are ``|TD error|``, and the greedy Q-value actor is what is checkpointed and
+evaluated. Expert pre-training (optional, off by default) is DQfD's large-margin + MC regression, and there
+is no BC term.
 """
 
 from __future__ import annotations
@@ -30,15 +37,31 @@ from torchrl.collectors import Collector
 from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 from tqdm.auto import tqdm
 
-from rsac_rl.agents import Updater, make_discrete_sac_loss, make_optimizer, make_sac_loss
+from rsac_rl.agents import (
+    Updater,
+    dqn_priority,
+    make_discrete_sac_loss,
+    make_dqn_exploration,
+    make_dqn_loss,
+    make_dqn_optimizer,
+    make_optimizer,
+    make_sac_loss,
+    pretrain_qnet,
+)
 from rsac_rl.agents.pretrain import ExpertRegularizedLoss, pretrain_actor, pretrain_critic, with_expert_flag
 from rsac_rl.checkpoint import atomic_save, policy_meta
-from rsac_rl.config import ConfigError, conf_dir, env_kwargs, to_plain, validate
+from rsac_rl.config import DQN_ALGOS, ConfigError, conf_dir, env_kwargs, to_plain, validate
 from rsac_rl.data.expert_dataset import collect_expert_data, load_dataset, mc_returns
 from rsac_rl.data.replay import anneal_beta, make_replay_buffer
 from rsac_rl.envs import FieldEnv
 from rsac_rl.evaluate import evaluate, rollout, write_eval_json
-from rsac_rl.models.builders import make_discrete_actor, make_discrete_critic, make_sac_actor, make_sac_critic
+from rsac_rl.models.builders import (
+    make_discrete_actor,
+    make_discrete_critic,
+    make_qnet,
+    make_sac_actor,
+    make_sac_critic,
+)
 
 log = logging.getLogger(__name__)
 
@@ -83,6 +106,32 @@ def make_agent(cfg: DictConfig, base: FieldEnv) -> tuple[Any, Any, Any]:
             **common,
         )
     return actor, loss, target
+
+
+def make_dqn_agent(cfg: DictConfig, base: FieldEnv) -> tuple[Any, Any, Any, Any, Any]:
+    """DQN / D3QN: greedy Q-actor, ``DQNLoss`` and target updater, and the epsilon-greedy behaviour policy.
+
+    Returns ``(qnet, loss, target_updater, explore, egreedy)``; ``explore`` goes to the collector and
+    ``egreedy.step(frames)`` anneals epsilon.
+    """
+    m, a = cfg.model, cfg.algo
+    if base.action_mode != "discrete":
+        raise ConfigError(f"algo.name={a.name} needs env.action=discrete, got {base.action_mode!r}")
+    spec = base.action_spec_unbatched
+    qnet = make_qnet(base.obs_dim, spec, int(m.hidden), int(m.depth), bool(m.residual), dueling=bool(a.dueling))
+    hard = a.get("hard_update_interval")
+    loss, target = make_dqn_loss(
+        qnet,
+        float(a.gamma),
+        double=bool(a.double),
+        tau=float(a.target_update),
+        hard_update_interval=None if hard is None else int(hard),
+        loss_function=str(a.get("loss_function", "l2")),
+    )
+    explore, egreedy = make_dqn_exploration(
+        qnet, spec, float(a.eps_init), float(a.eps_end), int(a.eps_annealing_frames)
+    )
+    return qnet, loss, target, explore, egreedy
 
 
 def expert_demos(cfg: DictConfig, base: FieldEnv) -> TensorDict:
@@ -145,11 +194,24 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     a, c = cfg.algo, cfg.collector
     env = make_env(cfg, int(c.num_envs), int(cfg.seed))
     base: FieldEnv = env.base_env
-    actor, sac_loss, target_updater = make_agent(cfg, base)
+    dqn = str(a.name) in DQN_ALGOS
+    egreedy = None
+    if dqn:  # greedy Q-actor (evaluated, checkpointed) + epsilon-greedy behaviour policy (collector)
+        actor, core_loss, target_updater, behaviour, egreedy = make_dqn_agent(cfg, base)
+    else:
+        actor, core_loss, target_updater = make_agent(cfg, base)
+        behaviour = actor
     continuous = base.action_mode == "continuous"
     logger = RunLogger(str(cfg.logger.backend or ""), run_dir)
     (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-    meta = policy_meta(base.obs_dim, base.action_mode, base.num_headings, to_plain(cfg.model))
+    meta = policy_meta(
+        base.obs_dim,
+        base.action_mode,
+        base.num_headings,
+        to_plain(cfg.model),
+        algo=str(a.name),
+        dueling=bool(a.get("dueling", False)),
+    )
 
     # ---- offline expert experience (§3.2)
     demos = None
@@ -157,14 +219,23 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         t0 = time.perf_counter()
         demos = expert_demos(cfg, base)
         logger.log({"time/expert_collect_s": time.perf_counter() - t0, "expert/frames": demos.numel()}, 0)
-    if a.expert_pretrain and demos is not None and int(a.pretrain_steps) > 0:
+    if dqn and a.expert_pretrain and demos is not None and int(a.pretrain_steps) > 0:
+        t0 = time.perf_counter()
+        flat = demos.reshape(-1)
+        g = mc_returns(demos, float(a.gamma)).reshape(-1)
+        keep = demos["episode_complete"].reshape(-1)
+        steps, bs, lr = int(a.pretrain_steps), int(a.batch_size), float(a.lr)
+        ql = pretrain_qnet(core_loss, flat, g, keep, steps, bs, lr, float(a.margin), seed=int(cfg.seed))
+        target_updater.init_()  # the target network starts as a copy of the pre-trained one
+        logger.log({"pretrain/q_loss": ql[-1], "time/pretrain_s": time.perf_counter() - t0}, 0)
+    elif a.expert_pretrain and demos is not None and int(a.pretrain_steps) > 0:
         t0 = time.perf_counter()
         flat = demos.reshape(-1)
         steps, bs, lr = int(a.pretrain_steps), int(a.batch_size), float(a.lr)
-        bc = pretrain_actor(sac_loss, flat, steps, bs, lr, continuous, seed=int(cfg.seed))
+        bc = pretrain_actor(core_loss, flat, steps, bs, lr, continuous, seed=int(cfg.seed))
         g = mc_returns(demos, float(a.gamma)).reshape(-1)
         keep = demos["episode_complete"].reshape(-1)
-        qc = pretrain_critic(sac_loss, flat[keep], g[keep], steps, bs, lr, continuous, seed=int(cfg.seed))
+        qc = pretrain_critic(core_loss, flat[keep], g[keep], steps, bs, lr, continuous, seed=int(cfg.seed))
         target_updater.init_()  # target critics start as copies of the pre-trained critics
         logger.log(
             {
@@ -176,11 +247,23 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         )
 
     # ---- learner
-    loss = ExpertRegularizedLoss(sac_loss, float(a.bc_weight) if demos is not None else 0.0, continuous)
-    optimizer = make_optimizer(sac_loss, float(a.lr))
-    keys = ["loss_actor", "loss_qvalue", "loss_alpha"] + (["loss_bc"] if loss.bc_weight > 0 else [])
+    if dqn:  # DQNLoss' one term; demo rows (expert_ratio > 0) are plain TD rows, no BC term
+        loss: Any = core_loss
+        optimizer = make_dqn_optimizer(core_loss, float(a.lr))
+        keys = ["loss"]
+    else:
+        loss = ExpertRegularizedLoss(core_loss, float(a.bc_weight) if demos is not None else 0.0, continuous)
+        optimizer = make_optimizer(core_loss, float(a.lr))
+        keys = ["loss_actor", "loss_qvalue", "loss_alpha"] + (["loss_bc"] if loss.bc_weight > 0 else [])
     grad_clip = None if a.grad_clip is None else float(a.grad_clip)
-    updater = Updater(loss, optimizer, target_updater, loss_keys=keys, max_grad_norm=grad_clip)
+    updater = Updater(
+        loss,
+        optimizer,
+        target_updater,
+        loss_keys=keys,
+        max_grad_norm=grad_clip,
+        td_error_fn=dqn_priority if dqn else None,
+    )
 
     # ---- data path: collector -> n-step -> (prioritized) replay; expert demos in their own buffer
     n_envs = int(c.num_envs)
@@ -215,10 +298,12 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         state = {
             "policy_meta": meta,
             "actor": actor.state_dict(),
-            "loss": sac_loss.state_dict(),
+            "loss": core_loss.state_dict(),
             "frames": frames,
             "cfg": OmegaConf.to_container(cfg, resolve=True),
         }
+        if egreedy is not None:
+            state["exploration"] = egreedy.state_dict()  # current epsilon
         atomic_save(state, run_dir / "checkpoints" / "last.pt")
         key = (score["success"], -score["path_length"])
         if best is None or key > best:
@@ -230,7 +315,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     if total > 0:
         collector = Collector(
             env,
-            actor,
+            behaviour,
             frames_per_batch=int(c.frames_per_batch),
             total_frames=total,
             init_random_frames=int(c.init_random_frames),
@@ -260,9 +345,14 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
                 batch, online = _sample(rb, demo_rb, n_online, n_demo)
                 outs.append(updater(batch))
                 if a.prioritized and online is not None:
-                    online.set("td_error", batch.get("td_error")[:n_online].detach())
+                    err = batch.get("td_error")[:n_online].detach()
+                    # DQNLoss writes (Q - y)**2 [B, 1]; priorities are |Q - y| [B] as for SAC
+                    online.set("td_error", dqn_priority(err) if dqn else err)
                     rb.update_tensordict_priority(online)
             t_learn += time.perf_counter() - t0
+            if egreedy is not None:
+                egreedy.step(data.numel())
+                metrics["train/eps"] = float(egreedy.eps)
             anneal_beta(rb, frames / total)
             collector.update_policy_weights_()
             if outs:
@@ -288,6 +378,8 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         eval_kw,
         targets=to_plain(cfg.eval.targets),
         episodes=int(cfg.eval.episodes),
+        start=to_plain(cfg.eval.get("start")),
+        random_episodes=cfg.eval.get("random_episodes"),
         seed=int(cfg.seed) + 7,
         deterministic=bool(cfg.eval.deterministic),
         max_steps=cfg.eval.max_steps,

@@ -50,8 +50,14 @@ def test_cli_smoke_writes_all_outputs(tmp_path):
     assert ckpt["frames"] == 256 and ckpt["policy_meta"]["model"]["hidden"] == 32
     # the saved policy is scored by the evaluator alone, on another env config
     ev_dir = tmp_path / "eval"
-    cmd = [str(BIN / "rsac-eval"), f"checkpoint={run / 'checkpoints' / 'last.pt'}", "env.target=[300,500]",
-           "eval.episodes=4", "env.dynamic=true", f"hydra.run.dir={ev_dir}"]
+    cmd = [
+        str(BIN / "rsac-eval"),
+        f"checkpoint={run / 'checkpoints' / 'last.pt'}",
+        "env.target=[300,500]",
+        "eval.episodes=4",
+        "env.dynamic=true",
+        f"hydra.run.dir={ev_dir}",
+    ]
     p = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-3000:]
     row = json.loads((ev_dir / "eval.json").read_text())["targets"]["300,500"]

@@ -1,6 +1,6 @@
 # R-SAC (the paper's method): residual-like networks (model group), offline expert experience,
 # multi-step TD targets and prioritized replay. Table 1 defaults: batch 128, buffer 2e4, gamma 0.99, lr 5e-4.
-name: rsac               # rsac | sac (dqn | d3qn: the baselines issue)
+name: rsac               # rsac | sac (dqn | d3qn: conf/algo/dqn.yaml, d3qn.yaml)
 n_step: 5                # multi-step TD (1 = single-step)
 gamma: 0.99              # discount
 batch_size: 128          # learner batch

@@ -9,7 +9,8 @@ One :meth:`Updater.update` call is one gradient step on one replay sample::
     target_updater.step()               # SoftUpdate / HardUpdate
 
 and returns a detached TensorDict of the loss terms (``loss_*``), their sum (``loss``), whatever scalar the
-loss reports (``alpha``, ``entropy`` for SAC), ``td_error`` = mean ``|td_error|`` over the sample, and
+loss reports (``alpha``, ``entropy`` for SAC), ``td_error`` = mean ``|td_error|`` over the sample (after
+``td_error_fn``, e.g. :func:`~rsac_rl.agents.dqn.dqn_priority` for DQNLoss' squared error), and
 ``grad_norm`` (pre-clip total norm) when clipping is on. The whole step can be wrapped in
 ``torch.compile``; the first ``compile_warmup`` calls run eagerly so that lazily-created state (Adam moments,
 SACLoss' target-entropy buffer, cached parameter views) exists before tracing.
@@ -44,6 +45,8 @@ class Updater:
         compile: wrap the step in ``torch.compile``.
         compile_mode: ``torch.compile`` mode (``None`` = "default").
         compile_warmup: number of eager calls before the compiled step is used (>= 1 recommended).
+        td_error_fn: maps the loss' per-sample ``td_error`` to ``|TD error|`` for the logged metric
+            (``None``: as written; DQNLoss writes ``(Q - y)**2``).
 
     Shape contract: ``sample`` is a TensorDict with batch size ``[B]`` holding the loss' in_keys (and
     ``priority_weight [B]`` when it comes from a prioritized buffer: TorchRL losses then weight the loss
@@ -62,12 +65,14 @@ class Updater:
         compile: bool = False,
         compile_mode: str | None = None,
         compile_warmup: int = 1,
+        td_error_fn: Callable[[torch.Tensor], torch.Tensor] | None = None,
     ) -> None:
         self.loss_module = loss_module
         self.optimizer = optimizer
         self.target_updater = target_updater
         self.loss_keys: tuple[str, ...] | None = tuple(loss_keys) if loss_keys is not None else None
         self.max_grad_norm = max_grad_norm
+        self.td_error_fn = td_error_fn
         self.priority_key = getattr(getattr(loss_module, "tensor_keys", None), "priority", "td_error")
         self._params = [p for group in optimizer.param_groups for p in group["params"]]
         self.compile_mode = compile_mode
@@ -102,7 +107,10 @@ class Updater:
         metrics["loss"] = total.detach()
         td_error = sample.get(self.priority_key, None)
         if td_error is not None:
-            metrics["td_error"] = td_error.detach().abs().mean()
+            td_error = td_error.detach()
+            if self.td_error_fn is not None:
+                td_error = self.td_error_fn(td_error)
+            metrics["td_error"] = td_error.abs().mean()
         return TensorDict(metrics, batch_size=[])
 
     def update(self, sample: TensorDictBase) -> TensorDictBase:

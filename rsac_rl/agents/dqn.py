@@ -1,0 +1,191 @@
+"""DQN and dueling double DQN (D3QN), the paper's value-based baselines, from TorchRL parts.
+
+The Q-network is a greedy :class:`~torchrl.modules.QValueActor` from
+:func:`rsac_rl.models.builders.make_qnet` (``dueling=True``: ``Q = V + A - mean(A)``); the loss is
+TorchRL's ``DQNLoss`` with a delayed target network (``delay_value=True``) and a TD(0) value estimator.
+Per sample, with ``k = steps_to_next_obs`` (1 without n-step replay, ``<= n`` with ``MultiStepTransform``)::
+
+    DQN:         y = R + gamma**k * (1 - terminated) * max_a Q_target(s', a)
+    double DQN:  y = R + gamma**k * (1 - terminated) * Q_target(s', argmax_a Q_online(s', a))
+    loss = mean_B l(Q_online(s, a) - y)        (l2 by default; PER weights applied when present)
+
+``DQNLoss`` writes ``td_error = (Q_online(s, a) - y)**2`` with shape ``[B, 1]`` into the sample;
+:func:`dqn_priority` turns it into the ``|TD error|`` ``[B]`` the replay priorities use (as for SAC).
+
+Exploration is epsilon-greedy: ``TensorDictSequential(qnet, EGreedyModule(...))`` goes to the collector,
+``EGreedyModule.step(frames)`` anneals epsilon, and evaluation / checkpoints use the greedy ``qnet``
+(under ``ExplorationType.DETERMINISTIC`` the e-greedy module is a no-op anyway).
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictSequential
+from torch import nn
+from torchrl.data import OneHot, TensorSpec
+from torchrl.modules import EGreedyModule, QValueActor
+from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
+from tqdm.auto import tqdm
+
+from rsac_rl.models.builders import per_robot_action_spec
+
+__all__ = [
+    "dqn_priority",
+    "make_dqn_exploration",
+    "make_dqn_loss",
+    "make_dqn_optimizer",
+    "pretrain_qnet",
+    "q_margin_loss",
+]
+
+
+def make_dqn_loss(
+    qnet: QValueActor,
+    gamma: float,
+    *,
+    double: bool,
+    tau: float | None = 0.005,
+    hard_update_interval: int | None = None,
+    loss_function: str = "l2",
+    action_space: str | None = None,
+) -> tuple[DQNLoss, SoftUpdate | HardUpdate]:
+    """``DQNLoss(delay_value=True, double_dqn=double)`` with a TD(0) estimator and its target updater.
+
+    Args:
+        qnet: greedy Q-value actor (``observation -> action_value [*B, n]``, ``action``).
+        gamma: discount (must equal the replay's n-step gamma; ``gamma**steps_to_next_obs`` bootstraps).
+        double: double-DQN target (online argmax, target evaluation).
+        tau: ``SoftUpdate`` rate of the target network (ignored when ``hard_update_interval`` is set).
+        hard_update_interval: copy the online network into the target after every this many updater
+            steps (``HardUpdate``) instead of Polyak averaging.
+        loss_function: ``"l2"``, ``"l1"`` or ``"smooth_l1"`` (Huber) on ``Q(s, a) - y``.
+        action_space: ``"categorical"`` (int64 ``[B]`` actions, the FieldEnv's discrete mode) or
+            ``"one-hot"``; ``None`` infers it from ``qnet.spec``.
+
+    Returns:
+        ``(loss, target_updater)``; ``loss(sample [B])`` returns ``{"loss": []}`` and writes
+        ``sample["td_error"] [B, 1]``.
+    """
+    if action_space is None:
+        spec = getattr(qnet, "spec", None)
+        act = spec["action"] if spec is not None and "action" in spec.keys() else spec
+        action_space = "one-hot" if isinstance(act, OneHot) else "categorical"
+    loss = DQNLoss(
+        qnet,
+        loss_function=loss_function,
+        delay_value=True,
+        double_dqn=bool(double),
+        action_space=action_space,
+    )
+    loss.make_value_estimator(gamma=float(gamma))
+    if hard_update_interval is not None:
+        if int(hard_update_interval) < 1:
+            raise ValueError(f"hard_update_interval must be >= 1, got {hard_update_interval}")
+        # TorchRL 0.14.1's HardUpdate copies on every (interval + 1)-th step (its counter runs 0..interval);
+        # interval - 1 makes the copy happen after every ``hard_update_interval`` updates
+        updater: SoftUpdate | HardUpdate = HardUpdate(loss, value_network_update_interval=int(hard_update_interval) - 1)
+    else:
+        if tau is None or not 0.0 < float(tau) <= 1.0:
+            raise ValueError(f"tau must be in (0, 1], got {tau}")
+        updater = SoftUpdate(loss, tau=float(tau))
+    return loss, updater
+
+
+def make_dqn_optimizer(
+    loss: DQNLoss,
+    lr: float,
+    *,
+    weight_decay: float = 0.0,
+    eps: float = 1e-8,
+    fused: bool | None = None,
+) -> torch.optim.Adam:
+    """Adam over the online Q-network's parameters (the target network is not trained)."""
+    params = list(loss.value_network_params.flatten_keys().values())
+    return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, eps=eps, fused=fused)
+
+
+def make_dqn_exploration(
+    qnet: QValueActor,
+    action_spec: TensorSpec,
+    eps_init: float = 1.0,
+    eps_end: float = 0.05,
+    annealing_num_steps: int = 10_000,
+) -> tuple[TensorDictSequential, EGreedyModule]:
+    """Epsilon-greedy behaviour policy ``TensorDictSequential(qnet, EGreedyModule(...))``.
+
+    ``action_spec`` may be per robot (``env.action_spec_unbatched``) or batched. Call
+    ``egreedy.step(frames)`` after each collected batch: epsilon falls linearly from ``eps_init`` to
+    ``eps_end`` over ``annealing_num_steps`` frames. Returns ``(explore, egreedy)``.
+    """
+    if not (0.0 <= eps_end <= eps_init <= 1.0):
+        raise ValueError(f"need 0 <= eps_end <= eps_init <= 1, got eps_init={eps_init}, eps_end={eps_end}")
+    if int(annealing_num_steps) < 1:
+        raise ValueError(f"annealing_num_steps must be >= 1, got {annealing_num_steps}")
+    egreedy = EGreedyModule(
+        spec=per_robot_action_spec(action_spec),
+        eps_init=float(eps_init),
+        eps_end=float(eps_end),
+        annealing_num_steps=int(annealing_num_steps),
+    )
+    return TensorDictSequential(qnet, egreedy), egreedy
+
+
+def dqn_priority(td_error: torch.Tensor) -> torch.Tensor:
+    """``|TD error|`` ``[B]`` from DQNLoss' squared TD error ``[B, 1]`` (the replay priorities' scale)."""
+    return td_error.reshape(td_error.shape[0], -1)[:, 0].clamp_min(0).sqrt()
+
+
+def _q_values(loss: DQNLoss, td: TensorDictBase) -> torch.Tensor:
+    """Online ``Q(s, .)`` ``[B, n]`` of ``td["observation"]`` through the loss' functional parameters."""
+    with loss.value_network_params.to_module(loss.value_network):
+        return loss.value_network(td.select(*loss.value_network.in_keys).clone(False)).get("action_value")
+
+
+def q_margin_loss(q: torch.Tensor, expert_action: torch.Tensor, margin: float) -> torch.Tensor:
+    """Large-margin classification loss of DQfD (Hester et al. 2018), per sample ``[B]``:
+    ``max_a [Q(s, a) + margin * (a != a_E)] - Q(s, a_E)`` (zero once the expert heading wins by ``margin``).
+    """
+    a_e = expert_action.reshape(-1, 1).long()
+    bonus = torch.full_like(q, float(margin)).scatter(-1, a_e, 0.0)
+    return (q + bonus).amax(-1) - q.gather(-1, a_e).squeeze(-1)
+
+
+def pretrain_qnet(
+    loss: DQNLoss,
+    demos: TensorDictBase,
+    returns: torch.Tensor,
+    complete: torch.Tensor,
+    steps: int,
+    batch_size: int,
+    lr: float,
+    margin: float = 0.8,
+    seed: int = 0,
+    progress: bool = True,
+) -> list[float]:
+    """Supervised Q pre-training on flat expert demos ``[M]`` (the DQN counterpart of BC + MC for SAC).
+
+    Per batch: the large-margin loss (:func:`q_margin_loss`) against ``demos["expert_action"]`` on every
+    row, plus ``(Q(s, a) - G)**2`` of the executed action on rows whose Monte-Carlo return ``returns`` is
+    exact (``complete`` ``[M]`` bool), which puts Q on the reward scale. Call the target updater's
+    ``init_()`` afterwards. Returns the per-step losses.
+    """
+    params = list(loss.value_network_params.flatten_keys().values())
+    opt = torch.optim.Adam(params, lr=lr)
+    g = torch.Generator().manual_seed(seed)
+    history: list[float] = []
+    mask_all = complete.reshape(-1).float()
+    for _ in tqdm(range(steps), desc="pretrain Q (margin + MC)", disable=not progress, leave=False):
+        idx = torch.randint(0, demos.shape[0], (batch_size,), generator=g)
+        batch = demos[idx]
+        q = _q_values(loss, batch)
+        m = mask_all[idx]
+        q_a = q.gather(-1, batch.get("action").reshape(-1, 1).long()).squeeze(-1)
+        mc = ((q_a - returns[idx]).pow(2) * m).sum() / m.sum().clamp(min=1.0)
+        val = q_margin_loss(q, batch.get("expert_action"), margin).mean() + mc
+        opt.zero_grad(set_to_none=True)
+        val.backward()
+        nn.utils.clip_grad_norm_(params, 10.0)
+        opt.step()
+        history.append(float(val.detach()))
+    return history
