@@ -39,4 +39,5 @@ logger:
   backend: csv           # csv | tensorboard | wandb | mlflow
   log_interval: 1        # log train/* every this many collector batches
 
+resume: true             # re-running a command in the same run dir continues from checkpoints/state.pt
 checkpoint_interval: 5   # rsac-train: save checkpoints/last.pt (and best.pt) every this many collector batches

@@ -15,9 +15,11 @@ What is not restored: robots that were mid-episode start a fresh episode, and th
 from __future__ import annotations
 
 import logging
+import random
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from rsac_rl.checkpoint import atomic_save
@@ -40,13 +42,20 @@ def load_state(run_dir: Path) -> dict[str, Any] | None:
     return torch.load(path, map_location="cpu", weights_only=False)
 
 
-def rng_state(env_rng: torch.Generator) -> dict[str, torch.Tensor]:
-    """Torch's global RNG state and the env generator's."""
-    return {"torch": torch.get_rng_state(), "env": env_rng.get_state()}
+def rng_state(env_rng: torch.Generator) -> dict[str, Any]:
+    """The global torch, numpy and ``random`` RNG states and the env generator's."""
+    return {
+        "torch": torch.get_rng_state(),
+        "numpy": np.random.get_state(),
+        "random": random.getstate(),
+        "env": env_rng.get_state(),
+    }
 
 
-def set_rng_state(state: dict[str, torch.Tensor], env_rng: torch.Generator) -> None:
+def set_rng_state(state: dict[str, Any], env_rng: torch.Generator) -> None:
     torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["random"])
     env_rng.set_state(state["env"])
 
 

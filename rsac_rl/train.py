@@ -62,6 +62,7 @@ from rsac_rl.models.builders import (
     make_sac_actor,
     make_sac_critic,
 )
+from rsac_rl.resume import load_state, rng_state, save_state, set_rng_state, truncate_csv_logs, truncate_history
 
 log = logging.getLogger(__name__)
 
@@ -190,7 +191,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     t_start = time.perf_counter()
     if cfg.get("threads"):
         torch.set_num_threads(int(cfg.threads))
-    torch.manual_seed(int(cfg.seed))
+    seed_everything(int(cfg.seed))
     a, c = cfg.algo, cfg.collector
     env = make_env(cfg, int(c.num_envs), int(cfg.seed))
     base: FieldEnv = env.base_env
@@ -202,6 +203,9 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         actor, core_loss, target_updater = make_agent(cfg, base)
         behaviour = actor
     continuous = base.action_mode == "continuous"
+    resumed = load_state(run_dir) if cfg.get("resume", True) else None
+    if resumed is not None:  # drop what the logger wrote after the last checkpoint: curves continue seamlessly
+        truncate_csv_logs(run_dir / "logs", int(resumed["frames"]))
     logger = RunLogger(str(cfg.logger.backend or ""), run_dir)
     (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
     meta = policy_meta(
@@ -215,11 +219,17 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
 
     # ---- offline expert experience (§3.2)
     demos = None
-    if a.expert_pretrain or float(a.expert_ratio) > 0:
+    demo_file = run_dir / "checkpoints" / "demos.pt"
+    if resumed is not None and demo_file.is_file():
+        demos = torch.load(demo_file, weights_only=False)
+    elif a.expert_pretrain or float(a.expert_ratio) > 0:
         t0 = time.perf_counter()
         demos = expert_demos(cfg, base)
+        atomic_save(demos, demo_file)  # a resumed run reuses them
         logger.log({"time/expert_collect_s": time.perf_counter() - t0, "expert/frames": demos.numel()}, 0)
-    if dqn and a.expert_pretrain and demos is not None and int(a.pretrain_steps) > 0:
+    if resumed is not None:
+        pass  # pre-trained weights come back with the rest of the state below
+    elif dqn and a.expert_pretrain and demos is not None and int(a.pretrain_steps) > 0:
         t0 = time.perf_counter()
         flat = demos.reshape(-1)
         g = mc_returns(demos, float(a.gamma)).reshape(-1)
@@ -287,7 +297,24 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     n_online = int(a.batch_size) - n_demo
 
     total = int(c.total_frames)
-    frames, it = 0, 0
+    frames, it, t_learn, elapsed0 = 0, 0, 0.0, 0.0
+    best: tuple[float, float] | None = None
+    if resumed is not None:
+        core_loss.load_state_dict(resumed["loss"])
+        optimizer.load_state_dict(resumed["optimizer"])
+        rb.load_state_dict(resumed["replay"])
+        if egreedy is not None and "exploration" in resumed:
+            egreedy.load_state_dict(resumed["exploration"])
+        frames, it, t_learn, elapsed0 = (
+            resumed["frames"],
+            resumed["iteration"],
+            resumed["learn_s"],
+            resumed["elapsed_s"],
+        )
+        best = tuple(resumed["best"]) if resumed["best"] is not None else None
+        logger.history = truncate_history(resumed["history"], frames)
+        set_rng_state(resumed["rng"], base.rng)
+        log.info("resumed from %s at frame %d (iteration %d)", run_dir / "checkpoints", frames, it)
     eval_target = to_plain(cfg.env.target)
     eval_kw = env_kwargs(cfg.env)
 
@@ -308,23 +335,38 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         key = (score["success"], -score["path_length"])
         if best is None or key > best:
             atomic_save(state, run_dir / "checkpoints" / "best.pt")
-            return key
+            best = key
+        # everything a resumed run needs (written last: a kill before this line resumes from the previous one)
+        save_state(
+            run_dir,
+            {
+                **state,
+                "optimizer": optimizer.state_dict(),
+                "replay": rb.state_dict(),
+                "iteration": it,
+                "learn_s": t_learn,
+                "elapsed_s": elapsed0 + time.perf_counter() - t_start,
+                "best": best,
+                "history": logger.history,
+                "rng": rng_state(base.rng),
+            },
+        )
         return best
 
-    best = checkpoint(None)  # the pre-trained (or initial) policy
-    if total > 0:
+    if resumed is None:
+        best = checkpoint(None)  # the pre-trained (or initial) policy
+    if total - frames > 0:
         collector = Collector(
             env,
             behaviour,
             frames_per_batch=int(c.frames_per_batch),
-            total_frames=total,
-            init_random_frames=int(c.init_random_frames),
+            total_frames=total - frames,
+            init_random_frames=max(0, int(c.init_random_frames) - frames),
             device=cfg.device,
             storing_device="cpu",
         )
-        collector.set_seed(int(cfg.seed))
-        pbar = tqdm(total=total, desc="train", unit="frame")
-        t_learn = 0.0
+        collector.set_seed(int(cfg.seed) + frames)
+        pbar = tqdm(total=total, initial=frames, desc="train", unit="frame")
         for data in collector:
             it += 1
             frames += data.numel()
@@ -361,14 +403,14 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
                     name = k if isinstance(k, str) else "/".join(k)
                     metrics[f"train/{name}"] = float(v)
             metrics["time/learn_s"] = t_learn
-            metrics["time/elapsed_s"] = time.perf_counter() - t_start
+            metrics["time/elapsed_s"] = elapsed0 + time.perf_counter() - t_start
             if it % int(cfg.logger.log_interval) == 0:
                 logger.log(metrics, frames)
             if it % int(cfg.checkpoint_interval) == 0 or frames >= total:
                 best = checkpoint(best)
         pbar.close()
         collector.shutdown()
-    train_wall = time.perf_counter() - t_start
+    train_wall = elapsed0 + time.perf_counter() - t_start
     if cfg.eval.get("use_best", False):
         actor.load_state_dict(torch.load(run_dir / "checkpoints" / "best.pt", weights_only=False)["actor"])
 
@@ -398,6 +440,17 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         torch.save({k: v.to_dict() for k, v in result["rollouts"].items()}, run_dir / "rollouts.pt")
     (run_dir / "curves.json").write_text(json.dumps(logger.history))
     return out
+
+
+def seed_everything(seed: int) -> None:
+    """Seed torch, numpy (TorchRL's prioritized sampler draws from numpy) and ``random``."""
+    import random
+
+    import numpy as np
+
+    torch.manual_seed(seed)
+    np.random.seed(seed % 2**32)
+    random.seed(seed)
 
 
 def _quick_eval(actor: Any, kw: dict[str, Any], target: Any, seed: int) -> dict[str, float]:

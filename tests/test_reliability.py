@@ -1,0 +1,111 @@
+"""Crash-safe resume (SIGKILL mid-run, re-run the same command) and determinism (same seed, same numbers)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from rsac_rl.resume import truncate_csv_logs
+
+BIN = Path(sys.executable).parent
+ENV = {**os.environ, "RL_WARNINGS": "0", "RL_LOGGING_LEVEL": "WARNING", "OMP_NUM_THREADS": "1"}
+TINY = [
+    "collector.num_envs=8",
+    "collector.frames_per_batch=64",
+    "collector.total_frames=640",
+    "algo.pretrain_steps=20",
+    "algo.batch_size=32",
+    "algo.utd_ratio=0.1",
+    "expert.frames=512",
+    "expert.episodes=32",
+    "model.hidden=32",
+    "checkpoint_interval=1",
+]
+
+
+def _csv_steps(run: Path, name: str) -> list[int]:
+    text = (run / "logs" / "train" / "scalars" / f"{name}.csv").read_text()
+    return [int(float(line.split(",")[0])) for line in text.splitlines()]
+
+
+def test_sigkill_then_resume_continues_counters(tmp_path):
+    run = tmp_path / "run"
+    cmd = [str(BIN / "rsac-train"), *TINY, f"hydra.run.dir={run}"]
+    proc = subprocess.Popen(cmd, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    eval_csv = run / "logs" / "train" / "scalars" / "eval" / "success.csv"
+    deadline = time.time() + 240
+    while time.time() < deadline:  # wait for two RL checkpoints (frame 0 is the pre-trained policy)
+        if eval_csv.is_file() and len(eval_csv.read_text().splitlines()) >= 3:
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (run / "eval.json").exists(), "the run finished before it could be killed"
+    killed_at = [int(float(x.split(",")[0])) for x in eval_csv.read_text().splitlines()][-1]
+    assert 0 < killed_at < 640
+    p = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "resumed from" in p.stderr + p.stdout
+    ev = json.loads((run / "eval.json").read_text())
+    assert ev["env_frames"] == 640
+    # curves continue from the checkpoint: strictly increasing steps, no gap, no duplicate
+    for name in ("train/loss", "eval/success"):
+        steps = _csv_steps(run, name)
+        assert steps == sorted(set(steps)), (name, steps)
+    assert _csv_steps(run, "train/loss") == list(range(64, 641, 64))
+    # the replay buffer came back too: the resumed run sampled from the start (no warm-up gap)
+    curves = json.loads((run / "curves.json").read_text())
+    assert [s for s, _ in curves["train/loss"]] == list(range(64, 641, 64))
+
+
+def test_same_seed_same_numbers(tmp_path):
+    outs = []
+    for name in ("a", "b"):
+        run = tmp_path / name
+        cmd = [str(BIN / "rsac-train"), *TINY, "collector.total_frames=256", f"hydra.run.dir={run}"]
+        p = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=300)
+        assert p.returncode == 0, p.stderr[-3000:]
+        ev = json.loads((run / "eval.json").read_text())
+        ev.pop("train_wall_s"), ev.pop("eval_wall_s")
+        curves = json.loads((run / "curves.json").read_text())
+        outs.append((ev, {k: v for k, v in curves.items() if not k.startswith("time/")}))
+    assert outs[0][0] == outs[1][0]
+    assert outs[0][1] == outs[1][1]
+
+
+def test_truncate_csv_logs(tmp_path):
+    f = tmp_path / "scalars" / "train" / "x.csv"
+    f.parent.mkdir(parents=True)
+    f.write_text("0,1.0\n64,2.0\n128,3.0\n192,4.0\n")
+    assert truncate_csv_logs(tmp_path, 128) == 1
+    assert f.read_text() == "0,1.0\n64,2.0\n128,3.0\n"
+
+
+@pytest.mark.parametrize(
+    ("override", "key"),
+    [
+        ("algo.lr=-1", "algo.lr"),
+        ("algo.batch_size=0", "algo.batch_size"),
+        ("algo.alpha=2", "algo.alpha"),
+        ("env.num_headings=0", "env.num_headings"),
+        ("logger.backend=paper", "logger.backend"),
+        ("env.layout=/nonexistent.yaml", "env.layout"),
+        ("env.start=[700,0]", "env.start"),
+        ("expert.dataset=/nonexistent_ds", "expert.dataset"),
+    ],
+)
+def test_bad_values_rejected_with_exit_2(tmp_path, override, key):
+    run = tmp_path / "bad"
+    p = subprocess.run(
+        [str(BIN / "rsac-train"), override, f"hydra.run.dir={run}"], env=ENV, capture_output=True, text=True
+    )
+    assert p.returncode == 2, (override, p.stderr[-2000:])
+    assert key in p.stderr + p.stdout and "Traceback" not in p.stderr
+    assert not (run / "eval.json").exists() and not (run / "checkpoints").exists()
