@@ -83,6 +83,25 @@ def _measure(inputs: dict, big: int, dev: torch.device, seconds: float, sync: Ca
     return results
 
 
+def _expert_rate(seconds: float) -> dict:
+    """Robot-steps/s of the expert (re-planning every step) acting in FieldEnv with moving obstacles."""
+    from rsac_rl.envs import FieldEnv
+    from rsac_rl.planning.expert import ExpertPolicy
+
+    out = {}
+    for n in (1, 256, 1024):
+        env = FieldEnv(num_envs=n, dynamic=True, start="random", target="random")
+        expert = ExpertPolicy.for_env(env, clearance=5.0)
+        td = env.reset()
+        steps, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds or steps < 3:
+            expert(td)
+            _, td = env.step_and_maybe_reset(td)
+            steps += 1
+        out[str(n)] = round(steps * n / (time.perf_counter() - t0))
+    return {"threads": 1, "robots": out}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
@@ -115,6 +134,8 @@ def main(argv: list[str] | None = None) -> int:
     for n_threads in threads:
         torch.set_num_threads(n_threads)
         results[f"threads={n_threads}"] = _measure(inputs, big, dev, args.seconds, sync)
+    torch.set_num_threads(1)
+    results["expert_dynamic_steps_per_s"] = _expert_rate(args.seconds)
     torch.set_num_threads(default_threads)
 
     try:
