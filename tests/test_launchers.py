@@ -1,0 +1,76 @@
+"""Experiment grids through Hydra launchers (joblib, submitit_local) at smoke budgets, then rsac-report."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BIN = Path(sys.executable).parent
+ENV = {**os.environ, "RL_WARNINGS": "0", "RL_LOGGING_LEVEL": "WARNING", "OMP_NUM_THREADS": "1"}
+TINY = [
+    "collector.num_envs=8",
+    "collector.frames_per_batch=64",
+    "collector.total_frames=128",
+    "algo.pretrain_steps=10",
+    "algo.batch_size=32",
+    "algo.utd_ratio=0.1",
+    "expert.frames=256",
+    "expert.episodes=32",
+    "model.hidden=32",
+]
+# two jobs per grid (command-line sweeps override the experiment's own sweep axes)
+GRIDS = {
+    "paper_static": ["env.target=[500,500],[600,600]", "seed=0"],
+    "paper_dynamic": ["env.target=[500,500],[600,600]", "seed=0", "eval.episodes=2"],
+    "compare": ["algo=dqn,rsac", "env=static", "seed=0"],
+    "nstep": ["algo.n_step=1,5", "seed=0"],
+    "ablation": ["+arm=full,no_multistep", "seed=0"],
+}
+
+
+@pytest.mark.parametrize("grid", sorted(GRIDS))
+def test_smoke_grid_through_joblib_and_report(tmp_path, grid):
+    sweep = tmp_path / grid
+    cmd = [
+        str(BIN / "rsac-train"),
+        "-m",
+        f"+experiment={grid}",
+        "hydra/launcher=joblib",
+        "hydra.launcher.n_jobs=2",
+        *GRIDS[grid],
+        *TINY,
+        f"hydra.sweep.dir={sweep}",
+    ]
+    p = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert sorted(f.parent.name for f in sweep.glob("*/eval.json")) == ["0", "1"]
+    out = tmp_path / "report"
+    p = subprocess.run(
+        [str(BIN / "rsac-report"), str(sweep), "--out", str(out)], env=ENV, capture_output=True, text=True, timeout=300
+    )
+    assert p.returncode == 0, p.stderr[-3000:]
+    md = (out / "report.md").read_text()
+    assert "Path length" in md or "Path Length" in md
+    pngs = sorted(f.name for f in out.glob("*.png"))
+    assert any(n.startswith("paths") for n in pngs) and "reward_curves.png" in pngs and "td_error_curves.png" in pngs
+    assert all((out / n).stat().st_size > 1000 for n in pngs)
+
+
+def test_submitit_local_multirun(tmp_path):
+    sweep = tmp_path / "sl"
+    cmd = [
+        str(BIN / "rsac-train"),
+        "-m",
+        "hydra/launcher=submitit_local",
+        "seed=0,1",
+        *TINY,
+        "eval.plots=false",
+        f"hydra.sweep.dir={sweep}",
+    ]
+    p = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert sorted(f.parent.name for f in sweep.glob("*/eval.json")) == ["0", "1"]
