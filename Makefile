@@ -44,14 +44,22 @@ bench: $(STAMP)
 	  echo "== $$b -> $$out"; $(BIN)/python $$b > $$out && cat $$out; \
 	done
 
+GRIDS := paper_static paper_dynamic compare nstep ablation
+LAUNCH ?= hydra/launcher=joblib hydra.launcher.n_jobs=2
+
 sweep: $(STAMP)
-	$(BIN)/rsac-train -m algo.n_step=1,5,10 $(ARGS)
+	OMP_NUM_THREADS=1 $(BIN)/rsac-train -m +experiment=nstep $(LAUNCH) hydra.sweep.dir=multirun/nstep $(ARGS)
+	$(BIN)/rsac-report multirun/nstep
 
 ablation: $(STAMP)
-	$(BIN)/rsac-train -m +experiment=ablation $(ARGS)
+	OMP_NUM_THREADS=1 $(BIN)/rsac-train -m +experiment=ablation $(LAUNCH) hydra.sweep.dir=multirun/ablation $(ARGS)
+	$(BIN)/rsac-report multirun/ablation
 
 paper: $(STAMP)
-	$(BIN)/rsac-train -m +experiment=paper_static $(ARGS)
+	for g in $(GRIDS); do \
+	  OMP_NUM_THREADS=1 $(BIN)/rsac-train -m +experiment=$$g $(LAUNCH) hydra.sweep.dir=multirun/paper/$$g $(ARGS) || exit 1; \
+	done
+	$(BIN)/rsac-report multirun/paper/* --out report
 
 notebooks: $(STAMP)
 	$(BIN)/pip install --quiet jupyterlab && $(BIN)/jupyter lab notebooks/
