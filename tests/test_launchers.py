@@ -2,26 +2,12 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
-import sys
-from pathlib import Path
 
 import pytest
+from smoke import BIN, ENV, tiny
 
-BIN = Path(sys.executable).parent
-ENV = {**os.environ, "RL_WARNINGS": "0", "RL_LOGGING_LEVEL": "WARNING", "OMP_NUM_THREADS": "1"}
-TINY = [
-    "collector.num_envs=8",
-    "collector.frames_per_batch=64",
-    "collector.total_frames=128",
-    "algo.pretrain_steps=10",
-    "algo.batch_size=32",
-    "algo.utd_ratio=0.1",
-    "expert.frames=256",
-    "expert.episodes=32",
-    "model.hidden=32",
-]
+TINY = tiny(collector__total_frames=128, algo__pretrain_steps=10, expert__frames=256)
 # two jobs per grid (command-line sweeps override the experiment's own sweep axes)
 GRIDS = {
     "paper_static": ["env.target=[500,500],[600,600]", "seed=0"],

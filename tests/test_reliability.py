@@ -3,31 +3,17 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
+from smoke import BIN, ENV, tiny
 
 from rsac_rl.resume import truncate_csv_logs
 
-BIN = Path(sys.executable).parent
-ENV = {**os.environ, "RL_WARNINGS": "0", "RL_LOGGING_LEVEL": "WARNING", "OMP_NUM_THREADS": "1"}
-TINY = [
-    "collector.num_envs=8",
-    "collector.frames_per_batch=64",
-    "collector.total_frames=640",
-    "algo.pretrain_steps=20",
-    "algo.batch_size=32",
-    "algo.utd_ratio=0.1",
-    "expert.frames=512",
-    "expert.episodes=32",
-    "model.hidden=32",
-    "checkpoint_interval=1",
-]
+TINY = tiny(collector__total_frames=640, checkpoint_interval=1)
 
 
 def _csv_steps(run: Path, name: str) -> list[int]:

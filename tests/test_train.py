@@ -3,27 +3,13 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import torch
+from smoke import BIN, ENV, tiny
 
-BIN = Path(sys.executable).parent
-ENV = {**os.environ, "RL_WARNINGS": "0", "RL_LOGGING_LEVEL": "WARNING", "OMP_NUM_THREADS": "1"}
-TINY = [
-    "collector.num_envs=8",
-    "collector.frames_per_batch=64",
-    "collector.total_frames=256",
-    "algo.pretrain_steps=20",
-    "algo.batch_size=32",
-    "algo.utd_ratio=0.1",
-    "expert.frames=512",
-    "expert.episodes=32",
-    "model.hidden=32",
-    "checkpoint_interval=2",
-]
+TINY = tiny(checkpoint_interval=2)
 
 
 def run_train(tmp_path: Path, *overrides: str) -> subprocess.CompletedProcess:
