@@ -12,16 +12,6 @@ from torchrl.data import Bounded, Categorical
 from rsac_rl.agents import Updater, make_discrete_sac_loss, make_optimizer, make_sac_loss
 from rsac_rl.models import make_discrete_actor, make_discrete_critic, make_sac_actor, make_sac_critic
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _single_thread():
-    """One intra-op thread: on a shared 2-core box two OpenMP threads can be 30x slower (spin-waits)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 OBS, B, N_ACT = 6, 32, 4
 CONT = Bounded(-1.0, 1.0, shape=(2,))
 DISC = Categorical(N_ACT)

@@ -20,16 +20,6 @@ from rsac_rl.models import (
     make_sac_critic,
 )
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _single_thread():
-    """One intra-op thread: on a shared 2-core box two OpenMP threads can be 30x slower (spin-waits)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 OBS = 7
 
 

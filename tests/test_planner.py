@@ -30,16 +30,6 @@ RING = [  # four rectangles enclosing (300, 300)
 ]
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """The planner's small tensors gain nothing from threads; one thread keeps these tests fast on a
-    busy machine (restored afterwards)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 # ---------------------------------------------------------------- an independent reference planner
 # Exact rational arithmetic (layouts have 3 decimals), Liang-Barsky clipping of each segment against
 # each closed box and a midpoint test on the clipped piece; networkx Dijkstra over the full graph.

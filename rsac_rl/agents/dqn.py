@@ -22,12 +22,11 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
-from torch import nn
 from torchrl.data import OneHot, TensorSpec
 from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
-from tqdm.auto import tqdm
 
+from rsac_rl.agents.pretrain import fit_supervised
 from rsac_rl.models.builders import per_robot_action_spec
 
 __all__ = [
@@ -171,21 +170,16 @@ def pretrain_qnet(
     ``init_()`` afterwards. Returns the per-step losses.
     """
     params = list(loss.value_network_params.flatten_keys().values())
-    opt = torch.optim.Adam(params, lr=lr)
-    g = torch.Generator().manual_seed(seed)
-    history: list[float] = []
     mask_all = complete.reshape(-1).float()
-    for _ in tqdm(range(steps), desc="pretrain Q (margin + MC)", disable=not progress, leave=False):
-        idx = torch.randint(0, demos.shape[0], (batch_size,), generator=g)
+
+    def objective(idx: torch.Tensor) -> torch.Tensor:
         batch = demos[idx]
         q = _q_values(loss, batch)
         m = mask_all[idx]
         q_a = q.gather(-1, batch.get("action").reshape(-1, 1).long()).squeeze(-1)
         mc = ((q_a - returns[idx]).pow(2) * m).sum() / m.sum().clamp(min=1.0)
-        val = q_margin_loss(q, batch.get("expert_action"), margin).mean() + mc
-        opt.zero_grad(set_to_none=True)
-        val.backward()
-        nn.utils.clip_grad_norm_(params, 10.0)
-        opt.step()
-        history.append(float(val.detach()))
-    return history
+        return q_margin_loss(q, batch.get("expert_action"), margin).mean() + mc
+
+    return fit_supervised(
+        params, objective, demos.shape[0], steps, batch_size, lr, seed, "pretrain Q (margin + MC)", progress, 10.0
+    )

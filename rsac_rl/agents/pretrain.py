@@ -64,11 +64,33 @@ class ExpertRegularizedLoss(nn.Module):
         return out
 
 
-def _batches(n: int, batch_size: int, generator: torch.Generator) -> Callable[[], torch.Tensor]:
-    def draw() -> torch.Tensor:
-        return torch.randint(0, n, (batch_size,), generator=generator)
-
-    return draw
+def fit_supervised(
+    params: list[torch.Tensor],
+    objective: Callable[[torch.Tensor], torch.Tensor],
+    num_rows: int,
+    steps: int,
+    batch_size: int,
+    lr: float,
+    seed: int,
+    desc: str,
+    progress: bool = True,
+    max_grad_norm: float | None = None,
+) -> list[float]:
+    """``steps`` Adam steps on ``objective(idx)``, ``idx`` ``[batch_size]`` rows drawn uniformly from
+    ``num_rows`` with a generator seeded by ``seed`` (optionally clipping the gradient norm). Returns the
+    per-step losses. The one loop behind every expert pre-training (BC, MC critic, DQN margin)."""
+    opt = torch.optim.Adam(params, lr=lr)
+    g = torch.Generator().manual_seed(seed)
+    history: list[float] = []
+    for _ in tqdm(range(steps), desc=desc, disable=not progress, leave=False):
+        val = objective(torch.randint(0, num_rows, (batch_size,), generator=g))
+        opt.zero_grad(set_to_none=True)
+        val.backward()
+        if max_grad_norm is not None:
+            nn.utils.clip_grad_norm_(params, max_grad_norm)
+        opt.step()
+        history.append(float(val.detach()))
+    return history
 
 
 def pretrain_actor(
@@ -83,17 +105,13 @@ def pretrain_actor(
 ) -> list[float]:
     """Behaviour cloning: ``steps`` Adam steps on :func:`bc_loss` over flat demos ``[M]``. Returns losses."""
     params = list(loss.actor_network_params.flatten_keys().values())
-    opt = torch.optim.Adam(params, lr=lr)
-    draw = _batches(demos.shape[0], batch_size, torch.Generator().manual_seed(seed))
-    history = []
-    for _ in tqdm(range(steps), desc="pretrain actor (BC)", disable=not progress, leave=False):
-        batch = demos[draw()]
-        val = bc_loss(loss, batch, continuous).mean()
-        opt.zero_grad(set_to_none=True)
-        val.backward()
-        opt.step()
-        history.append(float(val))
-    return history
+
+    def objective(idx: torch.Tensor) -> torch.Tensor:
+        return bc_loss(loss, demos[idx], continuous).mean()
+
+    return fit_supervised(
+        params, objective, demos.shape[0], steps, batch_size, lr, seed, "pretrain actor (BC)", progress
+    )
 
 
 def _q_of(loss: LossModule, i: int, td: TensorDictBase, continuous: bool) -> torch.Tensor:
@@ -119,19 +137,15 @@ def pretrain_critic(
 ) -> list[float]:
     """Regress every critic's ``Q(s, a)`` on the Monte-Carlo ``returns`` ``[M]`` of flat demos ``[M]``."""
     params = list(loss.qvalue_network_params.flatten_keys().values())
-    opt = torch.optim.Adam(params, lr=lr)
-    draw = _batches(demos.shape[0], batch_size, torch.Generator().manual_seed(seed + 1))
     n_q = loss.qvalue_network_params.batch_size[0]
-    history = []
-    for _ in tqdm(range(steps), desc="pretrain critic (MC)", disable=not progress, leave=False):
-        idx = draw()
+
+    def objective(idx: torch.Tensor) -> torch.Tensor:
         batch, g = demos[idx], returns[idx]
-        val = sum(nn.functional.mse_loss(_q_of(loss, i, batch, continuous), g) for i in range(n_q)) / n_q
-        opt.zero_grad(set_to_none=True)
-        val.backward()
-        opt.step()
-        history.append(float(val))
-    return history
+        return sum(nn.functional.mse_loss(_q_of(loss, i, batch, continuous), g) for i in range(n_q)) / n_q
+
+    return fit_supervised(
+        params, objective, demos.shape[0], steps, batch_size, lr, seed + 1, "pretrain critic (MC)", progress
+    )
 
 
 def with_expert_flag(td: TensorDictBase, flag: bool, action_like: torch.Tensor | None = None) -> TensorDict:
