@@ -25,6 +25,8 @@ expert:
   frames: 60000          # demonstration transitions to collect
   random_starts: true    # demonstrations also start from random points (recovering from drift)
   dataset: null          # path of a saved dataset (rsac-expert) to load instead of collecting
+  dagger_rounds: 0       # DAgger rounds after BC: the pre-trained actor drives, the expert labels its states, BC again
+  dagger_steps: null     # BC steps after each DAgger round (null = algo.pretrain_steps)
 
 eval:
   episodes: 1            # episodes per target (one batched rollout); >1 matters for dynamic fields
@@ -34,6 +36,8 @@ eval:
   deterministic: true    # evaluate the policy's mode (mean action)
   max_steps: null        # null = env.max_steps
   plots: true            # write plots/path_*.png
+  env: {}                # env overrides for the final evaluation only, e.g. held-out fields:
+                         # +eval.env.layout_seeds=[100000,110000] (+eval.env.layout=paper, +eval.env.dynamic=true)
 
 logger:
   backend: csv           # csv | tensorboard | wandb | mlflow

@@ -79,7 +79,8 @@ def build_policy(meta: dict[str, Any]) -> TensorDictModuleBase:
 
 
 def load_policy(path: str | Path) -> tuple[TensorDictModuleBase, dict[str, Any]]:
-    """The actor saved in checkpoint ``path`` and the checkpoint's ``policy_meta``.
+    """The actor saved in checkpoint ``path`` and the checkpoint's ``policy_meta`` (plus ``train_env``: the
+    ``env`` config it was trained with, None for checkpoints without one).
 
     Raises:
         ValueError: the file is missing or is not an rsac_rl checkpoint.
@@ -96,4 +97,7 @@ def load_policy(path: str | Path) -> tuple[TensorDictModuleBase, dict[str, Any]]
     actor = build_policy(ckpt["policy_meta"])
     actor.load_state_dict(ckpt["actor"])
     actor.eval()
-    return actor, ckpt["policy_meta"]
+    meta = dict(ckpt["policy_meta"])
+    cfg = ckpt.get("cfg")
+    meta["train_env"] = cfg.get("env") if isinstance(cfg, dict) else None  # the env the policy was trained on
+    return actor, meta

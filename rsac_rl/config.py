@@ -100,15 +100,15 @@ def validate(cfg: DictConfig) -> None:
     """
     _num(cfg, "threads", 0, integer=True, optional=True)
     env = cfg.env
-    for key in ("step_length", "goal_radius", "lidar_range"):
-        _num(env, key, 0, path=f"env.{key}")
-    for key in ("robot_radius", "obstacle_speed", "min_target_distance"):
-        _num(env, key, 0, lo_incl=True, path=f"env.{key}")
-    for key in ("max_steps", "num_headings", "num_envs"):
-        _num(env, key, 0, integer=True, path=f"env.{key}")
-    _num(env, "lidar_rays", 0, lo_incl=True, integer=True, path="env.lidar_rays")
-    if env.action not in ("continuous", "discrete"):
-        _fail("env.action", env.action, "one of continuous, discrete")
+    _validate_env(env, "env")
+    over = cfg.eval.get("env") if "eval" in cfg else None
+    if over:
+        if not isinstance(over, Mapping):
+            _fail("eval.env", over, "must be a mapping of env keys (e.g. {layout_seeds: [100000, 110000]})")
+        unknown = sorted(set(over) - set(ENV_KEYS))
+        if unknown:
+            _fail(f"eval.env.{unknown[0]}", over[unknown[0]], "not an env key: one of " + ", ".join(ENV_KEYS))
+        _validate_env(eval_env_config(cfg), "eval.env")
     if "algo" in cfg:
         a = cfg.algo
         if a.name not in ALGOS:
@@ -124,6 +124,8 @@ def validate(cfg: DictConfig) -> None:
         _num(a, "target_update", 0, 1, path="algo.target_update")
         _num(a, "expert_ratio", 0, 1, lo_incl=True, path="algo.expert_ratio")
         _num(a, "pretrain_steps", 0, lo_incl=True, integer=True, path="algo.pretrain_steps")
+        _num(a, "pretrain_batch_size", 0, integer=True, optional=True, path="algo.pretrain_batch_size")
+        _num(a, "pretrain_lr", 0, optional=True, path="algo.pretrain_lr")
         _num(a, "grad_clip", 0, optional=True, path="algo.grad_clip")
         if a.name in DQN_ALGOS:
             _validate_dqn(a, env)
@@ -148,8 +150,44 @@ def validate(cfg: DictConfig) -> None:
         _num(cfg.expert, "noise", 0, lo_incl=True, path="expert.noise")
         _num(cfg.expert, "episodes", 0, integer=True, path="expert.episodes")
         _num(cfg.expert, "frames", 0, integer=True, path="expert.frames")
+        _num(cfg.expert, "dagger_rounds", 0, lo_incl=True, integer=True, optional=True, path="expert.dagger_rounds")
+        _num(cfg.expert, "dagger_steps", 0, integer=True, optional=True, path="expert.dagger_steps")
     if "logger" in cfg and cfg.logger.backend not in ("csv", "tensorboard", "wandb", "mlflow", "", None):
         _fail("logger.backend", cfg.logger.backend, "one of csv, tensorboard, wandb, mlflow")
+
+
+def _validate_env(env: Mapping[str, Any], prefix: str) -> None:
+    """The numeric and choice keys of an ``env`` group (``prefix`` names it in the message)."""
+    for key in ("step_length", "goal_radius", "lidar_range"):
+        _num(env, key, 0, path=f"{prefix}.{key}")
+    for key in ("robot_radius", "obstacle_speed", "min_target_distance"):
+        _num(env, key, 0, lo_incl=True, path=f"{prefix}.{key}")
+    for key in ("max_steps", "num_headings", "num_envs"):
+        _num(env, key, 0, integer=True, path=f"{prefix}.{key}")
+    _num(env, "lidar_rays", 0, lo_incl=True, integer=True, path=f"{prefix}.lidar_rays")
+    if env.get("action") not in ("continuous", "discrete"):
+        _fail(f"{prefix}.action", env.get("action"), "one of continuous, discrete")
+
+
+def eval_env_config(cfg: DictConfig) -> DictConfig:
+    """The env group the final evaluation uses: ``env`` with the ``eval.env`` overrides merged in (e.g.
+    held-out ``layout_seeds``, another ``layout`` file, ``dynamic: true``); plain ``env`` when there are none."""
+    over = cfg.eval.get("env") if "eval" in cfg else None
+    if not over:
+        return cfg.env
+    return OmegaConf.merge(cfg.env, over)  # type: ignore[return-value]
+
+
+def layout_seed_overlap(train_env: Mapping[str, Any], eval_env: Mapping[str, Any]) -> tuple[int, int] | None:
+    """The ``[low, high)`` range of field seeds both envs draw from when both use ``layout=random``, else None.
+
+    A held-out evaluation (``+experiment=generalist_layouts``) must give None: no evaluated field was trained on.
+    """
+    if train_env.get("layout") != "random" or eval_env.get("layout") != "random":
+        return None
+    (a, b), (c, d) = (tuple(int(v) for v in e.get("layout_seeds", (0, 10_000))) for e in (train_env, eval_env))
+    lo, hi = max(a, c), min(b, d)
+    return (lo, hi) if lo < hi else None
 
 
 def _validate_dqn(a: Mapping[str, Any], env: Mapping[str, Any]) -> None:
@@ -168,3 +206,21 @@ def _validate_dqn(a: Mapping[str, Any], env: Mapping[str, Any]) -> None:
             _fail(f"algo.{key}", a.get(key), "must be true or false")
     if a.get("loss_function", "l2") not in ("l2", "l1", "smooth_l1"):
         _fail("algo.loss_function", a.get("loss_function"), "one of l2, l1, smooth_l1")
+
+
+def eval_env_record(cfg: DictConfig, train_env: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """What ``eval.json`` says about the evaluated env: the ``eval.env`` overrides and, when either side uses
+    random fields, the fields trained on (``train_env``, default ``cfg.env``; ``rsac-eval`` passes the
+    checkpoint's) and evaluated on, and the overlap of their seed ranges (None for a held-out evaluation)."""
+    over = to_plain(cfg.eval.get("env")) or {}
+    rec: dict[str, Any] = {"eval_env": over}
+    ev = eval_env_config(cfg)
+    tr = cfg.env if train_env is None else train_env
+
+    def fields(e: Mapping[str, Any]) -> Any:
+        return to_plain(e.get("layout_seeds", [0, 10_000])) if e.get("layout") == "random" else e.get("layout")
+
+    if tr.get("layout") == "random" or ev.get("layout") == "random":
+        overlap = layout_seed_overlap(tr, ev)
+        rec["layouts"] = {"train": fields(tr), "eval": fields(ev), "overlap": list(overlap) if overlap else None}
+    return rec

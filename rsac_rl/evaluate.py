@@ -224,13 +224,13 @@ def main() -> None:
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import DictConfig
 
-    from rsac_rl.config import ConfigError, conf_dir, env_kwargs, to_plain, validate
+    from rsac_rl.config import ConfigError, conf_dir, env_kwargs, eval_env_config, eval_env_record, to_plain, validate
 
     @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="config")
     def _run(cfg: DictConfig) -> None:
         try:
             validate(cfg)
-            kw = env_kwargs(cfg.env)
+            kw = env_kwargs(eval_env_config(cfg))
             probe = FieldEnv(**{**kw, "num_envs": 1})
             if cfg.get("checkpoint"):
                 from rsac_rl.checkpoint import load_policy
@@ -241,12 +241,12 @@ def main() -> None:
                         f"checkpoint={cfg.checkpoint!r} expects obs_dim {meta['obs_dim']} / action "
                         f"{meta['action']!r}, the env gives {probe.obs_dim} / {probe.action_mode!r}"
                     )
-                name = str(cfg.checkpoint)
+                name, train_env = str(cfg.checkpoint), meta.get("train_env")
             elif cfg.get("policy") == "expert":
                 from rsac_rl.planning.expert import EnvBoundExpert
 
                 policy = EnvBoundExpert(clearance=float(cfg.expert.clearance))
-                name = "expert"
+                name, train_env = "expert", None
             else:
                 raise ConfigError("rsac-eval needs policy=expert or checkpoint=PATH")
         except (ConfigError, ValueError) as e:
@@ -268,7 +268,12 @@ def main() -> None:
             max_steps=cfg.eval.max_steps,
             keep_rollouts=bool(cfg.eval.plots),
         )
-        write_eval_json(result, out_dir / "eval.json", policy=name)
+        record = (
+            eval_env_record(cfg, train_env)
+            if train_env is not None
+            else {"eval_env": to_plain(cfg.eval.get("env")) or {}}
+        )
+        write_eval_json(result, out_dir / "eval.json", policy=name, **record)
         if cfg.eval.plots:
             from rsac_rl.plots import plot_paths
 

@@ -50,7 +50,17 @@ from rsac_rl.agents import (
 )
 from rsac_rl.agents.pretrain import ExpertRegularizedLoss, pretrain_actor, pretrain_critic, with_expert_flag
 from rsac_rl.checkpoint import atomic_save, policy_meta
-from rsac_rl.config import DQN_ALGOS, ConfigError, conf_dir, env_kwargs, to_plain, validate
+from rsac_rl.config import (
+    DQN_ALGOS,
+    ConfigError,
+    conf_dir,
+    env_kwargs,
+    eval_env_config,
+    eval_env_record,
+    layout_seed_overlap,
+    to_plain,
+    validate,
+)
 from rsac_rl.data.expert_dataset import collect_expert_data, load_dataset, mc_returns
 from rsac_rl.data.replay import anneal_beta, make_replay_buffer
 from rsac_rl.envs import FieldEnv
@@ -135,9 +145,12 @@ def make_dqn_agent(cfg: DictConfig, base: FieldEnv) -> tuple[Any, Any, Any, Any,
     return qnet, loss, target, explore, egreedy
 
 
-def expert_demos(cfg: DictConfig, base: FieldEnv) -> TensorDict:
-    """Load ``expert.dataset`` or collect demonstrations for this env config. Returns ``[N, T]``."""
-    if cfg.expert.dataset:
+def expert_demos(cfg: DictConfig, base: FieldEnv, behaviour: Any | None = None, seed_offset: int = 1000) -> TensorDict:
+    """Load ``expert.dataset`` or collect demonstrations for this env config. Returns ``[N, T]``.
+
+    With ``behaviour`` (a DAgger round), that policy acts and the expert labels; the dataset file is not used.
+    """
+    if cfg.expert.dataset and behaviour is None:
         return load_dataset(cfg.expert.dataset, obs_dim=base.obs_dim, action=base.action_mode).to_tensordict()
     return collect_expert_data(
         env_kwargs(cfg.env),
@@ -146,7 +159,8 @@ def expert_demos(cfg: DictConfig, base: FieldEnv) -> TensorDict:
         clearance=float(cfg.expert.clearance),
         noise=float(cfg.expert.noise),
         random_starts=bool(cfg.expert.random_starts),
-        seed=int(cfg.seed) + 1000,
+        seed=int(cfg.seed) + seed_offset,
+        behaviour=behaviour,
     )
 
 
@@ -241,12 +255,31 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     elif a.expert_pretrain and demos is not None and int(a.pretrain_steps) > 0:
         t0 = time.perf_counter()
         flat = demos.reshape(-1)
-        steps, bs, lr = int(a.pretrain_steps), int(a.batch_size), float(a.lr)
-        bc = pretrain_actor(core_loss, flat, steps, bs, lr, continuous, seed=int(cfg.seed))
+        steps, bs = int(a.pretrain_steps), int(a.get("pretrain_batch_size") or a.batch_size)
+        lr = float(a.get("pretrain_lr") or a.lr)
+        sup = dict(continuous=continuous, cosine=bool(a.get("pretrain_cosine", False)))
+        bc = pretrain_actor(core_loss, flat, steps, bs, lr, seed=int(cfg.seed), **sup)
+        rounds = int(cfg.expert.get("dagger_rounds", 0) or 0)
+        for r in range(rounds):  # DAgger: the expert labels the states the pre-trained actor visits
+            extra = expert_demos(cfg, base, behaviour=actor, seed_offset=2000 + r)
+            demos = torch.cat([demos, extra], 0)
+            flat = demos.reshape(-1)
+            dsteps = int(cfg.expert.get("dagger_steps") or steps)
+            bc = pretrain_actor(core_loss, flat, dsteps, bs, lr, seed=int(cfg.seed) + r + 1, **sup)
+            logger.log({f"pretrain/dagger_{r}_bc_loss": bc[-1], "expert/frames": demos.numel()}, 0)
+        if rounds:
+            atomic_save(demos, demo_file)
         g = mc_returns(demos, float(a.gamma)).reshape(-1)
         keep = demos["episode_complete"].reshape(-1)
-        qc = pretrain_critic(core_loss, flat[keep], g[keep], steps, bs, lr, continuous, seed=int(cfg.seed))
+        qc = pretrain_critic(core_loss, flat[keep], g[keep], steps, bs, lr, seed=int(cfg.seed), **sup)
         target_updater.init_()  # target critics start as copies of the pre-trained critics
+        pre = {
+            "policy_meta": meta,
+            "actor": actor.state_dict(),
+            "frames": 0,
+            "cfg": OmegaConf.to_container(cfg, resolve=True),
+        }
+        atomic_save(pre, run_dir / "checkpoints" / "pretrained.pt")  # the policy before RL (rsac-eval it)
         logger.log(
             {
                 "pretrain/bc_loss": bc[-1],
@@ -414,10 +447,11 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     if cfg.eval.get("use_best", False):
         actor.load_state_dict(torch.load(run_dir / "checkpoints" / "best.pt", weights_only=False)["actor"])
 
-    # ---- evaluation with the project's evaluator
+    # ---- evaluation with the project's evaluator (on the env with the eval.env overrides, e.g. held-out fields)
+    final_kw = env_kwargs(eval_env_config(cfg))
     result = evaluate(
         actor,
-        eval_kw,
+        final_kw,
         targets=to_plain(cfg.eval.targets),
         episodes=int(cfg.eval.episodes),
         start=to_plain(cfg.eval.get("start")),
@@ -430,12 +464,17 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     for row in result["targets"].values():
         logger.log({f"eval/final_{k}": v for k, v in row.items() if isinstance(v, int | float)}, frames)
     out = write_eval_json(
-        result, run_dir / "eval.json", train_wall_s=round(train_wall, 2), env_frames=frames, algo=str(a.name)
+        result,
+        run_dir / "eval.json",
+        train_wall_s=round(train_wall, 2),
+        env_frames=frames,
+        algo=str(a.name),
+        **eval_env_record(cfg),
     )
     if cfg.eval.plots:
         from rsac_rl.plots import plot_paths
 
-        plot_paths(result["rollouts"], run_dir / "plots", FieldEnv(**{**eval_kw, "num_envs": 1}))
+        plot_paths(result["rollouts"], run_dir / "plots", FieldEnv(**{**final_kw, "num_envs": 1}))
         # the evaluated episodes (positions, obstacles, outcomes) for reports and notebooks
         torch.save({k: v.to_dict() for k, v in result["rollouts"].items()}, run_dir / "rollouts.pt")
     (run_dir / "curves.json").write_text(json.dumps(logger.history))
@@ -463,6 +502,22 @@ def _quick_eval(actor: Any, kw: dict[str, Any], target: Any, seed: int) -> dict[
     return {"success": float(s), "path_length": float(pl)}
 
 
+def check_eval_env(cfg: DictConfig, train_env: FieldEnv) -> FieldEnv:
+    """Build the evaluation env (``eval.env`` overrides) once; it must give the policy the same observation
+    size and action mode as ``train_env``. Raises ConfigError / ValueError. Warns when random fields overlap."""
+    ev = eval_env_config(cfg)
+    probe = FieldEnv(**env_kwargs(ev, num_envs=1))
+    if (probe.obs_dim, probe.action_mode) != (train_env.obs_dim, train_env.action_mode):
+        raise ConfigError(
+            f"eval.env gives observations of size {probe.obs_dim} / {probe.action_mode!r} actions, the policy "
+            f"is trained on {train_env.obs_dim} / {train_env.action_mode!r} (keep lidar_rays and action)"
+        )
+    overlap = layout_seed_overlap(cfg.env, ev)
+    if overlap is not None and cfg.eval.get("env"):
+        log.warning("evaluation fields %s overlap the training fields: not a held-out evaluation", list(overlap))
+    return probe
+
+
 def main() -> None:
     """Console script ``rsac-train`` (Hydra app over ``conf/``; ``-m`` for multirun sweeps)."""
     import hydra
@@ -473,7 +528,8 @@ def main() -> None:
         run_dir = Path(HydraConfig.get().runtime.output_dir)
         try:
             validate(cfg)
-            FieldEnv(**env_kwargs(cfg.env, num_envs=1))  # geometry and layout errors before any work
+            train_env = FieldEnv(**env_kwargs(cfg.env, num_envs=1))  # geometry and layout errors before any work
+            check_eval_env(cfg, train_env)
             if cfg.expert.dataset:
                 load_dataset(
                     cfg.expert.dataset,

@@ -11,6 +11,9 @@ alpha: 0.6               # PER priority exponent
 beta: 0.4                # PER importance-sampling exponent, annealed to 1 over training
 expert_pretrain: true    # supervised pre-training of actor and critic on expert experience (Section 3.2)
 pretrain_steps: 3000     # gradient steps of pre-training
+pretrain_batch_size: null  # batch of pre-training (null = batch_size)
+pretrain_lr: null        # learning rate of pre-training (null = lr)
+pretrain_cosine: false   # pre-training learning rate decays to 0 on a cosine
 expert_ratio: 0.5        # share of each RL batch drawn from the expert demonstrations (0 = none)
 bc_weight: 0.4           # BC term kept in the actor loss during RL, in units of mean|Q| (TD3+BC; 0 = pure SAC)
 utd_ratio: 0.25          # gradient updates per collected robot-step

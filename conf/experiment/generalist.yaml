@@ -11,8 +11,13 @@ env:
 expert:
   frames: 200000
   episodes: 512
+  dagger_rounds: 2        # the BC actor drives twice more, the expert labels where it goes (600k frames)
+  dagger_steps: 10000
 algo:
-  pretrain_steps: 10000
+  pretrain_steps: 10000   # BC before DAgger, and the MC critic pre-training
+  pretrain_batch_size: 512
+  pretrain_cosine: true
+  pretrain_lr: 1.0e-3
   buffer_size: 200000
 collector:
   total_frames: 20000

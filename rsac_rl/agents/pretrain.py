@@ -75,11 +75,14 @@ def fit_supervised(
     desc: str,
     progress: bool = True,
     max_grad_norm: float | None = None,
+    cosine: bool = False,
 ) -> list[float]:
     """``steps`` Adam steps on ``objective(idx)``, ``idx`` ``[batch_size]`` rows drawn uniformly from
-    ``num_rows`` with a generator seeded by ``seed`` (optionally clipping the gradient norm). Returns the
-    per-step losses. The one loop behind every expert pre-training (BC, MC critic, DQN margin)."""
+    ``num_rows`` with a generator seeded by ``seed`` (optionally clipping the gradient norm; ``cosine``:
+    the learning rate decays from ``lr`` to 0 on a cosine). Returns the per-step losses. The one loop behind
+    every expert pre-training (BC, MC critic, DQN margin)."""
     opt = torch.optim.Adam(params, lr=lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(steps, 1)) if cosine else None
     g = torch.Generator().manual_seed(seed)
     history: list[float] = []
     for _ in tqdm(range(steps), desc=desc, disable=not progress, leave=False):
@@ -89,6 +92,8 @@ def fit_supervised(
         if max_grad_norm is not None:
             nn.utils.clip_grad_norm_(params, max_grad_norm)
         opt.step()
+        if sched is not None:
+            sched.step()
         history.append(float(val.detach()))
     return history
 
@@ -102,6 +107,7 @@ def pretrain_actor(
     continuous: bool,
     seed: int = 0,
     progress: bool = True,
+    cosine: bool = False,
 ) -> list[float]:
     """Behaviour cloning: ``steps`` Adam steps on :func:`bc_loss` over flat demos ``[M]``. Returns losses."""
     params = list(loss.actor_network_params.flatten_keys().values())
@@ -110,7 +116,7 @@ def pretrain_actor(
         return bc_loss(loss, demos[idx], continuous).mean()
 
     return fit_supervised(
-        params, objective, demos.shape[0], steps, batch_size, lr, seed, "pretrain actor (BC)", progress
+        params, objective, demos.shape[0], steps, batch_size, lr, seed, "pretrain actor (BC)", progress, cosine=cosine
     )
 
 
@@ -134,6 +140,7 @@ def pretrain_critic(
     continuous: bool,
     seed: int = 0,
     progress: bool = True,
+    cosine: bool = False,
 ) -> list[float]:
     """Regress every critic's ``Q(s, a)`` on the Monte-Carlo ``returns`` ``[M]`` of flat demos ``[M]``."""
     params = list(loss.qvalue_network_params.flatten_keys().values())
@@ -144,7 +151,16 @@ def pretrain_critic(
         return sum(nn.functional.mse_loss(_q_of(loss, i, batch, continuous), g) for i in range(n_q)) / n_q
 
     return fit_supervised(
-        params, objective, demos.shape[0], steps, batch_size, lr, seed + 1, "pretrain critic (MC)", progress
+        params,
+        objective,
+        demos.shape[0],
+        steps,
+        batch_size,
+        lr,
+        seed + 1,
+        "pretrain critic (MC)",
+        progress,
+        cosine=cosine,
     )
 
 

@@ -24,6 +24,7 @@ from typing import Any
 
 import torch
 from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
 from rsac_rl.envs import FieldEnv
@@ -45,6 +46,7 @@ def collect_expert_data(
     random_starts: bool = True,
     seed: int = 0,
     progress: bool = True,
+    behaviour: Any | None = None,
 ) -> TensorDict:
     """Roll the expert out for ``ceil(frames / num_envs)`` steps of ``num_envs`` robots.
 
@@ -53,6 +55,9 @@ def collect_expert_data(
         frames: transitions wanted (rounded up to a multiple of ``num_envs``).
         clearance, noise: the expert's (see :class:`ExpertPolicy`).
         random_starts: start every episode at a random free point instead of ``env.start``.
+        behaviour: DAgger (Ross et al. 2011): when given, this policy (e.g. the pre-trained actor, run in
+            deterministic mode) chooses the executed ``action`` and the expert only labels the states it
+            visits (``expert_action``), so the labels cover the learner's own mistakes.
 
     Returns:
         TensorDict ``[num_envs, T]`` (keys in the module docstring).
@@ -67,8 +72,14 @@ def collect_expert_data(
     T = -(-frames // num_envs)
     td = env.reset()
     steps = []
-    for _ in tqdm(range(T), desc="expert demos", unit="step", disable=not progress, leave=False):
+    desc = "expert demos" if behaviour is None else "DAgger rollout"
+    for _ in tqdm(range(T), desc=desc, unit="step", disable=not progress, leave=False):
         expert(td)
+        if behaviour is not None:
+            label = td["expert_action"]
+            with set_exploration_type(ExplorationType.DETERMINISTIC):
+                behaviour(td)
+            td["action"] = td["action"].to(label.dtype).reshape(label.shape)
         out, td = env.step_and_maybe_reset(td)
         row = out.select(*_KEEP, *(("next", k) for k in _KEEP_NEXT))
         steps.append(row)
