@@ -46,17 +46,19 @@ def test_smoke_grid_through_joblib_and_report(tmp_path, grid):
     assert all((out / n).stat().st_size > 1000 for n in pngs)
 
 
-def test_submitit_local_multirun(tmp_path):
-    sweep = tmp_path / "sl"
-    cmd = [
-        str(BIN / "rsac-train"),
-        "-m",
-        "hydra/launcher=submitit_local",
-        "seed=0,1",
-        *TINY,
-        "eval.plots=false",
-        f"hydra.sweep.dir={sweep}",
-    ]
+def _two_seed_multirun(tmp_path, *launcher: str) -> None:
+    sweep = tmp_path / "sweep"
+    cmd = [str(BIN / "rsac-train"), "-m", *launcher, "seed=0,1", *TINY, "eval.plots=false", f"hydra.sweep.dir={sweep}"]
     p = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     assert sorted(f.parent.name for f in sweep.glob("*/eval.json")) == ["0", "1"]
+
+
+def test_submitit_local_multirun(tmp_path):
+    _two_seed_multirun(tmp_path, "hydra/launcher=submitit_local")
+
+
+def test_ray_local_multirun(tmp_path):
+    """The optional Ray launcher (``pip install -e '.[ray]'``): a local Ray cluster runs both jobs."""
+    pytest.importorskip("hydra_plugins.hydra_ray_launcher")
+    _two_seed_multirun(tmp_path, "hydra/launcher=ray", "+hydra.launcher.ray.init.num_cpus=2")
