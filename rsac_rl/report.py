@@ -434,12 +434,30 @@ def _sortable(v: Any) -> tuple[int, Any]:
     return (2, str(v))
 
 
+#: Values of a config key that mean "this feature is off" (see :func:`drop_neutral_new_keys`).
+NEUTRAL_VALUES: tuple[Any, ...] = (None, False, 0, (), "")
+
+
+def drop_neutral_new_keys(configs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Configs with the keys that only some runs have removed where their value is neutral (None, false,
+    0, empty): a key added to ``conf/`` after older runs were made, left at its do-nothing default, does not
+    split those runs into two arms. A key set to anything else in some run still separates it."""
+    configs = [dict(c) for c in configs]
+    every = set.intersection(*(set(c) for c in configs)) if configs else set()
+    for c in configs:
+        for k in [k for k in c if k not in every]:
+            v = c[k]
+            if any(v is n or (type(v) is type(n) and v == n) for n in NEUTRAL_VALUES):
+                del c[k]
+    return configs
+
+
 def group_runs(runs: Sequence[Run], ignore: Sequence[str] = ()) -> list[Section]:
     """Group runs into arms (same :func:`arm_config`) and sections (static first), label and order the arms
     (the paper's table order for paper labels, else by the differing config values), runs by seed."""
     arms: dict[Any, Arm] = {}
-    for r in runs:
-        cfg = arm_config(r, ignore)
+    configs = drop_neutral_new_keys([arm_config(r, ignore) for r in runs])
+    for r, cfg in zip(runs, configs, strict=True):
         key = tuple(sorted((k, _hashable(v)) for k, v in cfg.items()))
         arms.setdefault(key, Arm(config=cfg)).runs.append(r)
     sections = []

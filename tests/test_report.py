@@ -22,6 +22,7 @@ from rsac_rl.report import (
     arm_labels,
     bootstrap_ci,
     curve_band,
+    drop_neutral_new_keys,
     main,
     paper_reference,
 )
@@ -440,3 +441,15 @@ def test_report_from_a_real_tiny_multirun(tmp_path):
     md = (sweep / "report.md").read_text()
     assert "### Steps and path length" in md and "| (500, 500) | algo.n_step=1 | 1 |" in md
     assert_figures(sweep)
+
+
+def test_keys_added_later_at_neutral_values_do_not_split_arms():
+    old = {"algo.n_step": 5, "seed_free": 1}
+    new = {"algo.n_step": 5, "seed_free": 1, "expert.dagger_rounds": 0, "eval.env": (), "algo.pretrain_lr": None}
+    on = {**new, "expert.dagger_rounds": 2}
+    a, b, c = drop_neutral_new_keys([old, new, on])
+    assert a == b == old  # the new keys at their do-nothing values vanish
+    assert c == {**old, "expert.dagger_rounds": 2}  # a key that is switched on still separates its run
+    # keys every run has are kept whatever their value (a false that all runs share is still compared)
+    x, y = drop_neutral_new_keys([{"model.residual": False}, {"model.residual": True}])
+    assert x == {"model.residual": False} and y == {"model.residual": True}
