@@ -48,6 +48,8 @@ __all__ = [
     "run_table",
     "open_sweep",
     "run_tiny_sweep",
+    "tiny_overrides",
+    "TINY_BUDGET",
 ]
 
 #: Arms of the demo sweeps: ``{kind: {override: profile}}``. A profile sets the synthetic curves (``tau``:
@@ -188,6 +190,28 @@ def demo_sweep(
     return root
 
 
+#: The smallest budget that runs every phase of ``rsac-train`` (expert demos, pre-training, RL, evaluation)
+#: in a few seconds; far too short to learn anything. Shared by :func:`run_tiny_sweep` and the smoke tests.
+TINY_BUDGET: dict[str, object] = {
+    "collector.num_envs": 8,
+    "collector.frames_per_batch": 64,
+    "collector.total_frames": 256,
+    "algo.pretrain_steps": 20,
+    "algo.batch_size": 32,
+    "algo.utd_ratio": 0.1,
+    "expert.frames": 512,
+    "expert.episodes": 32,
+    "model.hidden": 32,
+}
+
+
+def tiny_overrides(**changes: object) -> list[str]:
+    """:data:`TINY_BUDGET` as Hydra overrides; ``tiny_overrides(collector__total_frames=640)`` changes or adds
+    one key (``__`` stands for ``.``)."""
+    cfg = {**TINY_BUDGET, **{k.replace("__", "."): v for k, v in changes.items()}}
+    return [f"{k}={v}" for k, v in cfg.items()]
+
+
 def run_tiny_sweep(
     sweep_dir: str | Path,
     n_steps: Sequence[int] = (1, 5),
@@ -210,16 +234,7 @@ def run_tiny_sweep(
         "-m",
         f"seed={int(seed)}",
         f"algo.n_step={','.join(str(int(n)) for n in n_steps)}",
-        "collector.num_envs=8",
-        "collector.frames_per_batch=64",
-        "collector.total_frames=256",
-        "algo.pretrain_steps=20",
-        "algo.batch_size=32",
-        "algo.utd_ratio=0.1",
-        "expert.frames=512",
-        "expert.episodes=32",
-        "model.hidden=32",
-        "eval.max_steps=300",
+        *tiny_overrides(eval__max_steps=300),
         *extra,
         f"hydra.sweep.dir={sweep}",
     ]
