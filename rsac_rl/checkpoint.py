@@ -79,8 +79,7 @@ def build_policy(meta: dict[str, Any]) -> TensorDictModuleBase:
 
 
 def load_policy(path: str | Path) -> tuple[TensorDictModuleBase, dict[str, Any]]:
-    """The actor saved in checkpoint ``path`` and the checkpoint's ``policy_meta`` (plus ``train_env``: the
-    ``env`` config it was trained with, None for checkpoints without one).
+    """The actor saved in checkpoint ``path`` and the checkpoint's ``policy_meta``.
 
     Raises:
         ValueError: the file is missing or is not an rsac_rl checkpoint.
@@ -97,7 +96,10 @@ def load_policy(path: str | Path) -> tuple[TensorDictModuleBase, dict[str, Any]]
     actor = build_policy(ckpt["policy_meta"])
     actor.load_state_dict(ckpt["actor"])
     actor.eval()
-    meta = dict(ckpt["policy_meta"])
-    cfg = ckpt.get("cfg")
-    meta["train_env"] = cfg.get("env") if isinstance(cfg, dict) else None  # the env the policy was trained on
-    return actor, meta
+    return actor, ckpt["policy_meta"]
+
+
+def trained_env(path: str | Path) -> dict[str, Any] | None:
+    """The ``env`` config checkpoint ``path`` was trained with (None when it has no config saved)."""
+    cfg = torch.load(Path(path), map_location="cpu", weights_only=False).get("cfg")
+    return cfg.get("env") if isinstance(cfg, dict) else None

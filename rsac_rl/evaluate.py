@@ -233,7 +233,7 @@ def main() -> None:
             kw = env_kwargs(eval_env_config(cfg))
             probe = FieldEnv(**{**kw, "num_envs": 1})
             if cfg.get("checkpoint"):
-                from rsac_rl.checkpoint import load_policy
+                from rsac_rl.checkpoint import load_policy, trained_env
 
                 policy, meta = load_policy(cfg.checkpoint)
                 if meta["obs_dim"] != probe.obs_dim or meta["action"] != probe.action_mode:
@@ -241,7 +241,7 @@ def main() -> None:
                         f"checkpoint={cfg.checkpoint!r} expects obs_dim {meta['obs_dim']} / action "
                         f"{meta['action']!r}, the env gives {probe.obs_dim} / {probe.action_mode!r}"
                     )
-                name, train_env = str(cfg.checkpoint), meta.get("train_env")
+                name, train_env = str(cfg.checkpoint), trained_env(cfg.checkpoint)
             elif cfg.get("policy") == "expert":
                 from rsac_rl.planning.expert import EnvBoundExpert
 

@@ -100,7 +100,7 @@ def test_goal_conditioned_learnability_and_unseen_layout_eval(tmp_path: Path) ->
         "expert.frames=40000",
         "expert.episodes=256",
         "expert.dagger_rounds=1",
-        "expert.dagger_steps=1000",
+        "expert.dagger_steps=4000",
         "algo.pretrain_steps=1500",
         "algo.batch_size=256",
         "model.hidden=128",
