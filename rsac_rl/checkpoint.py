@@ -78,8 +78,8 @@ def build_policy(meta: dict[str, Any]) -> TensorDictModuleBase:
     return make_discrete_actor(meta["obs_dim"], spec, int(m["hidden"]), int(m["depth"]), bool(m["residual"]))
 
 
-def load_policy(path: str | Path) -> tuple[TensorDictModuleBase, dict[str, Any]]:
-    """The actor saved in checkpoint ``path`` and the checkpoint's ``policy_meta``.
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    """The contents of checkpoint ``path`` (``policy_meta``, ``actor``, and ``cfg`` / ``loss`` / ... when saved).
 
     Raises:
         ValueError: the file is missing or is not an rsac_rl checkpoint.
@@ -93,13 +93,24 @@ def load_policy(path: str | Path) -> tuple[TensorDictModuleBase, dict[str, Any]]
         raise ValueError(f"checkpoint: cannot read {str(p)!r}: {e}") from None
     if not isinstance(ckpt, dict) or "policy_meta" not in ckpt or "actor" not in ckpt:
         raise ValueError(f"checkpoint: {str(p)!r} is not an rsac_rl checkpoint (no policy_meta/actor)")
+    return ckpt
+
+
+def load_policy(source: str | Path | dict[str, Any]) -> tuple[TensorDictModuleBase, dict[str, Any]]:
+    """The actor saved in a checkpoint (its path, or what :func:`read_checkpoint` returned) and its
+    ``policy_meta``.
+
+    Raises:
+        ValueError: the file is missing or is not an rsac_rl checkpoint.
+    """
+    ckpt = source if isinstance(source, dict) else read_checkpoint(source)
     actor = build_policy(ckpt["policy_meta"])
     actor.load_state_dict(ckpt["actor"])
     actor.eval()
     return actor, ckpt["policy_meta"]
 
 
-def trained_env(path: str | Path) -> dict[str, Any] | None:
-    """The ``env`` config checkpoint ``path`` was trained with (None when it has no config saved)."""
-    cfg = torch.load(Path(path), map_location="cpu", weights_only=False).get("cfg")
+def trained_env(ckpt: dict[str, Any]) -> dict[str, Any] | None:
+    """The ``env`` config a checkpoint (:func:`read_checkpoint`) was trained with; None when it has no config."""
+    cfg = ckpt.get("cfg")
     return cfg.get("env") if isinstance(cfg, dict) else None

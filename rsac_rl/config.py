@@ -208,14 +208,15 @@ def _validate_dqn(a: Mapping[str, Any], env: Mapping[str, Any]) -> None:
         _fail("algo.loss_function", a.get("loss_function"), "one of l2, l1, smooth_l1")
 
 
-def eval_env_record(cfg: DictConfig, train_env: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """What ``eval.json`` says about the evaluated env: the ``eval.env`` overrides and, when either side uses
-    random fields, the fields trained on (``train_env``, default ``cfg.env``; ``rsac-eval`` passes the
-    checkpoint's) and evaluated on, and the overlap of their seed ranges (None for a held-out evaluation)."""
-    over = to_plain(cfg.eval.get("env")) or {}
-    rec: dict[str, Any] = {"eval_env": over}
-    ev = eval_env_config(cfg)
-    tr = cfg.env if train_env is None else train_env
+def eval_env_record(cfg: DictConfig, train_env: Mapping[str, Any] | None) -> dict[str, Any]:
+    """What ``eval.json`` says about the evaluated env: the ``eval.env`` overrides and, when the policy's
+    training env is known (``train_env``: ``cfg.env`` in ``rsac-train``, the checkpoint's in ``rsac-eval``, None
+    for the expert) and either side uses random fields, the fields trained on and evaluated on and the
+    overlap of their seed ranges (None for a held-out evaluation)."""
+    rec: dict[str, Any] = {"eval_env": to_plain(cfg.eval.get("env")) or {}}
+    if train_env is None:
+        return rec
+    ev, tr = eval_env_config(cfg), train_env
 
     def fields(e: Mapping[str, Any]) -> Any:
         return to_plain(e.get("layout_seeds", [0, 10_000])) if e.get("layout") == "random" else e.get("layout")

@@ -233,15 +233,16 @@ def main() -> None:
             kw = env_kwargs(eval_env_config(cfg))
             probe = FieldEnv(**{**kw, "num_envs": 1})
             if cfg.get("checkpoint"):
-                from rsac_rl.checkpoint import load_policy, trained_env
+                from rsac_rl.checkpoint import load_policy, read_checkpoint, trained_env
 
-                policy, meta = load_policy(cfg.checkpoint)
+                ckpt = read_checkpoint(cfg.checkpoint)
+                policy, meta = load_policy(ckpt)
                 if meta["obs_dim"] != probe.obs_dim or meta["action"] != probe.action_mode:
                     raise ConfigError(
                         f"checkpoint={cfg.checkpoint!r} expects obs_dim {meta['obs_dim']} / action "
                         f"{meta['action']!r}, the env gives {probe.obs_dim} / {probe.action_mode!r}"
                     )
-                name, train_env = str(cfg.checkpoint), trained_env(cfg.checkpoint)
+                name, train_env = str(cfg.checkpoint), trained_env(ckpt)
             elif cfg.get("policy") == "expert":
                 from rsac_rl.planning.expert import EnvBoundExpert
 
@@ -268,12 +269,7 @@ def main() -> None:
             max_steps=cfg.eval.max_steps,
             keep_rollouts=bool(cfg.eval.plots),
         )
-        record = (
-            eval_env_record(cfg, train_env)
-            if train_env is not None
-            else {"eval_env": to_plain(cfg.eval.get("env")) or {}}
-        )
-        write_eval_json(result, out_dir / "eval.json", policy=name, **record)
+        write_eval_json(result, out_dir / "eval.json", policy=name, **eval_env_record(cfg, train_env))
         if cfg.eval.plots:
             from rsac_rl.plots import plot_paths
 

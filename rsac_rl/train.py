@@ -230,6 +230,18 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         algo=str(a.name),
         dueling=bool(a.get("dueling", False)),
     )
+    resolved_cfg = OmegaConf.to_container(cfg, resolve=True)
+
+    def policy_record(frames: int) -> dict[str, Any]:
+        """What every saved policy holds (``rsac-eval checkpoint=...`` and :func:`~rsac_rl.checkpoint.load_policy`
+        read it): the actor, the losses' networks, the frame count and the resolved config."""
+        return {
+            "policy_meta": meta,
+            "actor": actor.state_dict(),
+            "loss": core_loss.state_dict(),
+            "frames": frames,
+            "cfg": resolved_cfg,
+        }
 
     # ---- offline expert experience (§3.2)
     demos = None
@@ -260,11 +272,11 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         sup = dict(continuous=continuous, cosine=bool(a.get("pretrain_cosine", False)))
         bc = pretrain_actor(core_loss, flat, steps, bs, lr, seed=int(cfg.seed), **sup)
         rounds = int(cfg.expert.get("dagger_rounds", 0) or 0)
+        dsteps = int(cfg.expert.get("dagger_steps") or steps)
         for r in range(rounds):  # DAgger: the expert labels the states the pre-trained actor visits
             extra = expert_demos(cfg, base, behaviour=actor, seed_offset=2000 + r)
             demos = torch.cat([demos, extra], 0)
             flat = demos.reshape(-1)
-            dsteps = int(cfg.expert.get("dagger_steps") or steps)
             bc = pretrain_actor(core_loss, flat, dsteps, bs, lr, seed=int(cfg.seed) + r + 1, **sup)
             logger.log({f"pretrain/dagger_{r}_bc_loss": bc[-1], "expert/frames": demos.numel()}, 0)
         if rounds:
@@ -273,13 +285,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         keep = demos["episode_complete"].reshape(-1)
         qc = pretrain_critic(core_loss, flat[keep], g[keep], steps, bs, lr, seed=int(cfg.seed), **sup)
         target_updater.init_()  # target critics start as copies of the pre-trained critics
-        pre = {
-            "policy_meta": meta,
-            "actor": actor.state_dict(),
-            "frames": 0,
-            "cfg": OmegaConf.to_container(cfg, resolve=True),
-        }
-        atomic_save(pre, run_dir / "checkpoints" / "pretrained.pt")  # the policy before RL (rsac-eval it)
+        atomic_save(policy_record(0), run_dir / "checkpoints" / "pretrained.pt")  # the policy before RL
         logger.log(
             {
                 "pretrain/bc_loss": bc[-1],
@@ -355,13 +361,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         """Quick deterministic eval, then checkpoints/last.pt and (if it improved) best.pt."""
         score = _quick_eval(actor, eval_kw, eval_target, int(cfg.seed))
         logger.log({f"eval/{k}": v for k, v in score.items()}, frames)
-        state = {
-            "policy_meta": meta,
-            "actor": actor.state_dict(),
-            "loss": core_loss.state_dict(),
-            "frames": frames,
-            "cfg": OmegaConf.to_container(cfg, resolve=True),
-        }
+        state = policy_record(frames)
         if egreedy is not None:
             state["exploration"] = egreedy.state_dict()  # current epsilon
         atomic_save(state, run_dir / "checkpoints" / "last.pt")
@@ -469,7 +469,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         train_wall_s=round(train_wall, 2),
         env_frames=frames,
         algo=str(a.name),
-        **eval_env_record(cfg),
+        **eval_env_record(cfg, cfg.env),
     )
     if cfg.eval.plots:
         from rsac_rl.plots import plot_paths
@@ -502,7 +502,7 @@ def _quick_eval(actor: Any, kw: dict[str, Any], target: Any, seed: int) -> dict[
     return {"success": float(s), "path_length": float(pl)}
 
 
-def check_eval_env(cfg: DictConfig, train_env: FieldEnv) -> FieldEnv:
+def check_eval_env(cfg: DictConfig, train_env: FieldEnv) -> None:
     """Build the evaluation env (``eval.env`` overrides) once; it must give the policy the same observation
     size and action mode as ``train_env``. Raises ConfigError / ValueError. Warns when random fields overlap."""
     ev = eval_env_config(cfg)
@@ -515,7 +515,6 @@ def check_eval_env(cfg: DictConfig, train_env: FieldEnv) -> FieldEnv:
     overlap = layout_seed_overlap(cfg.env, ev)
     if overlap is not None and cfg.eval.get("env"):
         log.warning("evaluation fields %s overlap the training fields: not a held-out evaluation", list(overlap))
-    return probe
 
 
 def main() -> None:

@@ -8,13 +8,13 @@ The dueling aggregation ``Q = V + A - mean(A)`` of the D3QN network is checked b
 from __future__ import annotations
 
 import json
-import subprocess
 
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
+from smoke import score_checkpoint
 from tensordict import TensorDict
-from test_train import BIN, ENV, run_train  # the sibling test module (tests/ is on sys.path)
+from test_train import run_train  # the sibling test module (tests/ is on sys.path)
 from torch import nn
 from torchrl.data import Categorical
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -304,17 +304,13 @@ def test_cli_smoke_dqn_d3qn(tmp_path, algo: str, extra: list[str]) -> None:
     # the checkpointed greedy actor holds the trained online weights
     online = {k.removeprefix("value_network_params."): v for k, v in ckpt["loss"].items()}
     assert all(torch.equal(v, online[k]) for k, v in ckpt["actor"].items())
-    ev_dir = tmp_path / "eval"
-    cmd = [
-        str(BIN / "rsac-eval"),
-        f"checkpoint={run / 'checkpoints' / 'last.pt'}",
+    ev = score_checkpoint(
+        run / "checkpoints" / "last.pt",
+        tmp_path / "eval",
         f"algo={algo}",  # selects env.action=discrete, as the checkpoint needs
         "eval.episodes=2",
         "eval.plots=false",
         "env.max_steps=200",
-        f"hydra.run.dir={ev_dir}",
-    ]
-    p = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr[-3000:]
-    row = json.loads((ev_dir / "eval.json").read_text())["targets"]["500,500"]
+    )
+    row = ev["targets"]["500,500"]
     assert row["episodes"] == 2 and row["optimal_path_length"] > 0

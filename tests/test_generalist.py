@@ -4,13 +4,12 @@ and a small goal-conditioned learnability run."""
 from __future__ import annotations
 
 import json
-import subprocess
 from pathlib import Path
 
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
-from smoke import BIN, ENV, tiny
+from smoke import run_cli, score_checkpoint, tiny
 
 from rsac_rl.config import (
     ConfigError,
@@ -58,14 +57,15 @@ def test_generalist_layouts_trains_and_evaluates_on_disjoint_fields() -> None:
     spec = FieldEnv(**{**env_kwargs(train), "num_envs": 1}).layout_spec
     train_fields = {random_layout(s, spec).obstacles for s in sorted(tr_seen)[:200]}
     assert not train_fields & {random_layout(s, spec).obstacles for s in sorted(ev_seen)[:200]}
-    rec = eval_env_record(cfg)
+    rec = eval_env_record(cfg, cfg.env)
     assert rec["layouts"] == {"train": [a, b], "eval": [c, d], "overlap": None}
 
 
 def test_overlap_is_reported_and_eval_env_is_validated() -> None:
     cfg = _compose("env.layout=random", "+eval.env.layout_seeds=[5000,20000]")
     assert layout_seed_overlap(cfg.env, eval_env_config(cfg)) == (5000, 10000)
-    assert eval_env_record(cfg)["layouts"]["overlap"] == [5000, 10000]
+    assert eval_env_record(cfg, cfg.env)["layouts"]["overlap"] == [5000, 10000]
+    assert eval_env_record(cfg, None) == {"eval_env": {"layout_seeds": [5000, 20000]}}  # e.g. the expert
     assert layout_seed_overlap(cfg.env, _compose().env) is None  # the paper map is not a random field
     with pytest.raises(ConfigError, match="eval.env.colour"):
         validate(_compose("+eval.env.colour=red"))
@@ -106,9 +106,8 @@ def test_goal_conditioned_learnability_and_unseen_layout_eval(tmp_path: Path) ->
         "model.hidden=128",
         "collector.total_frames=512",
         "eval.random_episodes=100",
-        f"hydra.run.dir={run}",
     ]
-    p = subprocess.run([str(BIN / "rsac-train"), *overrides], env=ENV, capture_output=True, text=True, timeout=900)
+    p = run_cli("rsac-train", run, *overrides, timeout=900)
     assert p.returncode == 0, p.stderr[-3000:]
     ev = json.loads((run / "eval.json").read_text())
     assert ev["layouts"] == {"train": [0, 100000], "eval": [1000000, 1010000], "overlap": None}
@@ -118,21 +117,16 @@ def test_goal_conditioned_learnability_and_unseen_layout_eval(tmp_path: Path) ->
     assert row["success_rate"] >= 0.6, row
     assert row["spl"] >= 0.5, row
     # the same checkpoint on a field it never saw (a layout file), targets fixed and random
-    out = tmp_path / "unseen"
-    cmd = [
-        str(BIN / "rsac-eval"),
-        f"checkpoint={run / 'checkpoints' / 'last.pt'}",
+    ev = score_checkpoint(
+        run / "checkpoints" / "last.pt",
+        tmp_path / "unseen",
         f"env.layout={LAYOUT}",
         "env.start=[0,0]",
         "env.target=[150,150]",
         "eval.targets=[[150,150],random]",
         "eval.random_episodes=32",
         "eval.plots=false",
-        f"hydra.run.dir={out}",
-    ]
-    p = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr[-3000:]
-    ev = json.loads((out / "eval.json").read_text())
+    )
     assert ev["layouts"]["train"] == [0, 100000] and ev["layouts"]["eval"] == str(LAYOUT)
     assert ev["layouts"]["overlap"] is None
     assert set(ev["targets"]) == {"150,150", "random"}

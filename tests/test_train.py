@@ -7,7 +7,7 @@ import subprocess
 from pathlib import Path
 
 import torch
-from smoke import BIN, ENV, tiny
+from smoke import BIN, ENV, run_cli, score_checkpoint, tiny
 
 TINY = tiny(checkpoint_interval=2)
 
@@ -35,18 +35,9 @@ def test_cli_smoke_writes_all_outputs(tmp_path):
     ckpt = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
     assert ckpt["frames"] == 256 and ckpt["policy_meta"]["model"]["hidden"] == 32
     # the saved policy is scored by the evaluator alone, on another env config
-    ev_dir = tmp_path / "eval"
-    cmd = [
-        str(BIN / "rsac-eval"),
-        f"checkpoint={run / 'checkpoints' / 'last.pt'}",
-        "env.target=[300,500]",
-        "eval.episodes=4",
-        "env.dynamic=true",
-        f"hydra.run.dir={ev_dir}",
-    ]
-    p = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr[-3000:]
-    row = json.loads((ev_dir / "eval.json").read_text())["targets"]["300,500"]
+    overrides = ("env.target=[300,500]", "eval.episodes=4", "env.dynamic=true")
+    ev = score_checkpoint(run / "checkpoints" / "last.pt", tmp_path / "eval", *overrides)
+    row = ev["targets"]["300,500"]
     assert row["episodes"] == 4 and row["optimal_path_length"] > 0
 
 
@@ -100,9 +91,8 @@ def test_learnability_plain_sac_reaches_target_on_simple_field(tmp_path):
         "algo.utd_ratio=0.5",
         "algo.alpha_init=0.2",
         "algo.lr=1e-3",
-        f"hydra.run.dir={tmp_path / 'learn'}",
     ]
-    p = subprocess.run([str(BIN / "rsac-train"), *overrides], env=ENV, capture_output=True, text=True, timeout=600)
+    p = run_cli("rsac-train", tmp_path / "learn", *overrides)
     assert p.returncode == 0, p.stderr[-3000:]
     row = json.loads((tmp_path / "learn" / "eval.json").read_text())["targets"]["150,150"]
     assert row["success_rate"] == 1.0, row
