@@ -13,7 +13,7 @@ import time
 import torch
 
 from rsac_rl import paper
-from rsac_rl.evaluate import evaluate
+from rsac_rl.evaluation.evaluate import evaluate
 from rsac_rl.planning.expert import EnvBoundExpert
 
 FIELDS = (

@@ -9,7 +9,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical
 
-from rsac_rl.agents import Updater, make_discrete_sac_loss, make_optimizer, make_sac_loss
+from rsac_rl.algorithms import Updater, make_discrete_sac_loss, make_optimizer, make_sac_loss
 from rsac_rl.models import make_discrete_actor, make_discrete_critic, make_sac_actor, make_sac_critic
 
 OBS, B, N_ACT = 6, 32, 4

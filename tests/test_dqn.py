@@ -21,7 +21,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import QValueActor
 from torchrl.objectives import HardUpdate, SoftUpdate
 
-from rsac_rl.agents import (
+from rsac_rl.algorithms import (
     dqn_priority,
     make_dqn_exploration,
     make_dqn_loss,
@@ -29,9 +29,9 @@ from rsac_rl.agents import (
     pretrain_qnet,
     q_margin_loss,
 )
-from rsac_rl.checkpoint import build_policy, policy_meta
-from rsac_rl.config import ConfigError, conf_dir, validate
+from rsac_rl.configs import ConfigError, conf_dir, validate
 from rsac_rl.data.replay import make_replay_buffer
+from rsac_rl.evaluation.checkpoint import build_policy, policy_meta
 from rsac_rl.models import make_qnet
 
 GAMMA = 0.9

@@ -19,7 +19,7 @@ from rsac_rl.data.expert_dataset import (
     mc_returns,
     save_dataset,
 )
-from rsac_rl.evaluate import evaluate
+from rsac_rl.evaluation.evaluate import evaluate
 from rsac_rl.planning.expert import EnvBoundExpert, ExpertPolicy
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,4 +1,4 @@
-"""rsac_rl.explore: per-step recordings, outcome filters, observation slices, subjects and figures."""
+"""rsac_rl.analysis.trajectories: per-step recordings, outcome filters, observation slices, subjects and figures."""
 
 from __future__ import annotations
 
@@ -14,11 +14,7 @@ from omegaconf import OmegaConf
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from rsac_rl.checkpoint import atomic_save
-from rsac_rl.envs import FieldEnv
-from rsac_rl.envs.geometry import inflate, ray_cast
-from rsac_rl.evaluate import rollout
-from rsac_rl.explore import (
+from rsac_rl.analysis.trajectories import (
     OUTCOMES,
     action_headings,
     default_env_kwargs,
@@ -46,6 +42,10 @@ from rsac_rl.explore import (
     trajectory,
     untrained_actor,
 )
+from rsac_rl.envs import FieldEnv
+from rsac_rl.envs.geometry import inflate, ray_cast
+from rsac_rl.evaluation.checkpoint import atomic_save
+from rsac_rl.evaluation.evaluate import rollout
 from rsac_rl.planning.expert import ExpertPolicy
 
 SIMPLE = str(Path(__file__).parent / "data" / "simple_field.yaml")  # 200 x 200, obstacle [60, 60, 40, 40]
@@ -272,7 +272,7 @@ def _write_run(path: Path, env_cfg: dict, actor, meta: dict) -> Path:
 
 
 def test_load_subject_from_a_run_dir(tmp_path):
-    from rsac_rl.checkpoint import policy_meta
+    from rsac_rl.evaluation.checkpoint import policy_meta
 
     env_cfg = {"layout": SIMPLE, "start": [0, 0], "target": [150, 150], "action": "discrete", "lidar_rays": 8}
     env = FieldEnv(num_envs=2, **env_cfg)

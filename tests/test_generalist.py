@@ -11,7 +11,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from smoke import run_cli, score_checkpoint, tiny
 
-from rsac_rl.config import (
+from rsac_rl.configs import (
     ConfigError,
     conf_dir,
     env_kwargs,

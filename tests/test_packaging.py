@@ -26,7 +26,7 @@ def test_wheel_ships_conf_and_composes_outside_checkout(tmp_path):
     outside = tmp_path / "elsewhere"
     outside.mkdir()
     env = {**os.environ, "PYTHONPATH": str(site), "RL_WARNINGS": "0"}
-    code = "import rsac_rl.train as t, sys; print(t.__file__); sys.argv=['rsac-train', '--cfg', 'job']; t.main()"
+    code = "import rsac_rl.cli.train as t, sys; print(t.__file__); sys.argv=['rsac-train', '--cfg', 'job']; t.main()"
     p = subprocess.run([sys.executable, "-c", code], cwd=outside, env=env, capture_output=True, text=True, check=True)
     assert str(site) in p.stdout.splitlines()[0]  # the wheel's copy, not the checkout's
     assert "name: rsac" in p.stdout and "n_step: 5" in p.stdout

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from smoke import BIN, ENV, tiny
 
-from rsac_rl.resume import truncate_csv_logs
+from rsac_rl.training.state import truncate_csv_logs
 
 TINY = tiny(collector__total_frames=640, checkpoint_interval=1)
 

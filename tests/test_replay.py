@@ -10,7 +10,7 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical, LazyMemmapStorage, TensorDictPrioritizedReplayBuffer
 from torchrl.objectives import DQNLoss
 
-from rsac_rl.agents import make_discrete_sac_loss, make_sac_loss
+from rsac_rl.algorithms import make_discrete_sac_loss, make_sac_loss
 from rsac_rl.data import anneal_beta, make_replay_buffer
 from rsac_rl.models import (
     make_discrete_actor,

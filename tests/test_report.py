@@ -17,7 +17,7 @@ from omegaconf import OmegaConf
 from tensordict import TensorDict
 
 from rsac_rl import paper
-from rsac_rl.report import (
+from rsac_rl.analysis.report import (
     ablation_label,
     arm_labels,
     bootstrap_ci,
@@ -26,7 +26,7 @@ from rsac_rl.report import (
     main,
     paper_reference,
 )
-from rsac_rl.runs import find_runs, load_rollouts, load_run
+from rsac_rl.analysis.runs import find_runs, load_rollouts, load_run
 
 FIGURES = ("paths.png", "reward_curves.png", "td_error_curves.png")
 
@@ -199,7 +199,7 @@ def test_arm_names_follow_the_paper_ablation():
         base_config(**{"algo.n_step": 1}),
         full,
     ]
-    from rsac_rl.report import flatten_config
+    from rsac_rl.analysis.report import flatten_config
 
     flat = [flatten_config(c) for c in cfgs]
     assert arm_labels(flat) == list(paper.ABLATION)
@@ -221,8 +221,8 @@ def test_arm_names_follow_the_paper_ablation():
 def test_ablation_names_from_the_real_arm_configs():
     from hydra import compose, initialize_config_dir
 
-    from rsac_rl.config import conf_dir
-    from rsac_rl.report import flatten_config
+    from rsac_rl.analysis.report import flatten_config
+    from rsac_rl.configs import conf_dir
 
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
         cfgs = [
@@ -323,7 +323,7 @@ def test_compare_static_and_dynamic_sections(tmp_path):
 
 def test_target_sweep_is_one_arm_with_a_row_per_target(tmp_path):
     # +experiment=paper_static sweeps env.target: each run trains and evaluates one target
-    from rsac_rl.report import _first_episodes, group_runs
+    from rsac_rl.analysis.report import _first_episodes, group_runs
 
     job = 0
     for tgt in ((500, 500), (600, 100), (300, 500)):

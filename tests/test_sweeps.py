@@ -1,4 +1,4 @@
-"""rsac_rl.sweeps: the demo sweep (layout, labels, consistency of its numbers), tables with bootstrap CIs."""
+"""rsac_rl.analysis.sweeps: the demo sweep (layout, labels, consistency of its numbers), tables with bootstrap CIs."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ from matplotlib.figure import Figure
 from omegaconf import OmegaConf
 
 from rsac_rl import paper
-from rsac_rl.report import REWARD_METRIC, TD_METRIC, bootstrap_ci, group_runs
-from rsac_rl.runs import Run, find_runs, load_curves, load_rollouts, load_run
-from rsac_rl.sweeps import (
+from rsac_rl.analysis.report import REWARD_METRIC, TD_METRIC, bootstrap_ci, group_runs
+from rsac_rl.analysis.runs import Run, find_runs, load_curves, load_rollouts, load_run
+from rsac_rl.analysis.sweeps import (
     DEMO_NOTE,
     curve_endpoints,
     demo_sweep,

@@ -154,7 +154,7 @@ def main() -> None:
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import DictConfig
 
-    from rsac_rl.config import ConfigError, conf_dir, env_kwargs, validate
+    from rsac_rl.configs import ConfigError, conf_dir, env_kwargs, validate
 
     @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="config")
     def _run(cfg: DictConfig) -> None:

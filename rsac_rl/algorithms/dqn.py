@@ -26,7 +26,7 @@ from torchrl.data import OneHot, TensorSpec
 from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
-from rsac_rl.agents.pretrain import fit_supervised
+from rsac_rl.algorithms.pretrain import fit_supervised
 from rsac_rl.models.builders import per_robot_action_spec
 
 __all__ = [

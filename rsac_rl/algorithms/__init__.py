@@ -1,7 +1,6 @@
 """Learners: SAC (continuous R-SAC and discrete SAC), DQN / D3QN baselines and the shared updater."""
 
-from rsac_rl.agents.common import Updater
-from rsac_rl.agents.dqn import (
+from rsac_rl.algorithms.dqn import (
     dqn_priority,
     make_dqn_exploration,
     make_dqn_loss,
@@ -9,7 +8,8 @@ from rsac_rl.agents.dqn import (
     pretrain_qnet,
     q_margin_loss,
 )
-from rsac_rl.agents.sac import make_discrete_sac_loss, make_optimizer, make_sac_loss
+from rsac_rl.algorithms.sac import make_discrete_sac_loss, make_optimizer, make_sac_loss
+from rsac_rl.algorithms.updater import Updater
 
 __all__ = [
     "Updater",

@@ -1,7 +1,7 @@
 """``rsac-report DIR [DIR ...] [--out OUT]``: tables like the paper's Tables 3-7 and its figures, from run dirs.
 
 Every directory holding an ``eval.json`` at or below each ``DIR`` is a run (single ``rsac-train`` runs,
-Hydra multirun sweeps, ``rsac-eval`` outputs; see :mod:`rsac_rl.runs`). Runs are grouped into *arms*: the
+Hydra multirun sweeps, ``rsac-eval`` outputs; see :mod:`rsac_rl.analysis.runs`). Runs are grouped into *arms*: the
 composed config with the seed (and keys that only pick evaluation rows or bookkeeping, see
 :data:`IGNORED_KEYS`) removed. Arms are split by field mode (``env.dynamic``) into sections, and named by
 what differs between them (:func:`arm_labels`): the paper's ablation labels when the arms are the paper's
@@ -38,7 +38,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from rsac_rl import paper
-from rsac_rl.runs import Run, find_runs, load_rollouts, load_run
+from rsac_rl.analysis.runs import Run, find_runs, load_rollouts, load_run
 
 log = logging.getLogger(__name__)
 
@@ -630,7 +630,7 @@ def _field(run: Run | None) -> tuple[float, float, float]:
     if layout in ("paper", None):
         return (*paper.FIELD_SIZE, radius)
     try:
-        from rsac_rl.config import env_kwargs
+        from rsac_rl.configs import env_kwargs
         from rsac_rl.envs import FieldEnv
 
         env = FieldEnv(**{**env_kwargs(env_cfg), "num_envs": 1})
@@ -662,7 +662,7 @@ def _first_episodes(arm: Arm) -> dict[str, tuple[Run, Any]]:
 
 def path_figure(section: Section, path: Path) -> Path:
     """Write the path grid of a section (rows: arms, columns: targets) to ``path``."""
-    from rsac_rl.plots import plot_path_grid
+    from rsac_rl.analysis.figures import plot_path_grid
 
     episodes = [_first_episodes(a) for a in section.arms]
     targets = _target_order(
@@ -715,7 +715,7 @@ def curve_figure(
 ) -> tuple[Path, dict[str, int]]:
     """Write mean curves with 95 % bootstrap bands of ``metric`` per arm (one panel per section).
     Returns the path and ``{arm label: seeds with the metric}``."""
-    from rsac_rl.plots import plot_curve_bands
+    from rsac_rl.analysis.figures import plot_curve_bands
 
     groups: dict[str, list[dict[str, Any]]] = {}
     counts: dict[str, int] = {}

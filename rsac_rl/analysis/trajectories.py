@@ -7,13 +7,14 @@ Two data formats meet here:
   policy saw and did at step ``t`` at the root and what the env answered under ``"next"`` (TorchRL's
   convention), including the obstacles at every step (moving fields) and the policy's own outputs
   (``loc``/``scale`` of a SAC actor, ``action_probs`` of a categorical actor, ...);
-- an *episode result* (:func:`rsac_rl.evaluate.rollout`, :func:`rsac_rl.runs.load_rollouts`): TensorDict
+- an *episode result* (:func:`rsac_rl.evaluation.evaluate.rollout`,
+  :func:`rsac_rl.analysis.runs.load_rollouts`): TensorDict
   ``[N]`` with one row per episode (``start``, ``positions [N, T + 1, 2]``, outcome flags, ...).
   :func:`to_rollout` turns a recording into one.
 
 Example::
 
-    from rsac_rl.explore import load_subject, make_env, record_episodes, to_rollout, filter_episodes
+    from rsac_rl.analysis.trajectories import load_subject, make_env, record_episodes, to_rollout, filter_episodes
     subject = load_subject(None)                      # the paper field and a tiny behaviour-cloned actor
     env = make_env(subject.env_kwargs, robots=4, start="random", seed=0)
     rec = record_episodes(env, subject.policy, steps=300)          # [4, T]
@@ -35,9 +36,9 @@ from matplotlib.patches import Rectangle
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from rsac_rl.analysis.figures import draw_field
+from rsac_rl.analysis.runs import Run, load_run
 from rsac_rl.envs import FieldEnv
-from rsac_rl.plots import draw_field
-from rsac_rl.runs import Run, load_run
 
 __all__ = [
     "OUTCOMES",
@@ -107,7 +108,7 @@ def record_episodes(
 ) -> TensorDict:
     """Run every robot of ``env`` through its first episode and keep every step.
 
-    The loop is :func:`rsac_rl.evaluate.rollout`'s (reset, then ``policy(td)`` / ``env.step`` until every
+    The loop is :func:`rsac_rl.evaluation.evaluate.rollout`'s (reset, then ``policy(td)`` / ``env.step`` until every
     robot's first episode ended or ``steps`` steps were made), so with the same env seed both see the same
     episodes (:func:`to_rollout` of the recording equals ``rollout``'s result).
 
@@ -180,7 +181,7 @@ def episode(rec: TensorDictBase, index: int) -> TensorDictBase:
 
 
 def to_rollout(rec: TensorDictBase) -> TensorDict:
-    """A recording ``[N, T]`` as per-episode results ``[N]`` in :func:`rsac_rl.evaluate.rollout`'s format.
+    """A recording ``[N, T]`` as per-episode results ``[N]`` in :func:`rsac_rl.evaluation.evaluate.rollout`'s format.
 
     Returns ``start``, ``target`` ``[N, 2]``; ``obstacles_start``, ``obstacles_end`` ``[N, K, 4]`` (before the
     first step, after the last step of the episode); ``steps`` ``[N]`` int64; ``path_length``,
@@ -314,7 +315,7 @@ def episode_table(
     if "optimal_path_length" in ep.keys():
         opt = ep["optimal_path_length"].tolist()
     elif env is not None and idx:
-        from rsac_rl.evaluate import optimal_lengths
+        from rsac_rl.evaluation.evaluate import optimal_lengths
 
         opt = optimal_lengths(ep, env).tolist()
     else:
@@ -435,7 +436,7 @@ def default_env_kwargs(**overrides: Any) -> dict[str, Any]:
     """:class:`FieldEnv` keyword arguments of ``conf/env/static.yaml`` (the paper's field), with ``overrides``."""
     from omegaconf import OmegaConf
 
-    from rsac_rl.config import conf_dir, env_kwargs
+    from rsac_rl.configs import conf_dir, env_kwargs
 
     return env_kwargs(OmegaConf.load(Path(conf_dir()) / "env" / "static.yaml"), **overrides)
 
@@ -474,14 +475,14 @@ def tiny_bc_actor(
 
     Collects ``frames`` expert transitions (:func:`rsac_rl.data.expert_dataset.collect_expert_data`: DART
     noise, random starts) and takes ``steps`` Adam steps on the BC loss of
-    :func:`rsac_rl.agents.pretrain.bc_loss` (squared error of the deterministic action, or cross-entropy of
+    :func:`rsac_rl.algorithms.pretrain.bc_loss` (squared error of the deterministic action, or cross-entropy of
     the heading logits). It is no trained R-SAC agent: it reaches some targets and fails on others, which
     is what the exploration notebook needs to show.
 
-    Returns ``(actor, meta)`` with ``meta`` as in a checkpoint (:func:`rsac_rl.checkpoint.policy_meta`).
+    Returns ``(actor, meta)`` with ``meta`` as in a checkpoint (:func:`rsac_rl.evaluation.checkpoint.policy_meta`).
     """
-    from rsac_rl.checkpoint import policy_meta
     from rsac_rl.data.expert_dataset import collect_expert_data
+    from rsac_rl.evaluation.checkpoint import policy_meta
 
     kw = dict(env_kwargs)
     probe = FieldEnv(**{**kw, "num_envs": 1})
@@ -561,7 +562,7 @@ def load_subject(
 
     Args:
         run_dir: an ``rsac-train`` run dir (``.hydra/config.yaml``, ``checkpoints/<checkpoint>``, optionally
-            ``rollouts.pt``): its actor (:func:`rsac_rl.checkpoint.load_policy`) in its field. None: the
+            ``rollouts.pt``): its actor (:func:`rsac_rl.evaluation.checkpoint.load_policy`) in its field. None: the
             paper field (``conf/env/static.yaml`` with ``env.action=action``) and :func:`tiny_bc_actor`,
             built on the fly in a few seconds (demo data, no training run needed).
         checkpoint: file name under ``run_dir/checkpoints`` (``last.pt`` or ``best.pt``) or a path.
@@ -575,8 +576,8 @@ def load_subject(
         actor, meta = tiny_bc_actor(kw, frames=bc_frames, steps=bc_steps, seed=seed)
         note = f"behaviour-cloned from {bc_frames} expert frames in {bc_steps} steps (demo data, not a trained agent)"
         return Subject("tiny BC actor (demo)", actor, meta, kw, None, [note])
-    from rsac_rl.checkpoint import load_policy
-    from rsac_rl.config import env_kwargs
+    from rsac_rl.configs import env_kwargs
+    from rsac_rl.evaluation.checkpoint import load_policy
 
     run = load_run(run_dir)
     ck = Path(checkpoint)

@@ -10,7 +10,7 @@ One :meth:`Updater.update` call is one gradient step on one replay sample::
 
 and returns a detached TensorDict of the loss terms (``loss_*``), their sum (``loss``), whatever scalar the
 loss reports (``alpha``, ``entropy`` for SAC), ``td_error`` = mean ``|td_error|`` over the sample (after
-``td_error_fn``, e.g. :func:`~rsac_rl.agents.dqn.dqn_priority` for DQNLoss' squared error), and
+``td_error_fn``, e.g. :func:`~rsac_rl.algorithms.dqn.dqn_priority` for DQNLoss' squared error), and
 ``grad_norm`` (pre-clip total norm) when clipping is on. The whole step can be wrapped in
 ``torch.compile``; the first ``compile_warmup`` calls run eagerly so that lazily-created state (Adam moments,
 SACLoss' target-entropy buffer, cached parameter views) exists before tracing.

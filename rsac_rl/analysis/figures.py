@@ -82,7 +82,7 @@ def draw_episode(
     """One evaluated episode on ``ax`` in the paper's style (Figs. 7, 8, 10, 11).
 
     ``res`` is one target's rollouts (a TensorDict ``[N]`` or dict of tensors, see
-    :func:`rsac_rl.runs.load_rollouts`): the obstacles ``obstacles_end[index]`` (where they were at the
+    :func:`rsac_rl.analysis.runs.load_rollouts`): the obstacles ``obstacles_end[index]`` (where they were at the
     episode's last step) in grey, for dynamic fields ``obstacles_start[index]`` dashed, the path
     ``positions[index, : steps + 1]`` (blue: reached the target, red: did not), the start (green dot), the
     target (red star) and, for static fields with ``optimum``, the exact shortest path (black dashed).

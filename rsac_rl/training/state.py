@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from rsac_rl.checkpoint import atomic_save
+from rsac_rl.evaluation.checkpoint import atomic_save
 
 log = logging.getLogger(__name__)
 

@@ -11,7 +11,7 @@ A *run dir* is any directory holding an ``eval.json``; a Hydra multirun dir (``m
 
 Example::
 
-    from rsac_rl.runs import find_runs, load_run
+    from rsac_rl.analysis.runs import find_runs, load_run
     runs = [load_run(p) for p in find_runs("multirun/2026-01-01/12-00-00")]
     runs[0].eval["targets"]["500,500"]["mean_path_length"], runs[0].curves["train/td_error"].shape  # (n, 2)
 """

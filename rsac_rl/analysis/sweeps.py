@@ -1,6 +1,6 @@
 """Sweep exploration (for ``notebooks/sweep_results.ipynb``): demo sweeps, per-run and end-of-training tables
-with bootstrap CIs over seeds, and a final-metric figure. Loading and grouping are :mod:`rsac_rl.runs` and
-:func:`rsac_rl.report.group_runs`; curve bands are :func:`rsac_rl.report.curve_figure`.
+with bootstrap CIs over seeds, and a final-metric figure. Loading and grouping are :mod:`rsac_rl.analysis.runs` and
+:func:`rsac_rl.analysis.report.group_runs`; curve bands are :func:`rsac_rl.analysis.report.curve_figure`.
 
 Demo data: :func:`demo_sweep` writes a small multirun dir in the exact layout ``rsac-train -m`` writes (job
 dirs with ``.hydra/config.yaml`` composed from ``conf/``, ``eval.json``, ``curves.json``, ``rollouts.pt``)
@@ -12,9 +12,9 @@ figures; it says nothing about R-SAC. :func:`run_tiny_sweep` runs a real, tiny 2
 
 Example::
 
-    from rsac_rl.runs import find_runs, load_run
-    from rsac_rl.report import group_runs
-    from rsac_rl.sweeps import demo_sweep, curve_endpoints
+    from rsac_rl.analysis.runs import find_runs, load_run
+    from rsac_rl.analysis.report import group_runs
+    from rsac_rl.analysis.sweeps import demo_sweep, curve_endpoints
     sweep = demo_sweep("/tmp/demo", kind="nstep")      # 3 arms (algo.n_step=1,5,10) x 3 seeds
     sections = group_runs([load_run(p) for p in find_runs(sweep)])
     curve_endpoints(sections, "train/episode_reward")  # [{"arm": "algo.n_step=1", "mean": ..., ...}, ...]
@@ -35,7 +35,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from omegaconf import OmegaConf
 
-from rsac_rl.report import REWARD_METRIC, TD_METRIC, Section, bootstrap_ci, summarize_section
+from rsac_rl.analysis.report import REWARD_METRIC, TD_METRIC, Section, bootstrap_ci, summarize_section
 
 __all__ = [
     "DEMO_KINDS",
@@ -70,7 +70,7 @@ DEMO_KINDS: dict[str, dict[str, dict[str, float]]] = {
 }
 _EXPERIMENT = {"nstep": "nstep", "ablation": "ablation"}
 DEMO_NOTE = (
-    "Demo data (rsac_rl.sweeps.demo_sweep): synthetic training curves; evaluation episodes of the expert with "
+    "Demo data (rsac_rl.analysis.sweeps.demo_sweep): synthetic training curves; evaluation episodes of the expert with "
     "heading noise standing in for each arm's policy. Not results of any training run."
 )
 
@@ -80,7 +80,7 @@ def _compose(overrides: list[str]) -> Any:
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
-    from rsac_rl.config import conf_dir
+    from rsac_rl.configs import conf_dir
 
     if GlobalHydra.instance().is_initialized():  # inside a Hydra app: compose with the app's search path
         return compose("config", overrides=overrides)
@@ -124,8 +124,8 @@ def demo_sweep(
     """
     import torch
 
-    from rsac_rl.config import env_kwargs, to_plain
-    from rsac_rl.evaluate import evaluate, write_eval_json
+    from rsac_rl.configs import env_kwargs, to_plain
+    from rsac_rl.evaluation.evaluate import evaluate, write_eval_json
     from rsac_rl.planning.expert import EnvBoundExpert
 
     if kind not in DEMO_KINDS:
@@ -230,7 +230,7 @@ def run_tiny_sweep(
     cmd = [
         sys.executable,
         "-c",
-        "from rsac_rl.train import main; main()",
+        "from rsac_rl.training.trainer import main; main()",
         "-m",
         f"seed={int(seed)}",
         f"algo.n_step={','.join(str(int(n)) for n in n_steps)}",
@@ -322,7 +322,7 @@ def final_metrics(
     seed: int = 0,
 ) -> list[dict[str, Any]]:
     """End-of-training evaluation metrics per section x target x arm with 95 % bootstrap CIs over seeds
-    (:func:`rsac_rl.report.summarize_section`): rows ``{"section", "target", "arm", "seeds", "metric",
+    (:func:`rsac_rl.analysis.report.summarize_section`): rows ``{"section", "target", "arm", "seeds", "metric",
     "mean", "lo", "hi", "n", "ci", "values"}`` (``ci``: ``"mean [lo, hi]"``; ``values``: the per-seed
     numbers, None where a seed had none, e.g. no successful episode for ``steps``)."""
     key_of = {

@@ -224,7 +224,7 @@ def main() -> None:
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import DictConfig
 
-    from rsac_rl.config import ConfigError, conf_dir, env_kwargs, eval_env_config, eval_env_record, to_plain, validate
+    from rsac_rl.configs import ConfigError, conf_dir, env_kwargs, eval_env_config, eval_env_record, to_plain, validate
 
     @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="config")
     def _run(cfg: DictConfig) -> None:
@@ -233,7 +233,7 @@ def main() -> None:
             kw = env_kwargs(eval_env_config(cfg))
             probe = FieldEnv(**{**kw, "num_envs": 1})
             if cfg.get("checkpoint"):
-                from rsac_rl.checkpoint import load_policy, read_checkpoint, trained_env
+                from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint, trained_env
 
                 ckpt = read_checkpoint(cfg.checkpoint)
                 policy, meta = load_policy(ckpt)
@@ -271,7 +271,7 @@ def main() -> None:
         )
         write_eval_json(result, out_dir / "eval.json", policy=name, **eval_env_record(cfg, train_env))
         if cfg.eval.plots:
-            from rsac_rl.plots import plot_paths
+            from rsac_rl.analysis.figures import plot_paths
 
             plot_paths(result["rollouts"], out_dir / "plots", probe)
         log.info("wrote %s", out_dir / "eval.json")

@@ -37,7 +37,7 @@ from torchrl.collectors import Collector
 from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 from tqdm.auto import tqdm
 
-from rsac_rl.agents import (
+from rsac_rl.algorithms import (
     Updater,
     dqn_priority,
     make_discrete_sac_loss,
@@ -48,9 +48,8 @@ from rsac_rl.agents import (
     make_sac_loss,
     pretrain_qnet,
 )
-from rsac_rl.agents.pretrain import ExpertRegularizedLoss, pretrain_actor, pretrain_critic, with_expert_flag
-from rsac_rl.checkpoint import atomic_save, policy_meta
-from rsac_rl.config import (
+from rsac_rl.algorithms.pretrain import ExpertRegularizedLoss, pretrain_actor, pretrain_critic, with_expert_flag
+from rsac_rl.configs import (
     DQN_ALGOS,
     ConfigError,
     conf_dir,
@@ -64,7 +63,8 @@ from rsac_rl.config import (
 from rsac_rl.data.expert_dataset import collect_expert_data, load_dataset, mc_returns
 from rsac_rl.data.replay import anneal_beta, make_replay_buffer
 from rsac_rl.envs import FieldEnv
-from rsac_rl.evaluate import evaluate, rollout, write_eval_json
+from rsac_rl.evaluation.checkpoint import atomic_save, policy_meta
+from rsac_rl.evaluation.evaluate import evaluate, rollout, write_eval_json
 from rsac_rl.models.builders import (
     make_discrete_actor,
     make_discrete_critic,
@@ -72,7 +72,7 @@ from rsac_rl.models.builders import (
     make_sac_actor,
     make_sac_critic,
 )
-from rsac_rl.resume import load_state, rng_state, save_state, set_rng_state, truncate_csv_logs, truncate_history
+from rsac_rl.training.state import load_state, rng_state, save_state, set_rng_state, truncate_csv_logs, truncate_history
 
 log = logging.getLogger(__name__)
 
@@ -233,8 +233,8 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     resolved_cfg = OmegaConf.to_container(cfg, resolve=True)
 
     def policy_record(frames: int) -> dict[str, Any]:
-        """What every saved policy holds (``rsac-eval checkpoint=...`` and :func:`~rsac_rl.checkpoint.load_policy`
-        read it): the actor, the losses' networks, the frame count and the resolved config."""
+        """What every saved policy holds (``rsac-eval checkpoint=...`` and
+        :func:`~rsac_rl.evaluation.checkpoint.load_policy` read it): the actor, the losses' networks, the frame count and the resolved config."""
         return {
             "policy_meta": meta,
             "actor": actor.state_dict(),
@@ -472,7 +472,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         **eval_env_record(cfg, cfg.env),
     )
     if cfg.eval.plots:
-        from rsac_rl.plots import plot_paths
+        from rsac_rl.analysis.figures import plot_paths
 
         plot_paths(result["rollouts"], run_dir / "plots", FieldEnv(**{**final_kw, "num_envs": 1}))
         # the evaluated episodes (positions, obstacles, outcomes) for reports and notebooks

@@ -18,7 +18,7 @@ import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.data import Bounded, Categorical
 
-from rsac_rl.config import DQN_ALGOS
+from rsac_rl.configs import DQN_ALGOS
 from rsac_rl.models.builders import make_discrete_actor, make_qnet, make_sac_actor
 
 

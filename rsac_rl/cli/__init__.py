@@ -1,0 +1,1 @@
+"""Thin console-script mains: ``rsac-train``, ``rsac-eval``, ``rsac-plan``, ``rsac-expert``, ``rsac-report``."""

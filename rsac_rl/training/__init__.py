@@ -1,0 +1,2 @@
+"""Training: the Trainer (expert data -> pre-training -> learner loop -> final evaluation), its state,
+checkpointing and logging."""
