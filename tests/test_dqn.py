@@ -31,8 +31,8 @@ from rsac_rl.algorithms import (
 )
 from rsac_rl.configs import ConfigError, conf_dir, validate
 from rsac_rl.data.replay import make_replay_buffer
-from rsac_rl.evaluation.checkpoint import build_policy, policy_meta
 from rsac_rl.models import make_qnet
+from rsac_rl.models.policy import build_policy, policy_meta
 
 GAMMA = 0.9
 W_ONLINE = torch.tensor([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5]])  # Q_online(s) = W s, 3 actions, obs dim 2

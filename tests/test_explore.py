@@ -272,7 +272,7 @@ def _write_run(path: Path, env_cfg: dict, actor, meta: dict) -> Path:
 
 
 def test_load_subject_from_a_run_dir(tmp_path):
-    from rsac_rl.evaluation.checkpoint import policy_meta
+    from rsac_rl.models.policy import policy_meta
 
     env_cfg = {"layout": SIMPLE, "start": [0, 0], "target": [150, 150], "action": "discrete", "lidar_rays": 8}
     env = FieldEnv(num_envs=2, **env_cfg)

@@ -38,6 +38,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from rsac_rl.analysis.figures import draw_field
 from rsac_rl.analysis.runs import Run, load_run
+from rsac_rl.analysis.tables import markdown_table
 from rsac_rl.envs import FieldEnv
 
 __all__ = [
@@ -342,27 +343,6 @@ def episode_table(
     return rows
 
 
-def markdown_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[str] | None = None) -> str:
-    """Rows (dicts) as a Markdown table (for ``IPython.display.Markdown``); ``columns``: which and in what
-    order (default: the first row's keys). Floats are printed with ``:g``, None as ``—``."""
-    if not rows:
-        return "_no rows_"
-    cols = list(columns) if columns is not None else list(rows[0])
-
-    def cell(v: Any) -> str:
-        if v is None:
-            return "—"
-        if isinstance(v, float):
-            return f"{v:g}"
-        if isinstance(v, list | tuple):
-            return "(" + ", ".join(cell(x) for x in v) + ")" if v else "—"
-        return str(v).replace("|", "\\|")
-
-    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
-    lines += ["| " + " | ".join(cell(r.get(c)) for c in cols) + " |" for r in rows]
-    return "\n".join(lines)
-
-
 # ------------------------------------------------------------------------------------ observation slices
 def observation_parts(obs: torch.Tensor, lidar_rays: int) -> dict[str, torch.Tensor]:
     """Split observations ``[..., 5 + 2R]`` (``R = lidar_rays``) into FieldEnv's parts, as normalised there.
@@ -482,7 +462,7 @@ def tiny_bc_actor(
     Returns ``(actor, meta)`` with ``meta`` as in a checkpoint (:func:`rsac_rl.evaluation.checkpoint.policy_meta`).
     """
     from rsac_rl.data.expert_dataset import collect_expert_data
-    from rsac_rl.evaluation.checkpoint import policy_meta
+    from rsac_rl.models.policy import policy_meta
 
     kw = dict(env_kwargs)
     probe = FieldEnv(**{**kw, "num_envs": 1})

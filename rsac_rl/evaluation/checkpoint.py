@@ -16,10 +16,8 @@ from typing import Any
 
 import torch
 from tensordict.nn import TensorDictModuleBase
-from torchrl.data import Bounded, Categorical
 
-from rsac_rl.configs import DQN_ALGOS
-from rsac_rl.models.builders import make_discrete_actor, make_qnet, make_sac_actor
+from rsac_rl.models.policy import build_policy
 
 
 def atomic_save(obj: Any, path: str | Path) -> None:
@@ -37,45 +35,6 @@ def atomic_save(obj: Any, path: str | Path) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-
-
-def policy_meta(
-    obs_dim: int,
-    action: str,
-    num_headings: int,
-    model_cfg: dict[str, Any],
-    algo: str = "rsac",
-    dueling: bool = False,
-) -> dict[str, Any]:
-    """What :func:`build_policy` needs to rebuild an actor (``algo`` in ``dqn``/``d3qn``: a Q-value actor)."""
-    return {
-        "obs_dim": int(obs_dim),
-        "action": action,
-        "num_headings": int(num_headings),
-        "model": {k: model_cfg[k] for k in ("residual", "hidden", "depth")},
-        "algo": str(algo),
-        "dueling": bool(dueling),
-    }
-
-
-def build_policy(meta: dict[str, Any]) -> TensorDictModuleBase:
-    """A fresh actor with the architecture ``meta`` describes (reads ``observation``, writes ``action``).
-
-    SAC family (or no ``algo`` entry): the tanh-Gaussian / categorical actor; DQN family: the greedy
-    :class:`~torchrl.modules.QValueActor` (dueling head when ``meta["dueling"]``).
-    """
-    m = meta["model"]
-    if meta.get("algo", "rsac") in DQN_ALGOS:
-        if meta["action"] != "discrete":
-            raise ValueError(f"checkpoint: algo {meta['algo']!r} needs a discrete action mode, got {meta['action']!r}")
-        spec = Categorical(n=int(meta["num_headings"]), shape=(), dtype=torch.int64)
-        net = (int(m["hidden"]), int(m["depth"]), bool(m["residual"]))
-        return make_qnet(meta["obs_dim"], spec, *net, dueling=bool(meta.get("dueling", False)))
-    if meta["action"] == "continuous":
-        spec = Bounded(low=-1.0, high=1.0, shape=(2,), dtype=torch.float32)
-        return make_sac_actor(meta["obs_dim"], spec, int(m["hidden"]), int(m["depth"]), bool(m["residual"]))
-    spec = Categorical(n=int(meta["num_headings"]), shape=(), dtype=torch.int64)
-    return make_discrete_actor(meta["obs_dim"], spec, int(m["hidden"]), int(m["depth"]), bool(m["residual"]))
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:

@@ -63,7 +63,7 @@ from rsac_rl.configs import (
 from rsac_rl.data.expert_dataset import collect_expert_data, load_dataset, mc_returns
 from rsac_rl.data.replay import anneal_beta, make_replay_buffer
 from rsac_rl.envs import FieldEnv
-from rsac_rl.evaluation.checkpoint import atomic_save, policy_meta
+from rsac_rl.evaluation.checkpoint import atomic_save
 from rsac_rl.evaluation.evaluate import evaluate, rollout, write_eval_json
 from rsac_rl.models.builders import (
     make_discrete_actor,
@@ -72,6 +72,7 @@ from rsac_rl.models.builders import (
     make_sac_actor,
     make_sac_critic,
 )
+from rsac_rl.models.policy import policy_meta
 from rsac_rl.training.state import load_state, rng_state, save_state, set_rng_state, truncate_csv_logs, truncate_history
 
 log = logging.getLogger(__name__)

@@ -1,0 +1,61 @@
+"""The one policy builder: the actor a checkpoint's ``policy_meta`` describes, for training and loading alike.
+
+``policy_meta`` (saved in every checkpoint) records the observation size, action mode, number of headings,
+the model config and the algorithm family; :func:`build_policy` rebuilds that actor without any env or
+training code. ``policy_meta`` written before the DQN baselines has no ``algo``/``dueling`` entries and
+means a SAC actor.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from tensordict.nn import TensorDictModuleBase
+from torchrl.data import Bounded, Categorical
+
+from rsac_rl.models.builders import make_discrete_actor, make_qnet, make_sac_actor
+
+#: Algorithms whose evaluated policy is a greedy Q-value actor (the rest are SAC actors).
+Q_VALUE_ALGOS = ("dqn", "d3qn")
+
+__all__ = ["Q_VALUE_ALGOS", "build_policy", "policy_meta"]
+
+
+def policy_meta(
+    obs_dim: int,
+    action: str,
+    num_headings: int,
+    model_cfg: dict[str, Any],
+    algo: str = "rsac",
+    dueling: bool = False,
+) -> dict[str, Any]:
+    """What :func:`build_policy` needs to rebuild an actor (``algo`` in ``dqn``/``d3qn``: a Q-value actor)."""
+    return {
+        "obs_dim": int(obs_dim),
+        "action": action,
+        "num_headings": int(num_headings),
+        "model": {k: model_cfg[k] for k in ("residual", "hidden", "depth")},
+        "algo": str(algo),
+        "dueling": bool(dueling),
+    }
+
+
+def build_policy(meta: dict[str, Any]) -> TensorDictModuleBase:
+    """A fresh actor with the architecture ``meta`` describes (reads ``observation``, writes ``action``).
+
+    SAC family (or no ``algo`` entry): the tanh-Gaussian / categorical actor; DQN family: the greedy
+    :class:`~torchrl.modules.QValueActor` (dueling head when ``meta["dueling"]``).
+    """
+    m = meta["model"]
+    if meta.get("algo", "rsac") in Q_VALUE_ALGOS:
+        if meta["action"] != "discrete":
+            raise ValueError(f"checkpoint: algo {meta['algo']!r} needs a discrete action mode, got {meta['action']!r}")
+        spec = Categorical(n=int(meta["num_headings"]), shape=(), dtype=torch.int64)
+        net = (int(m["hidden"]), int(m["depth"]), bool(m["residual"]))
+        return make_qnet(meta["obs_dim"], spec, *net, dueling=bool(meta.get("dueling", False)))
+    if meta["action"] == "continuous":
+        spec = Bounded(low=-1.0, high=1.0, shape=(2,), dtype=torch.float32)
+        return make_sac_actor(meta["obs_dim"], spec, int(m["hidden"]), int(m["depth"]), bool(m["residual"]))
+    spec = Categorical(n=int(meta["num_headings"]), shape=(), dtype=torch.int64)
+    return make_discrete_actor(meta["obs_dim"], spec, int(m["hidden"]), int(m["depth"]), bool(m["residual"]))
