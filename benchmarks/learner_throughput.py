@@ -3,7 +3,7 @@
 Prints ONE JSON object. Setup: batch 128, obs_dim 37, residual-like nets (hidden 256, depth 3), twin critics
 with delayed targets, learned temperature, one Adam over (actor, critic, alpha) groups, SoftUpdate(tau).
 Continuous SAC (2-D Tanh-Gaussian action) and discrete SAC (8 actions). "ours" is
-``rsac_rl.algorithms.Updater`` around ``make_sac_loss`` / ``make_discrete_sac_loss``; "plain" is the same
+``rsac_rl.algorithms.Updater`` around ``make_sac_loss`` / ``make_sac_loss``; "plain" is the same
 update written in pure torch on the same ``ResidualMLP`` networks (two critic modules, one backward,
 critic weights detached in the actor loss, ``torch._foreach_lerp_`` target update). Both run eagerly and
 under ``torch.compile`` (mode default, the first call eager and the compile warm-up timed separately).
@@ -38,7 +38,7 @@ from tensordict import TensorDict
 from torch import nn
 from torchrl.data import Bounded, Categorical
 
-from rsac_rl.algorithms import Updater, make_discrete_sac_loss, make_optimizer, make_sac_loss
+from rsac_rl.algorithms import Updater, make_optimizer, make_sac_loss
 from rsac_rl.models import (
     ResidualMLP,
     make_discrete_actor,
@@ -83,7 +83,7 @@ def make_ours(discrete: bool, compile: bool) -> Updater:
         spec = Categorical(N_ACT)
         actor = make_discrete_actor(OBS, spec, HIDDEN, DEPTH, True)
         critic = make_discrete_critic(OBS, spec, HIDDEN, DEPTH, True)
-        loss, target = make_discrete_sac_loss(actor, critic, spec, GAMMA, tau=TAU)
+        loss, target = make_sac_loss(actor, critic, spec, GAMMA, tau=TAU)
     else:
         spec = Bounded(-1.0, 1.0, shape=(ACT,))
         actor = make_sac_actor(OBS, spec, HIDDEN, DEPTH, True)

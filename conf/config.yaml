@@ -1,6 +1,7 @@
 # rsac_rl main config: `rsac-train` composes this with the groups below; any key can be overridden,
 # e.g. `rsac-train env=dynamic algo.n_step=10 seed=3`, and swept with `-m`.
 defaults:
+  - base_config          # the typed schema (rsac_rl/configs.py): unknown keys and wrong types fail at once
   - env: static          # static | dynamic
   - model: residual      # residual | mlp (model.residual=false)
   - algo: rsac           # rsac (residual + expert + n-step + PER) | sac (plain SAC, selects model=mlp) | dqn | d3qn (baselines: select env.action=discrete + model=mlp)
@@ -11,6 +12,8 @@ checkpoint: null         # ... or the path of a checkpoint (checkpoints/last.pt 
 seed: 0                  # seeds torch, the env generators and the collector
 device: cpu              # torch device for networks and env
 threads: 1               # torch CPU threads; 1 is fastest on a 2-core machine (2 threads make OpenMP spin)
+experiment: null         # tag of the experiment grid (conf/experiment/*.yaml set it); rsac-report groups by it
+arm: null                # tag of the arm within the grid (conf/arm/*.yaml or the grid's sweep axis)
 
 collector:
   num_envs: 16           # robots stepped together while training (the env's num_envs for training)
@@ -21,7 +24,7 @@ collector:
 expert:
   clearance: 5.0         # the demonstrations keep this distance from obstacles (optimal paths touch corners)
   noise: 0.3             # DART: std of the heading noise (radians) injected while the expert labels clean actions
-  episodes: 256          # robots rolled out at once to collect the demonstrations
+  num_envs: 256          # robots rolled out at once to collect the demonstrations (was expert.episodes)
   frames: 60000          # demonstration transitions to collect
   random_starts: true    # demonstrations also start from random points (recovering from drift)
   dataset: null          # path of a saved dataset (rsac-expert) to load instead of collecting
@@ -36,6 +39,7 @@ eval:
   deterministic: true    # evaluate the policy's mode (mean action)
   max_steps: null        # null = env.max_steps
   plots: true            # write plots/path_*.png
+  use_best: false        # rsac-train: evaluate checkpoints/best.pt (best quick eval) instead of the final policy
   env: {}                # env overrides for the final evaluation only, e.g. held-out fields:
                          # +eval.env.layout_seeds=[100000,110000] (+eval.env.layout=paper, +eval.env.dynamic=true)
 

@@ -1,23 +1,263 @@
-"""Config plumbing shared by the console scripts: where ``conf/`` lives, env keyword arguments from the
-``env`` group, and validation that rejects a bad config before any work starts."""
+"""Typed configs: the schema of every config group as dataclasses in Hydra's ConfigStore, range checks in
+one place, and the helpers that turn config groups into keyword arguments.
+
+The YAML files under ``conf/`` hold the values and their one-line comments; the dataclasses here hold the
+keys, their types and their allowed ranges. Each YAML group file names its schema in its defaults list
+(``conf/env/static.yaml``: ``- base_env``), so Hydra rejects an unknown or mistyped key when it composes
+the config, and :func:`validate` checks every range (metadata ``lo``/``hi``/``choices`` of each field) and
+the few rules that tie two keys together. ``EnvConfig``'s fields are :class:`~rsac_rl.envs.FieldEnv`'s
+keyword arguments (all but ``num_envs``, ``seed`` and ``device``, which the consumer sets).
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import typing
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig, ListConfig, OmegaConf
+from omegaconf import MISSING, DictConfig, ListConfig, OmegaConf
 
 #: Every ``algo.name``; the DQN family trains a greedy Q-network instead of a SAC actor.
 SAC_ALGOS = ("rsac", "sac")
 DQN_ALGOS = ("dqn", "d3qn")
 ALGOS = SAC_ALGOS + DQN_ALGOS
+LOGGER_BACKENDS = ("csv", "tensorboard", "wandb", "mlflow", "")
+
+#: Keys renamed by the Trainer redesign: old key -> new key (None: removed, the message says what to use).
+RENAMED_KEYS: dict[str, str | None] = {
+    "algo.alpha": "algo.per_alpha",
+    "algo.beta": "algo.per_beta",
+    "expert.episodes": "expert.num_envs",
+    "env.num_envs": None,
+}
+REMOVED_HINT = {"env.num_envs": "robots come from collector.num_envs (training) and eval.episodes (evaluation)"}
 
 
 class ConfigError(ValueError):
     """A config value is invalid; the message names the key, the value and what is allowed."""
+
+
+def num(
+    default: Any = MISSING,
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_incl: bool = False,
+    hi_incl: bool = True,
+) -> Any:
+    """A dataclass field with a numeric range: ``(lo, hi]`` by default (``lo_incl``/``hi_incl`` close or
+    open the ends; ``None`` = unbounded). ``None`` values pass (``Optional`` fields)."""
+    return field(default=default, metadata={"lo": lo, "hi": hi, "lo_incl": lo_incl, "hi_incl": hi_incl})
+
+
+def choice(default: Any = MISSING, *choices: Any) -> Any:
+    """A dataclass field whose value must be one of ``choices``."""
+    return field(default=default, metadata={"choices": choices})
+
+
+# ------------------------------------------------------------------------------------------------ schema
+@dataclass
+class EnvRewardConfig:
+    """``env.reward``: the reward magnitudes of the paper's Section 3.3 (see ``envs.RewardConfig``)."""
+
+    progress: float = MISSING
+    closer: float = MISSING
+    farther: float = MISSING
+    step: float = MISSING
+    collision: float = MISSING
+    out_of_field: float = MISSING
+    goal: float = MISSING
+
+
+@dataclass
+class RandomLayoutConfig:
+    """``env.random_layout``: how ``layout=random`` draws a field (``envs.RandomLayoutSpec``)."""
+
+    num_obstacles: int = num(lo=0)
+    min_size: float = num(lo=0)
+    max_size: float = num(lo=0)
+
+
+@dataclass
+class EnvConfig:
+    """``env``: the keyword arguments of :class:`~rsac_rl.envs.FieldEnv` (less num_envs, seed, device)."""
+
+    layout: str = MISSING
+    start: Any = MISSING
+    target: Any = MISSING
+    dynamic: bool = MISSING
+    obstacle_speed: float = num(lo=0, lo_incl=True)
+    max_steps: int = num(lo=0)
+    step_length: float = num(lo=0)
+    goal_radius: float = num(lo=0)
+    robot_radius: float = num(lo=0, lo_incl=True)
+    action: str = choice(MISSING, "continuous", "discrete")
+    num_headings: int = num(lo=1)
+    lidar_rays: int = num(lo=0, lo_incl=True)
+    lidar_range: float = num(lo=0)
+    min_target_distance: float = num(lo=0, lo_incl=True)
+    edge_target_prob: float = num(lo=0, hi=1, lo_incl=True)
+    layout_seeds: list[int] = MISSING
+    random_layout: RandomLayoutConfig = MISSING
+    reward: EnvRewardConfig = MISSING
+    compile: bool = MISSING
+
+
+@dataclass
+class ModelConfig:
+    """``model``: the residual-like (or plain) MLP of actor and critics."""
+
+    residual: bool = MISSING
+    hidden: int = num(lo=0)
+    depth: int = num(lo=0)
+
+
+@dataclass
+class AlgoConfig:
+    """``algo`` keys every algorithm has (SAC family and DQN family)."""
+
+    name: str = choice(MISSING, *ALGOS)
+    n_step: int = num(lo=0)
+    gamma: float = num(lo=0, hi=1)
+    batch_size: int = num(lo=0)
+    buffer_size: int = num(lo=0)
+    lr: float = num(lo=0)
+    prioritized: bool = MISSING
+    per_alpha: float = num(lo=0, hi=1, lo_incl=True)
+    per_beta: float = num(lo=0, hi=1, lo_incl=True)
+    expert_pretrain: bool = MISSING
+    pretrain_steps: int = num(lo=0, lo_incl=True)
+    expert_ratio: float = num(lo=0, hi=1, lo_incl=True)
+    utd_ratio: float = num(lo=0)
+    target_update: float = num(lo=0, hi=1)
+    grad_clip: float | None = num(lo=0)
+    fused: bool = MISSING
+    compile: bool = MISSING
+    prefetch: int | None = num(lo=0)
+
+
+@dataclass
+class SACConfig(AlgoConfig):
+    """``algo`` for ``rsac`` / ``sac`` (continuous SAC, or discrete SAC with ``env.action=discrete``)."""
+
+    pretrain_batch_size: int | None = num(lo=0)
+    pretrain_lr: float | None = num(lo=0)
+    pretrain_cosine: bool = MISSING
+    bc_weight: float = num(lo=0, lo_incl=True)
+    alpha_init: float = num(lo=0)
+    target_entropy: Any = MISSING
+    target_entropy_weight: float = num(lo=0, hi=1)
+
+
+@dataclass
+class DQNConfig(AlgoConfig):
+    """``algo`` for ``dqn`` / ``d3qn`` (greedy Q-network on discrete headings)."""
+
+    double: bool = MISSING
+    dueling: bool = MISSING
+    hard_update_interval: int | None = num(lo=1, lo_incl=True)
+    loss_function: str = choice(MISSING, "l2", "l1", "smooth_l1")
+    eps_init: float = num(lo=0, hi=1, lo_incl=True)
+    eps_end: float = num(lo=0, hi=1, lo_incl=True)
+    eps_annealing_frames: int = num(lo=1, lo_incl=True)
+    margin: float = num(lo=0, lo_incl=True)
+
+
+@dataclass
+class CollectorConfig:
+    """``collector``: how RL frames are collected."""
+
+    num_envs: int = num(lo=0)
+    frames_per_batch: int = num(lo=0)
+    total_frames: int = num(lo=0, lo_incl=True)
+    init_random_frames: int = num(lo=0, lo_incl=True)
+
+
+@dataclass
+class ExpertConfig:
+    """``expert``: the offline expert experience (demonstrations of the exact planner)."""
+
+    clearance: float = num(lo=0, lo_incl=True)
+    noise: float = num(lo=0, lo_incl=True)
+    num_envs: int = num(lo=0)
+    frames: int = num(lo=0)
+    random_starts: bool = MISSING
+    dataset: str | None = MISSING
+    dagger_rounds: int = num(lo=0, lo_incl=True)
+    dagger_steps: int | None = num(lo=0)
+
+
+@dataclass
+class EvalConfig:
+    """``eval``: the final evaluation (and ``rsac-eval``)."""
+
+    episodes: int = num(lo=0)
+    targets: Any = MISSING
+    start: Any = MISSING
+    random_episodes: int | None = num(lo=0)
+    deterministic: bool = MISSING
+    max_steps: int | None = num(lo=0)
+    plots: bool = MISSING
+    use_best: bool = MISSING
+    env: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class LoggerConfig:
+    """``logger``: TorchRL logger backend and interval."""
+
+    backend: str | None = choice(MISSING, *LOGGER_BACKENDS, None)
+    log_interval: int = num(lo=0)
+
+
+@dataclass
+class Config:
+    """The whole config of ``rsac-train`` / ``rsac-eval`` / ``rsac-expert`` (``conf/config.yaml``)."""
+
+    env: EnvConfig = MISSING
+    model: ModelConfig = MISSING
+    algo: Any = MISSING  # SACConfig or DQNConfig, chosen by the algo group
+    collector: CollectorConfig = MISSING
+    expert: ExpertConfig = MISSING
+    eval: EvalConfig = MISSING
+    logger: LoggerConfig = MISSING
+    policy: str | None = choice(MISSING, "expert", None)
+    checkpoint: str | None = MISSING
+    seed: int = MISSING
+    device: str = MISSING
+    threads: int | None = num(lo=0)
+    resume: bool = MISSING
+    checkpoint_interval: int = num(lo=0)
+    experiment: str | None = MISSING
+    arm: str | None = MISSING
+
+
+SCHEMAS = {"base_config": Config}
+GROUP_SCHEMAS = {
+    ("env", "base_env"): EnvConfig,
+    ("model", "base_model"): ModelConfig,
+    ("algo", "base_sac"): SACConfig,
+    ("algo", "base_dqn"): DQNConfig,
+}
+
+
+def register_configs() -> None:
+    """Store the schemas in Hydra's ConfigStore (``base_config``, ``env/base_env``, ``model/base_model``,
+    ``algo/base_sac``, ``algo/base_dqn``), which the YAML files name in their defaults lists."""
+    from hydra.core.config_store import ConfigStore
+
+    cs = ConfigStore.instance()
+    for name, node in SCHEMAS.items():
+        cs.store(name=name, node=node)
+    for (group, name), node in GROUP_SCHEMAS.items():
+        cs.store(group=group, name=name, node=node)
+
+
+register_configs()  # at import: every Hydra main and hydra.compose user of this package finds the schemas
 
 
 def conf_dir() -> Path:
@@ -36,30 +276,13 @@ def to_plain(value: Any) -> Any:
     return value
 
 
-ENV_KEYS = (
-    "layout",
-    "start",
-    "target",
-    "dynamic",
-    "obstacle_speed",
-    "max_steps",
-    "step_length",
-    "goal_radius",
-    "robot_radius",
-    "action",
-    "num_headings",
-    "lidar_rays",
-    "lidar_range",
-    "reward",
-    "random_layout",
-    "layout_seeds",
-    "min_target_distance",
-    "edge_target_prob",
-)
+#: The env config keys (= FieldEnv keyword arguments less num_envs, seed, device).
+ENV_KEYS = tuple(f.name for f in dataclasses.fields(EnvConfig))
 
 
 def env_kwargs(env_cfg: Mapping[str, Any], **overrides: Any) -> dict[str, Any]:
-    """Keyword arguments of :class:`~rsac_rl.envs.FieldEnv` from the ``env`` config group."""
+    """Keyword arguments of :class:`~rsac_rl.envs.FieldEnv` from the ``env`` config group (a relative
+    layout file is resolved against the working directory)."""
     kw = {k: to_plain(env_cfg[k]) for k in ENV_KEYS if k in env_cfg}
     layout = kw.get("layout")
     if isinstance(layout, str) and layout not in ("paper", "random"):
@@ -68,105 +291,83 @@ def env_kwargs(env_cfg: Mapping[str, Any], **overrides: Any) -> dict[str, Any]:
     return kw
 
 
+# -------------------------------------------------------------------------------------------- validation
 def _fail(key: str, value: Any, allowed: str) -> None:
     raise ConfigError(f"{key}={value!r} is invalid: {allowed}")
 
 
-def _num(cfg: Mapping[str, Any], key: str, lo: float | None = None, hi: float | None = None, **kw: Any) -> None:
-    """Check ``cfg[key]`` is a number in a range (``lo``/``hi`` exclusive unless ``lo_incl``/``hi_incl``)."""
-    path = kw.get("path", key)
-    if key not in cfg or cfg[key] is None:
-        if kw.get("optional"):
-            return
-        _fail(path, None, "a number is required")
-    v = cfg[key]
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        _fail(path, v, "must be a finite number")
-    if kw.get("integer") and not isinstance(v, int):
-        _fail(path, v, "must be an integer")
-    lo_ok = lo is None or (v >= lo if kw.get("lo_incl") else v > lo)
-    hi_ok = hi is None or (v <= hi if kw.get("hi_incl", True) else v < hi)
+def _check_field(f: dataclasses.Field, value: Any, path: str) -> None:
+    meta = f.metadata
+    if "choices" in meta and value not in meta["choices"]:
+        _fail(path, value, "one of " + ", ".join(str(c) for c in meta["choices"] if c not in ("", None)))
+    if "lo" not in meta or value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        _fail(path, value, "must be a finite number")
+    lo, hi, lo_incl, hi_incl = meta["lo"], meta["hi"], meta["lo_incl"], meta["hi_incl"]
+    lo_ok = lo is None or (value >= lo if lo_incl else value > lo)
+    hi_ok = hi is None or (value <= hi if hi_incl else value < hi)
     if not (lo_ok and hi_ok):
-        lo_s = "" if lo is None else ("[" if kw.get("lo_incl") else "(") + f"{lo:g}"
-        hi_s = "" if hi is None else f"{hi:g}" + ("]" if kw.get("hi_incl", True) else ")")
-        _fail(path, v, f"must be in {lo_s or '(-inf'}, {hi_s or 'inf)'}")
+        lo_s = "(-inf" if lo is None else ("[" if lo_incl else "(") + f"{lo:g}"
+        hi_s = "inf)" if hi is None else f"{hi:g}" + ("]" if hi_incl else ")")
+        _fail(path, value, f"must be in {lo_s}, {hi_s}")
+
+
+def check_section(schema: type, section: Mapping[str, Any], prefix: str) -> None:
+    """Check every ranged/choice field of ``schema`` in ``section`` (recursing into nested dataclasses);
+    raises :class:`ConfigError` naming ``prefix.key``. Unknown keys are an error too."""
+    names = {f.name for f in dataclasses.fields(schema)}
+    hints = typing.get_type_hints(schema)
+    for key in section:
+        if key not in names:
+            _fail(
+                f"{prefix}.{key}", section[key], "not a key of " + prefix + " (one of " + ", ".join(sorted(names)) + ")"
+            )
+    for f in dataclasses.fields(schema):
+        if f.name not in section:
+            continue
+        value = section[f.name]
+        nested = hints[f.name]
+        if isinstance(nested, type) and dataclasses.is_dataclass(nested) and isinstance(value, Mapping):
+            check_section(nested, value, f"{prefix}.{f.name}")
+        else:
+            _check_field(f, to_plain(value), f"{prefix}.{f.name}")
+
+
+def algo_schema(name: str) -> type:
+    """The ``algo`` schema of algorithm ``name``."""
+    return DQNConfig if name in DQN_ALGOS else SACConfig
 
 
 def validate(cfg: DictConfig) -> None:
     """Reject a bad config with one :class:`ConfigError` naming the key (before any run artefact exists).
 
-    The env itself re-checks geometry (start/target inside an obstacle, layout files) when it is built,
-    which :func:`rsac_rl.envs.FieldEnv` does in the same early phase.
+    Checks every section against its schema's ranges and choices, then the rules that tie keys together.
+    The env re-checks geometry (start/target inside an obstacle, layout files) when it is built.
     """
-    _num(cfg, "threads", 0, integer=True, optional=True)
-    env = cfg.env
-    _validate_env(env, "env")
+    sections = {"env": EnvConfig, "model": ModelConfig, "collector": CollectorConfig, "expert": ExpertConfig}
+    sections |= {"eval": EvalConfig, "logger": LoggerConfig}
+    for key, schema in sections.items():
+        if key in cfg:
+            check_section(schema, {k: v for k, v in cfg[key].items() if k != "env"}, key)
+    top = {f.name: f for f in dataclasses.fields(Config)}
+    for key in ("threads", "checkpoint_interval", "policy"):
+        if key in cfg:
+            _check_field(top[key], cfg[key], key)
     over = cfg.eval.get("env") if "eval" in cfg else None
     if over:
-        if not isinstance(over, Mapping):
-            _fail("eval.env", over, "must be a mapping of env keys (e.g. {layout_seeds: [100000, 110000]})")
-        unknown = sorted(set(over) - set(ENV_KEYS))
-        if unknown:
-            _fail(f"eval.env.{unknown[0]}", over[unknown[0]], "not an env key: one of " + ", ".join(ENV_KEYS))
-        _validate_env(eval_env_config(cfg), "eval.env")
+        check_section(EnvConfig, over, "eval.env")
+        check_section(EnvConfig, eval_env_config(cfg), "eval.env")
     if "algo" in cfg:
         a = cfg.algo
-        if a.name not in ALGOS:
-            _fail("algo.name", a.name, "one of " + ", ".join(ALGOS))
-        _num(a, "n_step", 0, integer=True, path="algo.n_step")
-        _num(a, "gamma", 0, 1, hi_incl=True, path="algo.gamma")
-        _num(a, "batch_size", 0, integer=True, path="algo.batch_size")
-        _num(a, "buffer_size", 0, integer=True, path="algo.buffer_size")
-        _num(a, "lr", 0, path="algo.lr")
-        _num(a, "alpha", 0, 1, lo_incl=True, path="algo.alpha")
-        _num(a, "beta", 0, 1, lo_incl=True, path="algo.beta")
-        _num(a, "utd_ratio", 0, path="algo.utd_ratio")
-        _num(a, "target_update", 0, 1, path="algo.target_update")
-        _num(a, "expert_ratio", 0, 1, lo_incl=True, path="algo.expert_ratio")
-        _num(a, "pretrain_steps", 0, lo_incl=True, integer=True, path="algo.pretrain_steps")
-        _num(a, "pretrain_batch_size", 0, integer=True, optional=True, path="algo.pretrain_batch_size")
-        _num(a, "pretrain_lr", 0, optional=True, path="algo.pretrain_lr")
-        _num(a, "grad_clip", 0, optional=True, path="algo.grad_clip")
+        if a.get("name") not in ALGOS:
+            _fail("algo.name", a.get("name"), "one of " + ", ".join(ALGOS))
+        check_section(algo_schema(a.name), a, "algo")
         if a.name in DQN_ALGOS:
-            _validate_dqn(a, env)
-        else:
-            _num(a, "bc_weight", 0, lo_incl=True, path="algo.bc_weight")
-            _num(a, "alpha_init", 0, path="algo.alpha_init")
-            _num(a, "target_entropy_weight", 0, 1, path="algo.target_entropy_weight")
-    if "model" in cfg:
-        _num(cfg.model, "hidden", 0, integer=True, path="model.hidden")
-        _num(cfg.model, "depth", 0, integer=True, path="model.depth")
-    if "collector" in cfg:
-        c = cfg.collector
-        _num(c, "num_envs", 0, integer=True, path="collector.num_envs")
-        _num(c, "frames_per_batch", 0, integer=True, path="collector.frames_per_batch")
-        _num(c, "total_frames", 0, lo_incl=True, integer=True, path="collector.total_frames")
-        _num(c, "init_random_frames", 0, lo_incl=True, integer=True, path="collector.init_random_frames")
-    if "eval" in cfg:
-        _num(cfg.eval, "episodes", 0, integer=True, path="eval.episodes")
-        _num(cfg.eval, "max_steps", 0, integer=True, optional=True, path="eval.max_steps")
-    if "expert" in cfg:
-        _num(cfg.expert, "clearance", 0, lo_incl=True, path="expert.clearance")
-        _num(cfg.expert, "noise", 0, lo_incl=True, path="expert.noise")
-        _num(cfg.expert, "episodes", 0, integer=True, path="expert.episodes")
-        _num(cfg.expert, "frames", 0, integer=True, path="expert.frames")
-        _num(cfg.expert, "dagger_rounds", 0, lo_incl=True, integer=True, optional=True, path="expert.dagger_rounds")
-        _num(cfg.expert, "dagger_steps", 0, integer=True, optional=True, path="expert.dagger_steps")
-    if "logger" in cfg and cfg.logger.backend not in ("csv", "tensorboard", "wandb", "mlflow", "", None):
-        _fail("logger.backend", cfg.logger.backend, "one of csv, tensorboard, wandb, mlflow")
-
-
-def _validate_env(env: Mapping[str, Any], prefix: str) -> None:
-    """The numeric and choice keys of an ``env`` group (``prefix`` names it in the message)."""
-    for key in ("step_length", "goal_radius", "lidar_range"):
-        _num(env, key, 0, path=f"{prefix}.{key}")
-    for key in ("robot_radius", "obstacle_speed", "min_target_distance"):
-        _num(env, key, 0, lo_incl=True, path=f"{prefix}.{key}")
-    for key in ("max_steps", "num_headings", "num_envs"):
-        _num(env, key, 0, integer=True, path=f"{prefix}.{key}")
-    _num(env, "lidar_rays", 0, lo_incl=True, integer=True, path=f"{prefix}.lidar_rays")
-    if env.get("action") not in ("continuous", "discrete"):
-        _fail(f"{prefix}.action", env.get("action"), "one of continuous, discrete")
+            if cfg.env.get("action") != "discrete":
+                _fail("env.action", cfg.env.get("action"), f"algo.name={a.name} acts on headings: must be discrete")
+            if a.eps_end > a.eps_init:
+                _fail("algo.eps_end", a.eps_end, f"must be <= algo.eps_init={a.eps_init} (epsilon only decreases)")
 
 
 def eval_env_config(cfg: DictConfig) -> DictConfig:
@@ -188,24 +389,6 @@ def layout_seed_overlap(train_env: Mapping[str, Any], eval_env: Mapping[str, Any
     (a, b), (c, d) = (tuple(int(v) for v in e.get("layout_seeds", (0, 10_000))) for e in (train_env, eval_env))
     lo, hi = max(a, c), min(b, d)
     return (lo, hi) if lo < hi else None
-
-
-def _validate_dqn(a: Mapping[str, Any], env: Mapping[str, Any]) -> None:
-    """The DQN / D3QN keys of ``conf/algo/dqn.yaml``."""
-    if env.get("action") != "discrete":
-        _fail("env.action", env.get("action"), f"algo.name={a['name']} acts on headings: must be discrete")
-    for key in ("eps_init", "eps_end"):
-        _num(a, key, 0, 1, lo_incl=True, path=f"algo.{key}")
-    if a["eps_end"] > a["eps_init"]:
-        _fail("algo.eps_end", a["eps_end"], f"must be <= algo.eps_init={a['eps_init']} (epsilon only decreases)")
-    _num(a, "eps_annealing_frames", 1, lo_incl=True, integer=True, path="algo.eps_annealing_frames")
-    _num(a, "hard_update_interval", 1, lo_incl=True, integer=True, optional=True, path="algo.hard_update_interval")
-    _num(a, "margin", 0, lo_incl=True, path="algo.margin")
-    for key in ("double", "dueling", "expert_pretrain", "prioritized"):
-        if not isinstance(a.get(key), bool):
-            _fail(f"algo.{key}", a.get(key), "must be true or false")
-    if a.get("loss_function", "l2") not in ("l2", "l1", "smooth_l1"):
-        _fail("algo.loss_function", a.get("loss_function"), "one of l2, l1, smooth_l1")
 
 
 def eval_env_record(cfg: DictConfig, train_env: Mapping[str, Any] | None) -> dict[str, Any]:

@@ -9,3 +9,7 @@ os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 import torch  # noqa: E402
 
 torch.set_num_threads(1)
+
+from rsac_rl.configs import register_configs  # noqa: E402
+
+register_configs()  # the typed schemas the YAML files name (tests compose configs with hydra.compose)

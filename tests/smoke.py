@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from rsac_rl.analysis.sweeps import tiny_overrides as tiny  # noqa: F401 - the smoke tests' tiny budget
+from fixtures.budgets import tiny_overrides as tiny  # noqa: F401 - the smoke tests' tiny budget
 
 BIN = Path(sys.executable).parent
 ENV = {**os.environ, "RL_WARNINGS": "0", "RL_LOGGING_LEVEL": "WARNING", "OMP_NUM_THREADS": "1"}

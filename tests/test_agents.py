@@ -9,7 +9,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical
 
-from rsac_rl.algorithms import Updater, make_discrete_sac_loss, make_optimizer, make_sac_loss
+from rsac_rl.algorithms import Updater, make_optimizer, make_sac_loss
 from rsac_rl.models import make_discrete_actor, make_discrete_critic, make_sac_actor, make_sac_critic
 
 OBS, B, N_ACT = 6, 32, 4
@@ -41,7 +41,7 @@ def _build(discrete: bool, residual: bool = True, **kw):
             make_discrete_actor(OBS, DISC, 16, 3, residual),
             make_discrete_critic(OBS, DISC, 16, 3),
         )
-        return make_discrete_sac_loss(actor, critic, DISC, gamma=0.9, **kw)
+        return make_sac_loss(actor, critic, DISC, gamma=0.9, **kw)
     actor, critic = make_sac_actor(OBS, CONT, 16, 3, residual), make_sac_critic(OBS, CONT, 16, 3, residual)
     return make_sac_loss(actor, critic, CONT, gamma=0.9, **kw)
 

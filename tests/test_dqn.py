@@ -12,6 +12,7 @@ import json
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
+from hydra.errors import ConfigCompositionException
 from smoke import score_checkpoint
 from tensordict import TensorDict
 from test_train import run_train  # the sibling test module (tests/ is on sys.path)
@@ -266,13 +267,16 @@ def test_algo_configs_compose_and_validate() -> None:
         (["algo.eps_init=0.5", "algo.eps_end=0.9"], "algo.eps_end"),  # epsilon only decreases
         (["algo.eps_annealing_frames=0"], "algo.eps_annealing_frames"),
         (["algo.hard_update_interval=0"], "algo.hard_update_interval"),
-        (["algo.double=maybe"], "algo.double"),
         (["algo.loss_function=l3"], "algo.loss_function"),
         (["env.action=continuous"], "env.action"),
         (["algo.name=ppo"], "algo.name"),
     ):
         with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
             validate(_compose("algo=dqn", *bad))
+    # wrong types and keys of another algorithm fail when Hydra composes the typed config
+    for bad in (["algo.double=maybe"], ["algo.bc_weight=0.4"], ["algo.eps_init=high"]):
+        with pytest.raises(ConfigCompositionException):
+            _compose("algo=dqn", *bad)
 
 
 @pytest.mark.parametrize(
@@ -290,7 +294,10 @@ def test_cli_smoke_dqn_d3qn(tmp_path, algo: str, extra: list[str]) -> None:
     ev = json.loads((run / "eval.json").read_text())
     row = ev["targets"]["500,500"]
     assert ev["algo"] == algo and ev["env_frames"] == 256
-    assert row["episodes"] == 1 and 0.0 <= row["success_rate"] <= 1.0 and row["optimal_path_length"] > 0
+    assert row["episodes"] == 1 and row["optimal_path_length"] > 0
+    outcomes = ("success_rate", "collision_rate", "timeout_rate")  # out_of_field does not end an episode
+    assert sum(row[k] for k in outcomes) == pytest.approx(1.0)  # one outcome per episode
+    assert (row["mean_path_length"] is None) == (row["success_rate"] == 0.0)
     scalars = run / "logs" / "train" / "scalars"
     names = ["train/loss", "train/td_error", "train/eps", "eval/success"]
     names += ["pretrain/q_loss"] if "algo.expert_pretrain=true" in extra else []

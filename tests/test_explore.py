@@ -1,4 +1,5 @@
-"""rsac_rl.analysis.trajectories: per-step recordings, outcome filters, observation slices, subjects and figures."""
+"""rsac_rl.analysis.trajectories (the exploration notebook's API): per-step recordings, outcome filters,
+observation slices, subjects (the committed demo run) and figures."""
 
 from __future__ import annotations
 
@@ -37,15 +38,15 @@ from rsac_rl.analysis.trajectories import (
     plot_step_signals,
     record_episodes,
     target_distance,
-    tiny_bc_actor,
     to_rollout,
     trajectory,
-    untrained_actor,
 )
 from rsac_rl.envs import FieldEnv
 from rsac_rl.envs.geometry import inflate, ray_cast
 from rsac_rl.evaluation.checkpoint import atomic_save
-from rsac_rl.evaluation.evaluate import rollout
+from rsac_rl.evaluation.evaluate import evaluate
+from rsac_rl.evaluation.rollout import rollout
+from rsac_rl.models.policy import build_policy, policy_meta
 from rsac_rl.planning.expert import ExpertPolicy
 
 SIMPLE = str(Path(__file__).parent / "data" / "simple_field.yaml")  # 200 x 200, obstacle [60, 60, 40, 40]
@@ -53,6 +54,16 @@ SIMPLE = str(Path(__file__).parent / "data" / "simple_field.yaml")  # 200 x 200,
 
 def expert_for(env: FieldEnv) -> ExpertPolicy:
     return ExpertPolicy.for_env(env, clearance=5.0)
+
+
+def untrained_actor(env: FieldEnv, hidden: int = 64, depth: int = 2, seed: int = 0):
+    """A freshly initialised actor for ``env`` (the package's one policy builder), the torch RNG left alone."""
+    meta = policy_meta(
+        env.obs_dim, env.action_mode, env.num_headings, {"residual": True, "hidden": hidden, "depth": depth}
+    )
+    with torch.random.fork_rng():
+        torch.manual_seed(seed)
+        return build_policy(meta).eval()
 
 
 class MixedPolicy:
@@ -97,8 +108,9 @@ def test_recording_equals_the_evaluators_rollout(dynamic):
     assert torch.equal(episode_lengths(rec), res["steps"])
 
 
-def test_replaying_the_recorded_actions_reproduces_positions_obstacles_and_rewards():
-    kw = dict(default_env_kwargs(), start="random", dynamic=True, max_steps=40)
+@pytest.mark.parametrize("dynamic", [False, True])
+def test_replaying_the_recorded_actions_reproduces_positions_obstacles_and_rewards(dynamic):
+    kw = dict(default_env_kwargs(), start="random", dynamic=dynamic, max_steps=40)
     env = make_env(kw, 3, seed=5)
     torch.manual_seed(0)
     rec = record_episodes(env, untrained_actor(env, seed=1), deterministic=False)  # sampled actions
@@ -118,7 +130,19 @@ def test_replaying_the_recorded_actions_reproduces_positions_obstacles_and_rewar
     # the state a step acts in is the previous step's result
     assert torch.equal(rec["position"][:, 1:], rec["next", "position"][:, :-1])
     assert torch.equal(trajectory(rec, "obstacles")[:, 1:], rec["next", "obstacles"])
-    assert not torch.equal(rec["obstacles"][:, 0], rec["next", "obstacles"][:, -1])  # they did move
+    moved = not torch.equal(rec["obstacles"][:, 0], rec["next", "obstacles"][:, -1])
+    assert moved == dynamic  # a static field's obstacles (one expanded copy) stay put, moving ones move
+
+
+def test_a_lean_recording_gives_the_same_episodes_without_observations():
+    kw = dict(default_env_kwargs(), start="random", dynamic=True, max_steps=50)
+    full = record_episodes(make_env(kw, 3, seed=2), untrained_actor(make_env(kw, 1)))
+    lean = record_episodes(make_env(kw, 3, seed=2), untrained_actor(make_env(kw, 1)), full=False)
+    assert "observation" in full.keys() and "loc" in full.keys()
+    assert "observation" not in lean.keys() and "action" not in lean.keys() and lean.batch_size == full.batch_size
+    a, b = to_rollout(full), to_rollout(lean)
+    for k in a.keys():
+        assert torch.equal(a[k], b[k]), k
 
 
 def test_valid_marks_exactly_the_first_episode(mixed):
@@ -294,14 +318,44 @@ def test_load_subject_from_a_run_dir(tmp_path):
         load_subject(bad)
 
 
-def test_tiny_bc_actor_imitates_the_expert_better_than_an_untrained_one():
-    kw = default_env_kwargs()
-    actor, meta = tiny_bc_actor(kw, frames=1024, steps=150, hidden=32, seed=0)
-    assert meta["obs_dim"] == 37 and meta["action"] == "continuous" and meta["model"]["hidden"] == 32
-    env = make_env(kw, 8, start="random", seed=11)
+@pytest.fixture(scope="module")
+def demo():
+    return load_subject(None)
+
+
+def test_the_demo_run_is_a_real_run_that_reproduces_its_eval_json_and_rollouts(demo):
+    """``load_subject(None)`` is the committed rsac-train run; re-scoring its last.pt as the trainer did (seed
+    + 7) gives its eval.json rows and its rollouts.pt episodes, so the trajectory tools read real data."""
+    cfg = demo.run.config
+    assert demo.meta["algo"] == "rsac" and demo.meta["model"]["hidden"] == cfg["model"]["hidden"]
+    assert "demo run" in demo.describe()
+    saved = json.loads((demo.run.path / "eval.json").read_text())["targets"]
+    got = evaluate(
+        demo.policy,
+        demo.env_kwargs,
+        targets=cfg["eval"]["targets"],
+        episodes=cfg["eval"]["episodes"],
+        random_episodes=cfg["eval"]["random_episodes"],
+        seed=cfg["seed"] + 7,
+        keep_rollouts=True,
+    )
+    assert got["targets"] == saved
+    assert set(demo.evaluated) == set(saved) and set(saved["500,500"]) >= {"success_rate", "spl", "optimality_ratio"}
+    for key, res in demo.evaluated.items():
+        mine = got["rollouts"][key]
+        assert set(res.keys()) == set(mine.keys()), key
+        for k in res.keys():
+            assert torch.equal(res[k], mine[k]), (key, k)
+    assert 0 < sum(r["success_rate"] for r in saved.values()) < len(saved)  # reaches some targets, misses others
+    assert len(episode_table(demo.evaluated["500,500"])) == 4
+
+
+def test_the_demo_actor_imitates_the_expert_better_than_an_untrained_one(demo):
+    env = make_env(demo.env_kwargs, 8, start="random", seed=11)
     states = record_episodes(env, expert_for(env), steps=20)
     flat = states[states["valid"]]
-    fresh = untrained_actor(env, hidden=32, seed=0)
+    m = demo.meta["model"]
+    fresh = untrained_actor(env, hidden=m["hidden"], depth=m["depth"], seed=0)
 
     @torch.no_grad()
     def err(policy) -> float:
@@ -310,7 +364,7 @@ def test_tiny_bc_actor_imitates_the_expert_better_than_an_untrained_one():
             policy(td)
         return float((td["action"] - flat["expert_action"]).pow(2).sum(-1).mean())
 
-    assert err(actor) < 0.5 * err(fresh)
+    assert err(demo.policy) < 0.5 * err(fresh)
 
 
 # -------------------------------------------------------------------------------------------------- figures

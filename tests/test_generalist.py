@@ -98,7 +98,7 @@ def test_goal_conditioned_learnability_and_unseen_layout_eval(tmp_path: Path) ->
         "+experiment=generalist_layouts",
         "env.max_steps=300",
         "expert.frames=40000",
-        "expert.episodes=256",
+        "expert.num_envs=256",
         "expert.dagger_rounds=1",
         "expert.dagger_steps=4000",
         "algo.pretrain_steps=1500",

@@ -16,9 +16,9 @@ import pytest
 import torch
 
 from rsac_rl import paper
+from rsac_rl.cli.plan import main
 from rsac_rl.envs.layouts import Layout, paper_layout, random_layout
 from rsac_rl.planning import BatchPlan, PlanResult, blocked_reason, plan_batch, shortest_path
-from rsac_rl.planning.cli import main
 
 W = H = 600.0
 PAPER_OBS = [list(map(float, o)) for o in paper.OBSTACLES]
@@ -565,7 +565,7 @@ def test_cli_argparse_errors_exit_2(capsys):
 
 def test_cli_console_script():
     script = Path(sys.executable).with_name("rsac-plan")
-    cmd = [str(script)] if script.exists() else [sys.executable, "-m", "rsac_rl.planning.cli"]
+    cmd = [str(script)] if script.exists() else [sys.executable, "-m", "rsac_rl.cli.plan"]
     proc = subprocess.run([*cmd, "--target", "600", "100"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)

@@ -79,7 +79,10 @@ def test_truncate_csv_logs(tmp_path):
     [
         ("algo.lr=-1", "algo.lr"),
         ("algo.batch_size=0", "algo.batch_size"),
-        ("algo.alpha=2", "algo.alpha"),
+        ("algo.per_alpha=2", "algo.per_alpha"),
+        ("algo.alpha=0.5", "algo.per_alpha"),  # a renamed key names its new name
+        ("algo.n_stp=3", "algo.n_step"),  # a misspelt key names the nearest key
+        ("algo.n_step=abc", "algo.n_step"),  # a mistyped value
         ("env.num_headings=0", "env.num_headings"),
         ("logger.backend=paper", "logger.backend"),
         ("env.layout=/nonexistent.yaml", "env.layout"),

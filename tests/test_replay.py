@@ -10,7 +10,7 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical, LazyMemmapStorage, TensorDictPrioritizedReplayBuffer
 from torchrl.objectives import DQNLoss
 
-from rsac_rl.algorithms import make_discrete_sac_loss, make_sac_loss
+from rsac_rl.algorithms import make_sac_loss
 from rsac_rl.data import anneal_beta, make_replay_buffer
 from rsac_rl.models import (
     make_discrete_actor,
@@ -144,7 +144,7 @@ def test_discrete_sac_loss_target_end_to_end(nstep_data) -> None:
     actor, critic = make_discrete_actor(1, Categorical(n), 8, 2), make_discrete_critic(1, n, 8, 2)
     _zero_net(actor.module[0].module, [0.0] * n)
     _zero_net(critic.module, [0.0] * n)
-    loss, _ = make_discrete_sac_loss(actor, critic, n, GAMMA, alpha_init=1.0)
+    loss, _ = make_sac_loss(actor, critic, n, GAMMA, alpha_init=1.0)
     loss(batch)
     expected = _hand_target(hand, torch.full_like(hand["R"], math.log(n))).reshape(-1)
     assert torch.allclose(batch["td_error"], expected, atol=1e-4)

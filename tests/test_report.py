@@ -1,8 +1,10 @@
-"""``rsac-report`` and the run-dir helpers: synthetic run dirs with known numbers, plus one real tiny multirun."""
+"""``rsac-report`` and the analysis modules: run dirs with known numbers (written here, like ``rsac-train`` writes
+them), the real ``conf/`` tags, and one real tiny ``+experiment=nstep`` multirun."""
 
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 import subprocess
@@ -13,20 +15,18 @@ from typing import Any
 import numpy as np
 import pytest
 import torch
+from fixtures.budgets import run_tiny_sweep
 from omegaconf import OmegaConf
 from tensordict import TensorDict
 
 from rsac_rl import paper
-from rsac_rl.analysis.report import (
-    ablation_label,
-    arm_labels,
-    bootstrap_ci,
-    curve_band,
-    drop_neutral_new_keys,
-    main,
-    paper_reference,
-)
-from rsac_rl.analysis.runs import find_runs, load_rollouts, load_run
+from rsac_rl.analysis.grouping import arm_config, group_runs
+from rsac_rl.analysis.paper_refs import ablation_label, paper_reference
+from rsac_rl.analysis.report_figures import first_episodes
+from rsac_rl.analysis.runs import Run, find_runs, load_rollouts, load_run
+from rsac_rl.analysis.stats import bootstrap_ci, curve_band
+from rsac_rl.analysis.tables import markdown_grid, markdown_table
+from rsac_rl.cli.report import main
 
 FIGURES = ("paths.png", "reward_curves.png", "td_error_curves.png")
 
@@ -190,49 +190,122 @@ def test_curve_band_interpolates_onto_a_common_grid():
     assert curve_band([np.zeros((0, 2))])["x"].size == 0
 
 
-# ------------------------------------------------------------------------------------------------ naming
-def test_arm_names_follow_the_paper_ablation():
-    full = base_config()
-    cfgs = [
-        base_config(**{"algo.expert_pretrain": False}),
-        base_config(**{"model.residual": False}),
-        base_config(**{"algo.n_step": 1}),
-        full,
+# ------------------------------------------------------------------------------------------------ grouping
+def runs_of(tmp: Path, *configs: dict[str, Any]) -> list[Run]:
+    """In-memory runs (no files) with the given composed configs, one per config."""
+    return [Run(tmp / str(i), OmegaConf.create(c), {"targets": {}}) for i, c in enumerate(configs)]
+
+
+def labels(sections) -> dict[str, list[str]]:
+    return {s.slug: [a.label for a in s.arms] for s in sections}
+
+
+def test_arms_are_the_experiment_and_arm_tags(tmp_path):
+    abl = [
+        base_config(s, experiment="ablation", arm=a, **over)
+        for a, over in (("no_multistep", {"algo.n_step": 1}), ("full", {}), ("no_expert", {}), ("no_residual", {}))
+        for s in (1, 0)
     ]
-    from rsac_rl.analysis.report import flatten_config
+    (sec,) = group_runs(runs_of(tmp_path, *abl))
+    assert [a.label for a in sec.arms] == list(paper.ABLATION)  # the paper's Table 7 order
+    assert all(a.seeds == [0, 1] for a in sec.arms) and sec.arms[0].tag == "no_expert"
+    # compare: algorithm tags, static and dynamic sections; an expert evaluation is its own arm
+    cmp = [
+        base_config(0, experiment="compare", arm=n, **{"algo.name": n, "env.dynamic": d})
+        for n in ("rsac", "dqn", "d3qn")
+        for d in (False, True)
+    ]
+    expert = base_config(0, policy="expert")
+    assert labels(group_runs(runs_of(tmp_path, *cmp, expert))) == {
+        "static": ["Expert", "DQN", "D3QN", "R-SAC"],
+        "dynamic": ["DQN", "D3QN", "R-SAC"],
+    }
+    # one tag in two experiments: the experiment tells them apart
+    static = base_config(0, experiment="paper_static", arm="rsac")
+    assert labels(group_runs(runs_of(tmp_path, cmp[0], static))) == {
+        "static": ["R-SAC (compare)", "R-SAC (paper_static)"]
+    }
 
-    flat = [flatten_config(c) for c in cfgs]
-    assert arm_labels(flat) == list(paper.ABLATION)
-    # a pure n-step sweep (the paper's multi-step comparison) keeps key names
-    ns = [flatten_config(base_config(**{"algo.n_step": n})) for n in (1, 5, 10)]
-    assert arm_labels(ns) == ["algo.n_step=1", "algo.n_step=5", "algo.n_step=10"]
-    # algorithms: the paper's names
-    algos = [flatten_config(base_config(**{"algo.name": n})) for n in ("dqn", "d3qn", "rsac")]
-    assert arm_labels(algos) == ["DQN", "D3QN", "R-SAC"]
-    # explicit arm keys (conf/arm/*.yaml)
-    arms = [flatten_config(base_config(arm=a)) for a in ("full", "no_expert", "no_residual", "no_multistep")]
-    assert arm_labels(arms) == ["Full", "w/o Expert Experience", "w/o Residual-like Network", "w/o Multi-step TD-error"]
-    # duplicates are told apart by the keys that differ
-    dup = [flatten_config(base_config(**{"algo.lr": lr})) for lr in (1e-3, 5e-4)]
-    assert arm_labels(dup) == ["algo.lr=0.001", "algo.lr=0.0005"]
-    assert ablation_label(flatten_config(base_config(**{"algo.n_step": 1, "model.residual": False}))) is None
+
+def test_untagged_runs_fall_back_to_the_keys_that_differ(tmp_path):
+    ns = [base_config(s, **{"algo.n_step": n}) for n in (10, 1, 5) for s in (0, 1)]
+    (sec,) = group_runs(runs_of(tmp_path, *ns))
+    assert [a.label for a in sec.arms] == ["algo.n_step=1", "algo.n_step=5", "algo.n_step=10"]
+    assert [a.tag for a in sec.arms] == [None] * 3 and all(len(a.runs) == 2 for a in sec.arms)
+    (one,) = group_runs(runs_of(tmp_path, base_config(0), base_config(1, **{"logger.backend": "tensorboard"})))
+    assert [a.label for a in one.arms] == ["R-SAC"]  # seed and logger do not separate arms
+    lr = [base_config(0, **{"algo.lr": v, "model.hidden": 64}) for v in (1e-3, 5e-4)]
+    assert labels(group_runs(runs_of(tmp_path, *lr))) == {"static": ["algo.lr=0.0005", "algo.lr=0.001"]}
+    # --ignore: a key that does not separate untagged runs
+    assert labels(group_runs(runs_of(tmp_path, *lr), ignore=["algo.lr"])) == {"static": ["R-SAC"]}
 
 
-def test_ablation_names_from_the_real_arm_configs():
+def test_a_tagged_arm_keeps_runs_whose_configs_differ_and_says_so(tmp_path, caplog):
+    a = base_config(0, experiment="nstep", arm="n_step=5")
+    b = base_config(1, experiment="nstep", arm="n_step=5", **{"model.hidden": 64})
+    with caplog.at_level(logging.WARNING):
+        (sec,) = group_runs(runs_of(tmp_path, b, a))
+    assert [x.label for x in sec.arms] == ["n_step=5"] and sec.arms[0].seeds == [0, 1]
+    assert sec.arms[0].config["model.hidden"] == 256  # the arm's config is its lowest seed's
+    assert "model.hidden" in caplog.text
+
+
+def test_tags_of_the_real_conf_resolve_in_the_saved_config(tmp_path):
+    """Hydra saves ``.hydra/config.yaml`` unresolved: ``arm: ${algo.name}`` must resolve when loaded."""
     from hydra import compose, initialize_config_dir
 
-    from rsac_rl.analysis.report import flatten_config
     from rsac_rl.configs import conf_dir
 
+    grids = {
+        "ablation": [[f"+arm={a}"] for a in ("no_residual", "full", "no_multistep", "no_expert")],
+        "compare": [["algo=dqn"], ["algo=d3qn", "env=dynamic"], ["algo=rsac"]],
+        "nstep": [["algo.n_step=10"], ["algo.n_step=1"]],
+        "paper_static": [["env.target=[600,100]"], ["env.target=[500,500]"]],
+    }
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        cfgs = [
-            compose("config", overrides=[f"+arm={a}"]) for a in ("no_residual", "full", "no_multistep", "no_expert")
-        ]
-    flat = [flatten_config(c) for c in cfgs]
-    assert arm_labels(flat) == ["w/o Residual-like Network", "Full", "w/o Multi-step TD-error", "w/o Expert Experience"]
-    ref = paper_reference(flat[3], "500,500", dynamic=False)
+        cfgs = {g: [compose("config", overrides=[f"+experiment={g}", *o]) for o in over] for g, over in grids.items()}
+    runs = {}
+    for g, cs in cfgs.items():
+        for i, c in enumerate(cs):
+            d = tmp_path / g / str(i)
+            (d / ".hydra").mkdir(parents=True)
+            (d / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(c))  # unresolved, as Hydra writes it
+            (d / "eval.json").write_text(json.dumps({"targets": {}}))
+        runs[g] = [load_run(p) for p in find_runs(tmp_path / g)]
+    assert "${algo.name}" in (tmp_path / "compare" / "0" / ".hydra" / "config.yaml").read_text()
+    assert [r.arm for r in runs["compare"]] == ["dqn", "d3qn", "rsac"]
+    assert all(r.experiment == g for g, rs in runs.items() for r in rs)
+    assert labels(group_runs(runs["ablation"])) == {"static": list(paper.ABLATION)}
+    assert labels(group_runs(runs["compare"])) == {"static": ["DQN", "R-SAC"], "dynamic": ["D3QN"]}
+    assert labels(group_runs(runs["nstep"])) == {"static": ["n_step=1", "n_step=10"]}
+    assert labels(group_runs(runs["paper_static"])) == {"static": ["R-SAC"]}  # targets are rows, not arms
+    no_expert = arm_config(runs["ablation"][3])
+    ref = paper_reference(no_expert, "500,500", dynamic=False)
     assert (ref.steps, ref.path_length, ref.source) == (192, 967.56, "Table 7")
-    assert paper_reference(flat[3], "500,500", dynamic=True) is None  # the paper has no dynamic ablation
+    assert paper_reference(no_expert, "500,500", dynamic=True) is None  # the paper has no dynamic ablation
+    assert paper_reference(arm_config(runs["nstep"][1]), "500,500").source == "Table 7"  # n = 1: w/o multi-step
+
+
+def test_ablation_label_from_the_mechanisms():
+    from rsac_rl.analysis.grouping import flatten_config
+
+    flat = {
+        n: flatten_config(base_config(**over))
+        for n, over in (("full", {}), ("two_off", {"algo.n_step": 1, "model.residual": False}))
+    }
+    assert ablation_label(flat["full"]) == "Full"
+    assert ablation_label(flat["two_off"]) is None
+    assert ablation_label(flatten_config(base_config(**{"algo.expert_pretrain": False}))) == "w/o Expert Experience"
+    assert ablation_label(flatten_config(base_config(arm="no_residual"))) == "w/o Residual-like Network"
+    assert ablation_label(flatten_config(base_config(**{"algo.name": "dqn"}))) is None
+
+
+def test_one_markdown_writer():
+    assert markdown_grid(["a", "b"], [[1, "x|y"]]) == "| a | b |\n|---|---|\n| 1 | x\\|y |"
+    rows = [{"a": 1.5, "b": None, "c": [1, 2], "d": "p|q"}]
+    assert markdown_table(rows) == "| a | b | c | d |\n|---|---|---|---|\n| 1.5 | — | (1, 2) | p\\|q |"
+    assert markdown_table(rows, ["d", "a"]).splitlines()[-1] == "| p\\|q | 1.5 |"
+    assert markdown_table([]) == "_no rows_"
 
 
 # ----------------------------------------------------------------------------------------------- tables
@@ -276,19 +349,21 @@ def test_one_seed_prints_plain_values_and_missing_success(tmp_path):
 
 def test_ablation_report_uses_paper_labels_and_table7(tmp_path):
     arms = {
-        "w/o Expert Experience": {"algo.expert_pretrain": False},
-        "w/o Residual-like Network": {"model.residual": False},
-        "w/o Multi-step TD-error": {"algo.n_step": 1},
-        "Full": {},
+        "w/o Expert Experience": ("no_expert", {"algo.expert_pretrain": False}),
+        "w/o Residual-like Network": ("no_residual", {"model.residual": False}),
+        "w/o Multi-step TD-error": ("no_multistep", {"algo.n_step": 1}),
+        "Full": ("full", {}),
     }
     job = 0
-    for over in arms.values():
+    for tag, over in arms.values():
         for seed in (0, 1):
-            make_run(tmp_path / "m" / str(job), base_config(seed, **over), {"500,500": eval_row(175.0 + seed, 880.0)})
+            cfg = base_config(seed, experiment="ablation", arm=tag, **over)
+            make_run(tmp_path / "m" / str(job), cfg, {"500,500": eval_row(175.0 + seed, 880.0)})
             job += 1
     assert main([str(tmp_path / "m")]) == 0  # OUT defaults to the first DIR
     data = report_json(tmp_path / "m")
     assert [a["label"] for a in data["arms"]] == list(arms)
+    assert [(a["experiment"], a["arm"]) for a in data["arms"]] == [("ablation", t) for t, _ in arms.values()]
     for label, (s, p) in paper.ABLATION.items():
         row = rows_of(data, label)
         assert (row["paper"]["steps"], row["paper"]["path_length"]) == (s, p)
@@ -302,7 +377,7 @@ def test_compare_static_and_dynamic_sections(tmp_path):
     job = 0
     for dyn in (False, True):
         for name in ("dqn", "d3qn", "rsac"):
-            cfg = base_config(0, **{"algo.name": name, "env.dynamic": dyn})
+            cfg = base_config(0, experiment="compare", arm=name, **{"algo.name": name, "env.dynamic": dyn})
             make_run(tmp_path / "c" / str(job), cfg, {"500,500": eval_row(200.0, 1000.0)})
             job += 1
     out = tmp_path / "out"
@@ -323,12 +398,10 @@ def test_compare_static_and_dynamic_sections(tmp_path):
 
 def test_target_sweep_is_one_arm_with_a_row_per_target(tmp_path):
     # +experiment=paper_static sweeps env.target: each run trains and evaluates one target
-    from rsac_rl.analysis.report import _first_episodes, group_runs
-
     job = 0
     for tgt in ((500, 500), (600, 100), (300, 500)):
         for seed in (0, 1):
-            cfg = base_config(seed, **{"env.target": list(tgt)})
+            cfg = base_config(seed, experiment="paper_static", arm="rsac", **{"env.target": list(tgt)})
             make_run(tmp_path / "p" / str(job), cfg, {paper.target_key(tgt): eval_row(150.0 + seed, 700.0, target=tgt)})
             job += 1
     assert main([str(tmp_path / "p")]) == 0
@@ -339,7 +412,7 @@ def test_target_sweep_is_one_arm_with_a_row_per_target(tmp_path):
         assert r["seeds"] == 2 and r["metrics"]["steps"]["mean"] == pytest.approx(150.5)
         assert (r["paper"]["steps"], r["paper"]["path_length"]) == paper.RSAC_STATIC[r["target"]]
     (sec,) = group_runs([load_run(p, rollouts=False) for p in find_runs(tmp_path / "p")])
-    eps = _first_episodes(sec.arms[0])
+    eps = first_episodes(sec.arms[0])
     assert sorted(eps) == ["300,500", "500,500", "600,100"]
     assert all(run.seed == 0 and td.batch_size[0] == 1 for run, td in eps.values())
 
@@ -406,50 +479,20 @@ def test_runs_helpers(tmp_path):
 
 # ------------------------------------------------------------------------------------------ real multirun
 def test_report_from_a_real_tiny_multirun(tmp_path):
-    exe = Path(sys.executable).parent
-    sweep = tmp_path / "sweep"
-    cmd = [
-        str(exe / "rsac-train"),
-        "-m",
-        "seed=0",
-        "algo.n_step=1,5",
-        "collector.num_envs=8",
-        "collector.frames_per_batch=64",
-        "collector.total_frames=128",
-        "algo.pretrain_steps=10",
-        "algo.batch_size=32",
-        "algo.utd_ratio=0.1",
-        "expert.frames=256",
-        "expert.episodes=16",
-        "model.hidden=16",
-        "eval.max_steps=100",
-        f"hydra.sweep.dir={sweep}",
-    ]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    sweep = run_tiny_sweep(tmp_path / "sweep", "+experiment=nstep", "seed=0", "algo.n_step=1,5")
     assert len(find_runs(sweep)) == 2
+    assert "arm: n_step=${algo.n_step}" in (sweep / "0" / ".hydra" / "config.yaml").read_text()  # unresolved
+    exe = Path(sys.executable).parent
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
     proc = subprocess.run(
         [str(exe / "rsac-report"), str(sweep)], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert proc.stdout.strip().endswith("report.md")
     data = report_json(sweep)
-    assert sorted(a["label"] for a in data["arms"]) == ["algo.n_step=1", "algo.n_step=5"]
-    assert {r["arm"] for r in data["rows"]} == {"algo.n_step=1", "algo.n_step=5"}
-    assert rows_of(data, "algo.n_step=5")["paper"]["steps"] == 171
+    assert [(a["label"], a["experiment"]) for a in data["arms"]] == [("n_step=1", "nstep"), ("n_step=5", "nstep")]
+    assert {r["arm"] for r in data["rows"]} == {"n_step=1", "n_step=5"}
+    assert rows_of(data, "n_step=5")["paper"]["steps"] == 171
     md = (sweep / "report.md").read_text()
-    assert "### Steps and path length" in md and "| (500, 500) | algo.n_step=1 | 1 |" in md
+    assert "### Steps and path length" in md and "| (500, 500) | n_step=1 | 1 |" in md
     assert_figures(sweep)
-
-
-def test_keys_added_later_at_neutral_values_do_not_split_arms():
-    old = {"algo.n_step": 5, "seed_free": 1}
-    new = {"algo.n_step": 5, "seed_free": 1, "expert.dagger_rounds": 0, "eval.env": (), "algo.pretrain_lr": None}
-    on = {**new, "expert.dagger_rounds": 2}
-    a, b, c = drop_neutral_new_keys([old, new, on])
-    assert a == b == old  # the new keys at their do-nothing values vanish
-    assert c == {**old, "expert.dagger_rounds": 2}  # a key that is switched on still separates its run
-    # keys every run has are kept whatever their value (a false that all runs share is still compared)
-    x, y = drop_neutral_new_keys([{"model.residual": False}, {"model.residual": True}])
-    assert x == {"model.residual": False} and y == {"model.residual": True}

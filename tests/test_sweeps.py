@@ -1,4 +1,5 @@
-"""rsac_rl.analysis.sweeps: the demo sweep (layout, labels, consistency of its numbers), tables with bootstrap CIs."""
+"""rsac_rl.analysis.sweeps on the committed real demo sweep (``benchmarks/results/demo_sweep``, a tiny
+``+experiment=ablation`` multirun): its layout and tags, tables with bootstrap CIs, curve endpoints."""
 
 from __future__ import annotations
 
@@ -11,72 +12,83 @@ from matplotlib.figure import Figure
 from omegaconf import OmegaConf
 
 from rsac_rl import paper
-from rsac_rl.analysis.report import REWARD_METRIC, TD_METRIC, bootstrap_ci, group_runs
-from rsac_rl.analysis.runs import Run, find_runs, load_curves, load_rollouts, load_run
+from rsac_rl.analysis.grouping import group_runs
+from rsac_rl.analysis.report import build_report
+from rsac_rl.analysis.runs import REWARD_METRIC, TD_METRIC, Run, find_runs, load_curves, load_rollouts, load_run
+from rsac_rl.analysis.stats import bootstrap_ci
 from rsac_rl.analysis.sweeps import (
-    DEMO_NOTE,
     curve_endpoints,
-    demo_sweep,
     describe_sweep,
     final_metrics,
     open_sweep,
     plot_final_metrics,
     run_table,
-    run_tiny_sweep,
 )
+
+DEMO = Path(__file__).resolve().parent.parent / "benchmarks" / "results" / "demo_sweep"
+ARMS = {"full": "Full", "no_expert": "w/o Expert Experience", "no_residual": "w/o Residual-like Network"}
+ARMS["no_multistep"] = "w/o Multi-step TD-error"
 
 
 @pytest.fixture(scope="module")
-def nstep_sweep(tmp_path_factory) -> Path:
-    return demo_sweep(tmp_path_factory.mktemp("demo") / "nstep", kind="nstep", seeds=(0, 1), episodes=1)
+def sections():
+    return group_runs([load_run(p) for p in find_runs(DEMO)])
 
 
-def test_demo_sweep_has_the_multirun_layout_and_arms(nstep_sweep):
-    found = find_runs(nstep_sweep)
-    assert [p.name for p in found] == [str(i) for i in range(6)]
-    assert (nstep_sweep / "multirun.yaml").is_file() and "Demo data" in (nstep_sweep / "DEMO.md").read_text()
-    runs = [load_run(p) for p in found]
-    assert [r.config.algo.n_step for r in runs] == [1, 1, 5, 5, 10, 10]
-    assert [r.seed for r in runs] == [0, 1] * 3
-    assert all(r.config.experiment == "nstep" and r.eval["demo"] is True for r in runs)
-    assert runs[2].overrides[-2:] == ["algo.n_step=5", "seed=0"]
-    sections = group_runs(runs)
-    assert len(sections) == 1 and not sections[0].dynamic
-    assert [a.label for a in sections[0].arms] == ["algo.n_step=1", "algo.n_step=5", "algo.n_step=10"]
-    assert all(a.seeds == [0, 1] for a in sections[0].arms)
+def test_demo_sweep_is_a_small_real_ablation_multirun():
+    found = find_runs(DEMO)
+    assert [p.name for p in found] == [str(i) for i in range(8)]
+    assert (DEMO / "multirun.yaml").is_file() and (DEMO / "README.md").is_file()
+    files = [f for f in DEMO.rglob("*") if f.is_file()]
+    assert sum(f.stat().st_size for f in files) < 3_000_000
+    assert not any(f.name in ("state.pt", "demos.pt") for f in files)
+    for p in found:
+        run = load_run(p)
+        assert run.experiment == "ablation" and run.arm in ARMS
+        assert f"+arm={run.arm}" in run.overrides and f"seed={run.seed}" in run.overrides
+        assert "demo" not in run.eval and run.eval["env_frames"] > 0 and run.eval["train_wall_s"] > 0
+        assert {REWARD_METRIC, TD_METRIC} <= set(run.curves) and run.rollouts
+
+
+def test_demo_arms_come_from_the_tags(sections):
+    (sec,) = sections
+    assert not sec.dynamic
+    assert [a.label for a in sec.arms] == list(paper.ABLATION)
+    assert [ARMS[a.tag] for a in sec.arms] == [a.label for a in sec.arms]
+    assert all(a.seeds == [0, 1] and a.experiment == "ablation" for a in sec.arms)
     text = describe_sweep(sections)
-    assert "**6 runs** in 3 arms" in text and DEMO_NOTE in text
+    assert text.startswith("**8 runs** in 4 arms") and "Full (`ablation/full`, seeds 0, 1)" in text
     rows = run_table(sections)
-    assert [(r["arm"], r["seed"]) for r in rows][:2] == [("algo.n_step=1", 0), ("algo.n_step=1", 1)]
-    assert all(r["demo"] and r["frames"] == 12000 for r in rows)
+    assert [(r["arm"], r["seed"]) for r in rows[:2]] == [("w/o Expert Experience", 0), ("w/o Expert Experience", 1)]
+    assert all(0.0 <= r["success@500,500"] <= 1.0 for r in rows)
+    assert describe_sweep([]) == "_no runs found_"
 
 
-def test_demo_eval_rows_agree_with_their_rollouts_and_curves_are_sane(nstep_sweep):
-    for p in find_runs(nstep_sweep):
+def test_demo_eval_rows_agree_with_their_rollouts():
+    for p in find_runs(DEMO):
         ev = json.loads((p / "eval.json").read_text())
-        row = ev["targets"]["500,500"]
-        ro = load_rollouts(p)["500,500"]
-        assert row["episodes"] == ro.batch_size[0] == 1
-        assert row["success_rate"] == pytest.approx(float(ro["success"].float().mean()))
-        assert row["collision_rate"] == pytest.approx(float(ro["collision"].float().mean()))
-        if row["success_rate"] > 0:
-            assert row["mean_steps"] == pytest.approx(float(ro["steps"][ro["success"]].float().mean()))
-        assert ro["start"][0].tolist() == list(paper.START)
+        rollouts = load_rollouts(p)
+        assert set(rollouts) == set(ev["targets"])
+        for key, row in ev["targets"].items():
+            ro = rollouts[key]
+            assert row["episodes"] == ro.batch_size[0]
+            assert row["success_rate"] == pytest.approx(float(ro["success"].float().mean()))
+            assert row["collision_rate"] == pytest.approx(float(ro["collision"].float().mean()))
+            if row["success_rate"] > 0:
+                assert row["mean_steps"] == pytest.approx(float(ro["steps"][ro["success"]].float().mean()))
+            assert ro["start"][0].tolist() == list(paper.START)
         curves = load_curves(p)
-        assert set(curves) == {REWARD_METRIC, TD_METRIC, "train/success_rate"}
-        assert curves[REWARD_METRIC].shape == (12000 // 256, 2)
-        assert (curves[TD_METRIC][:, 1] > 0).all()
-        assert ((curves["train/success_rate"][:, 1] >= 0) & (curves["train/success_rate"][:, 1] <= 1)).all()
+        assert (np.diff(curves[REWARD_METRIC][:, 0]) > 0).all() and (curves[TD_METRIC][:, 1] >= 0).all()
 
 
-def test_final_metrics_are_bootstrap_cis_over_the_seeds(nstep_sweep):
-    sections = group_runs([load_run(p) for p in find_runs(nstep_sweep)])
+def test_final_metrics_are_bootstrap_cis_over_the_seeds(sections):
     rows = final_metrics(sections, metrics=("success_rate", "steps"))
-    assert len(rows) == 3 * 2
+    targets = {t for a in sections[0].arms for r in a.runs for t in r.targets}
+    assert len(rows) == 4 * len(targets) * 2
     for r in rows:
         arm = next(a for a in sections[0].arms if a.label == r["arm"])
         key = {"steps": "mean_steps"}.get(r["metric"], r["metric"])
-        vals = [run.targets["500,500"][key] for run in arm.runs]
+        vals = [run.targets[r["target"]][key] for run in arm.runs]
         assert r["values"] == vals and r["seeds"] == 2
         m, lo, hi = bootstrap_ci(vals)
         if np.isfinite(m):
@@ -86,6 +98,16 @@ def test_final_metrics_are_bootstrap_cis_over_the_seeds(nstep_sweep):
             assert r["n"] == 0 and r["ci"] == "—"
     fig = plot_final_metrics(rows)
     assert isinstance(fig, Figure) and [ax.get_title() for ax in fig.axes] == ["success_rate", "steps"]
+
+
+def test_report_of_the_demo_sweep_compares_with_table7(tmp_path):
+    build_report([DEMO], tmp_path, n_resamples=200)
+    data = json.loads((tmp_path / "report.json").read_text())
+    refs = {r["arm"]: r["paper"] for r in data["rows"] if r["target"] == "500,500"}
+    assert {a: (p["steps"], p["path_length"]) for a, p in refs.items() if a != "Full"} == {
+        a: v for a, v in paper.ABLATION.items() if a != "Full"
+    }
+    assert refs["Full"]["source"] == "Tables 3, 4, 7"
 
 
 def _run(tmp: Path, name: str, n_step: int, seed: int, reward: np.ndarray) -> Run:
@@ -110,25 +132,9 @@ def test_curve_endpoints_average_the_tail_then_the_seeds(tmp_path):
         curve_endpoints(group_runs(runs), tail=0.0)
 
 
-def test_ablation_demo_gets_the_papers_labels(tmp_path):
-    sweep = demo_sweep(tmp_path / "abl", kind="ablation", seeds=(0,), episodes=1)
-    sections = group_runs([load_run(p) for p in find_runs(sweep)])
-    labels = {a.label for a in sections[0].arms}
-    assert labels == {"Full", "w/o Expert Experience", "w/o Residual-like Network", "w/o Multi-step TD-error"}
-    with pytest.raises(ValueError, match="kind"):
-        demo_sweep(tmp_path / "x", kind="grid")
-
-
-def test_open_sweep(tmp_path, nstep_sweep):
-    assert open_sweep(nstep_sweep, tmp_path) == nstep_sweep
-    with pytest.raises(FileNotFoundError):
-        open_sweep(tmp_path / "missing", tmp_path)
-
-
-@pytest.mark.slow
-def test_run_tiny_sweep_runs_a_real_multirun(tmp_path):
-    sweep = run_tiny_sweep(tmp_path / "tiny", extra=["expert.frames=256", "eval.max_steps=100"])
-    runs = [load_run(p) for p in find_runs(sweep)]
-    assert sorted(r.config.algo.n_step for r in runs) == [1, 5]
-    assert all(TD_METRIC in r.curves and r.rollouts for r in runs)
-    assert not any(r.eval.get("demo") for r in runs)
+def test_open_sweep(tmp_path):
+    assert open_sweep(DEMO) == DEMO
+    with pytest.raises(FileNotFoundError, match="no sweep dir"):
+        open_sweep(tmp_path / "missing")
+    with pytest.raises(FileNotFoundError, match="no runs"):
+        open_sweep(tmp_path)

@@ -23,7 +23,10 @@ def test_cli_smoke_writes_all_outputs(tmp_path):
     assert p.returncode == 0, p.stderr[-3000:]
     ev = json.loads((run / "eval.json").read_text())
     row = ev["targets"]["500,500"]
-    assert row["episodes"] == 1 and 0.0 <= row["success_rate"] <= 1.0
+    assert row["episodes"] == 1
+    outcomes = ("success_rate", "collision_rate", "timeout_rate")  # out_of_field does not end an episode
+    assert sum(row[k] for k in outcomes) == pytest_approx(1.0, 1e-6)  # one outcome per episode
+    assert (row["mean_path_length"] is None) == (row["success_rate"] == 0.0)
     assert row["optimal_path_length"] == pytest_approx(707.92)
     assert ev["env_frames"] == 256 and ev["train_wall_s"] > 0
     for f in ("checkpoints/last.pt", "checkpoints/best.pt", "plots/path_500_500.png", ".hydra/config.yaml"):

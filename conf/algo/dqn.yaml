@@ -6,6 +6,7 @@
 # The shared keys mean what they mean in rsac.yaml (Table 1 values); n-step, PER and expert data are
 # off by default and can be switched on by the same keys.
 defaults:
+  - /algo/base_dqn@algo    # the typed schema (rsac_rl.configs.DQNConfig)
   - override /model: mlp
   - _self_
 env:
@@ -20,12 +21,15 @@ algo:
   buffer_size: 100000      # replay capacity in transitions
   lr: 5.0e-4               # Adam learning rate of the Q-network
   prioritized: false       # prioritized replay (priorities from |TD error|)
-  alpha: 0.6               # PER priority exponent
-  beta: 0.4                # PER importance-sampling exponent, annealed to 1 over training
+  per_alpha: 0.6           # PER priority exponent (was algo.alpha)
+  per_beta: 0.4            # PER importance-sampling exponent, annealed to 1 over training (was algo.beta)
   utd_ratio: 0.25          # gradient updates per collected robot-step
   target_update: 0.005     # SoftUpdate tau of the target network (used when hard_update_interval is null)
   hard_update_interval: null  # copy the Q-network to the target every this many updates (HardUpdate) instead
   grad_clip: 10.0          # max gradient norm (null = off)
+  fused: false             # fused Adam kernel (torch.optim.Adam(fused=True)); false = torch's default
+  compile: false           # torch.compile the whole learner update (first update runs eagerly)
+  prefetch: null           # replay batches sampled ahead in background threads (null = off)
   loss_function: l2        # l2 | smooth_l1 (Huber) | l1 on the TD error
   eps_init: 1.0            # epsilon-greedy exploration: epsilon at the first frame ...
   eps_end: 0.05            # ... annealed linearly to this ...

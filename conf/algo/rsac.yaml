@@ -1,5 +1,8 @@
 # R-SAC (the paper's method): residual-like networks (model group), offline expert experience,
 # multi-step TD targets and prioritized replay. Table 1 defaults: batch 128, buffer 2e4, gamma 0.99, lr 5e-4.
+defaults:
+  - base_sac             # the typed schema (rsac_rl.configs.SACConfig)
+  - _self_
 name: rsac               # rsac | sac (dqn | d3qn: conf/algo/dqn.yaml, d3qn.yaml)
 n_step: 5                # multi-step TD (1 = single-step)
 gamma: 0.99              # discount
@@ -7,8 +10,8 @@ batch_size: 128          # learner batch
 buffer_size: 100000      # replay capacity in transitions (Table 1: 2e4; larger keeps the demos in the buffer)
 lr: 5.0e-4               # Adam learning rate (actor, critic, temperature)
 prioritized: true        # prioritized replay (priorities from |TD error|)
-alpha: 0.6               # PER priority exponent
-beta: 0.4                # PER importance-sampling exponent, annealed to 1 over training
+per_alpha: 0.6           # PER priority exponent (was algo.alpha)
+per_beta: 0.4            # PER importance-sampling exponent, annealed to 1 over training (was algo.beta)
 expert_pretrain: true    # supervised pre-training of actor and critic on expert experience (Section 3.2)
 pretrain_steps: 3000     # gradient steps of pre-training
 pretrain_batch_size: null  # batch of pre-training (null = batch_size)
@@ -22,3 +25,6 @@ alpha_init: 0.05         # initial SAC temperature
 target_entropy: auto     # auto = -action_dim (continuous); discrete uses target_entropy_weight
 target_entropy_weight: 0.6  # discrete SAC: target entropy = weight * log(num_actions)
 grad_clip: 10.0          # max gradient norm (null = off)
+fused: false             # fused Adam kernel (torch.optim.Adam(fused=True)); false = torch's default
+compile: false           # torch.compile the whole learner update (first update runs eagerly)
+prefetch: null           # replay batches sampled ahead in background threads (null = off)

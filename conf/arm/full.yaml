@@ -1,3 +1,3 @@
 # @package _global_
 # Ablation arm "Full" (Table 7): R-SAC with all three mechanisms (the algo=rsac defaults).
-arm: full
+arm: full   # tag: rsac-report groups runs by (experiment, arm)

@@ -1,6 +1,6 @@
 # @package _global_
 # Ablation arm "w/o Expert Experience": no pre-training, no demos in the replay stream, no BC term.
-arm: no_expert
+arm: no_expert   # tag: rsac-report groups runs by (experiment, arm)
 algo:
   expert_pretrain: false
   expert_ratio: 0.0

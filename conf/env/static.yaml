@@ -1,10 +1,13 @@
 # The paper's field (Section 4): 600 x 600, eight Table 2 obstacles, start (0, 0), static obstacles.
+# The keys are FieldEnv's keyword arguments (schema: rsac_rl.configs.EnvConfig).
+defaults:
+  - base_env
+  - _self_
 layout: paper            # paper | random | path/to/layout.yaml (width, height, obstacles: [[x, y, w, h], ...])
 start: [0, 0]            # [x, y] or random
 target: [500, 500]       # [x, y] or random
 dynamic: false           # obstacles move every step
 obstacle_speed: 2.0      # units an obstacle moves per step (dynamic mode)
-num_envs: 16             # robots per env batch for evaluation-free uses; training uses collector.num_envs
 max_steps: 1000          # episode truncation (Table 1)
 step_length: 5.0         # the longest robot step
 goal_radius: 5.0         # the target counts as reached within this distance
@@ -13,6 +16,7 @@ action: continuous       # continuous (SAC) | discrete (discrete SAC, DQN, D3QN)
 num_headings: 8          # discrete headings at 2*pi*k/K
 lidar_rays: 16           # range readings around the robot
 lidar_range: 100.0       # readings are capped at (and normalised by) this range
+compile: false           # torch.compile the env's step (worth it for thousands of robots; ~20-30 s compile)
 min_target_distance: 50.0  # random targets lie at least this far from the start
 edge_target_prob: 0.0    # share of random targets placed on the field boundary (e.g. (600, 600))
 layout_seeds: [0, 10000] # field seeds drawn by layout=random ([low, high))

@@ -1,7 +1,8 @@
 # @package _global_
 # Tables 4 and 6 / Figs. 9 and 12: DQN vs D3QN vs R-SAC at (500, 500), static and dynamic, 2 seeds.
 # Run: rsac-train -m +experiment=compare   (12 jobs, about 3-4 min each here -> ~45 min)
-experiment: compare
+experiment: compare   # tag: rsac-report groups runs by (experiment, arm)
+arm: ${algo.name}   # the sweep's algorithm axis: dqn | d3qn | rsac (env static/dynamic is the report's section)
 collector:
   total_frames: 12000
 hydra:

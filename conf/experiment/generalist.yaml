@@ -3,14 +3,15 @@
 # from many random start/target pairs, BC + MC pre-training, then RL on random targets.
 # Evaluated on the 7 paper targets from (0, 0) and on 500 random start/target pairs.
 # Run: rsac-train +experiment=generalist
-experiment: generalist
+experiment: generalist   # tag: rsac-report groups runs by (experiment, arm)
+arm: ${algo.name}   # one arm (rsac)
 env:
   start: random
   target: random
   edge_target_prob: 0.15   # some targets on the boundary, like (600, 600) and (600, 100)
 expert:
   frames: 200000
-  episodes: 512
+  num_envs: 512
   dagger_rounds: 2        # the BC actor drives twice more, the expert labels where it goes (600k frames)
   dagger_steps: 10000
 algo:

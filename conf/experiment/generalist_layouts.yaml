@@ -6,7 +6,8 @@
 # The paper map zero-shot: rsac-eval checkpoint=<run>/checkpoints/last.pt +experiment=generalist_layouts
 #   +eval.env.layout=paper eval.targets='[[500,500],[600,600],[400,400],[600,100],[200,400],[300,500],[600,300]]'
 # Run: rsac-train +experiment=generalist_layouts
-experiment: generalist_layouts
+experiment: generalist_layouts   # tag: rsac-report groups runs by (experiment, arm)
+arm: ${algo.name}   # one arm (rsac)
 env:
   layout: random
   layout_seeds: [0, 100000]        # training fields
@@ -15,7 +16,7 @@ env:
   edge_target_prob: 0.15
 expert:
   frames: 200000
-  episodes: 512
+  num_envs: 512
   dagger_rounds: 2        # the BC actor drives twice more, the expert labels where it goes (600k frames)
   dagger_steps: 10000
 algo:

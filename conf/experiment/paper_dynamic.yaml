@@ -1,7 +1,8 @@
 # @package _global_
 # Table 5 / Fig. 10: R-SAC on the paper's 7 targets, moving obstacles, 2 seeds.
 # Run: rsac-train -m +experiment=paper_dynamic   (14 jobs, about 3 min each here -> ~45 min)
-experiment: paper_dynamic
+experiment: paper_dynamic   # tag: rsac-report groups runs by (experiment, arm)
+arm: ${algo.name}   # one arm (rsac); the swept env.target is a table row
 defaults:
   - override /env: dynamic
 eval:

@@ -1,7 +1,8 @@
 # @package _global_
 # Table 3 / Fig. 7: R-SAC on the paper's 7 targets, static obstacles, 2 seeds.
 # Run: rsac-train -m +experiment=paper_static   (14 jobs, about 3 min each here -> ~45 min)
-experiment: paper_static
+experiment: paper_static   # tag: rsac-report groups runs by (experiment, arm)
+arm: ${algo.name}   # one arm (rsac); the swept env.target is a table row
 defaults:
   - override /env: static
 collector:

@@ -1,4 +1,7 @@
 # Residual-like network (Section 3.1, Fig. 3): the raw input is concatenated into every hidden layer.
+defaults:
+  - base_model
+  - _self_
 residual: true           # false = plain MLP of the same width and depth ("w/o residual-like network")
 hidden: 256              # Table 1
 depth: 3                 # hidden layers

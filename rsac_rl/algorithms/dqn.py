@@ -19,17 +19,25 @@ Exploration is epsilon-greedy: ``TensorDictSequential(qnet, EGreedyModule(...))`
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
+from omegaconf import DictConfig
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torchrl.data import OneHot, TensorSpec
 from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
+from rsac_rl.algorithms.base import Algorithm, Relabel
 from rsac_rl.algorithms.pretrain import fit_supervised
+from rsac_rl.algorithms.updater import Updater
+from rsac_rl.data.expert_dataset import mc_returns
 from rsac_rl.models.builders import per_robot_action_spec
+from rsac_rl.models.policy import build_policy
 
 __all__ = [
+    "DQN",
     "dqn_priority",
     "make_dqn_exploration",
     "make_dqn_loss",
@@ -183,3 +191,70 @@ def pretrain_qnet(
     return fit_supervised(
         params, objective, demos.shape[0], steps, batch_size, lr, seed, "pretrain Q (margin + MC)", progress, 10.0
     )
+
+
+class DQN(Algorithm):
+    """DQN / D3QN (``algo.name`` ``dqn`` or ``d3qn``; ``algo.double``, ``algo.dueling``) on discrete headings.
+
+    The evaluated actor is the greedy Q-value actor (``observation [*B, D] -> action [*B]`` int64,
+    ``action_value [*B, n]``); the collector runs it behind an epsilon-greedy module annealed by
+    :meth:`on_batch`. Expert pre-training (off by default) is DQfD's large-margin + MC regression.
+    """
+
+    def __init__(self, algo: DictConfig, model: DictConfig, obs_dim: int, action_spec: Any, num_headings: int) -> None:
+        super().__init__(algo, model, obs_dim, action_spec, num_headings)
+        if self.action_mode != "discrete":
+            raise ValueError(f"algo.name={algo.name} needs env.action=discrete, got {self.action_mode!r}")
+        self.actor = build_policy(self.meta())
+        self.loss, self.target_updater = make_dqn_loss(
+            self.actor,
+            algo.gamma,
+            double=algo.double,
+            tau=algo.target_update,
+            hard_update_interval=algo.hard_update_interval,
+            loss_function=algo.loss_function,
+        )
+        self.behaviour, self.egreedy = make_dqn_exploration(
+            self.actor, action_spec, algo.eps_init, algo.eps_end, algo.eps_annealing_frames
+        )
+
+    def make_updater(self, with_demos: bool) -> Updater:
+        """DQNLoss' one term (demo rows, if any, are plain TD rows: no BC term)."""
+        a = self.cfg
+        optimizer = make_dqn_optimizer(self.loss, a.lr, fused=True if a.fused else None)
+        return Updater(
+            self.loss,
+            optimizer,
+            self.target_updater,
+            loss_keys=["loss"],
+            max_grad_norm=a.grad_clip,
+            td_error_fn=dqn_priority,
+            compile=a.compile,
+        )
+
+    def priority(self, td_error: torch.Tensor) -> torch.Tensor:
+        """DQNLoss writes ``(Q - y)**2`` ``[B, 1]``; priorities are ``|Q - y|`` ``[B]`` as for SAC."""
+        return dqn_priority(td_error)
+
+    def on_batch(self, frames: int) -> dict[str, float]:
+        """Anneal epsilon by ``frames`` collected robot-steps."""
+        self.egreedy.step(frames)
+        return {"train/eps": float(self.egreedy.eps)}
+
+    def pretrain(
+        self, demos: TensorDictBase, seed: int, relabel: Relabel | None = None, rounds: int = 0, round_steps: int = 0
+    ) -> tuple[TensorDictBase, list[dict[str, float]]]:
+        """Large-margin + MC pre-training of the Q-network (no DAgger); the target starts as a copy."""
+        a = self.cfg
+        g = mc_returns(demos, a.gamma).reshape(-1)
+        keep = demos["episode_complete"].reshape(-1)
+        ql = pretrain_qnet(self.loss, demos.reshape(-1), g, keep, a.pretrain_steps, a.batch_size, a.lr, a.margin, seed)
+        self.target_updater.init_()  # the target network starts as a copy of the pre-trained one
+        return demos, [{"pretrain/q_loss": ql[-1]}]
+
+    def extra_state(self) -> dict[str, Any]:
+        return {"exploration": self.egreedy.state_dict()}  # current epsilon
+
+    def load_extra_state(self, state: dict[str, Any]) -> None:
+        if "exploration" in state:
+            self.egreedy.load_state_dict(state["exploration"])

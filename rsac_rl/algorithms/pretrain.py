@@ -11,7 +11,7 @@ import logging
 from collections.abc import Callable
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from torch import nn
 from torchrl.objectives import LossModule
 from tqdm.auto import tqdm
@@ -162,12 +162,3 @@ def pretrain_critic(
         progress,
         cosine=cosine,
     )
-
-
-def with_expert_flag(td: TensorDictBase, flag: bool, action_like: torch.Tensor | None = None) -> TensorDict:
-    """Add ``is_expert`` ``[B]`` and, for online rows, an ``expert_action`` placeholder (so online and
-    expert batches concatenate)."""
-    td.set("is_expert", torch.full(td.batch_size, flag, dtype=torch.bool))
-    if not flag and "expert_action" not in td.keys():
-        td.set("expert_action", torch.zeros_like(td.get("action") if action_like is None else action_like))
-    return td

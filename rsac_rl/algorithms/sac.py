@@ -10,102 +10,74 @@ into the input sample for prioritized replay.
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
+from omegaconf import DictConfig
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torch import nn
-from torchrl.data import OneHot, TensorSpec
+from torchrl.data import Bounded, OneHot, TensorSpec
 from torchrl.modules import ProbabilisticActor
 from torchrl.objectives import DiscreteSACLoss, LossModule, SACLoss, SoftUpdate, group_optimizers
 
-from rsac_rl.models.builders import num_actions_from, per_robot_action_spec
+from rsac_rl.algorithms.base import Algorithm, Relabel
+from rsac_rl.algorithms.pretrain import ExpertRegularizedLoss, pretrain_actor, pretrain_critic
+from rsac_rl.algorithms.updater import Updater
+from rsac_rl.data.expert_dataset import mc_returns
+from rsac_rl.models.builders import make_discrete_critic, make_sac_critic, num_actions_from, per_robot_action_spec
+from rsac_rl.models.policy import build_policy
 
-__all__ = ["make_discrete_sac_loss", "make_optimizer", "make_sac_loss"]
+__all__ = ["SAC", "make_optimizer", "make_sac_loss"]
 
 
 def make_sac_loss(
     actor: ProbabilisticActor,
     critic: TensorDictModule,
-    action_spec: TensorSpec,
+    action_spec: int | TensorSpec,
     gamma: float,
     *,
     tau: float = 0.005,
-    num_qvalue_nets: int = 2,
-    loss_function: str = "l2",
     alpha_init: float = 1.0,
-    min_alpha: float | None = None,
-    max_alpha: float | None = None,
-    fixed_alpha: bool = False,
     target_entropy: str | float = "auto",
-    deactivate_vmap: bool = False,
-) -> tuple[SACLoss, SoftUpdate]:
-    """Continuous (R-)SAC loss with twin delayed critics and a learned temperature.
-
-    ``target_entropy="auto"`` is ``-act_dim``. Returns ``(loss, SoftUpdate(loss, tau=tau))``; the loss'
-    ``forward(sample [B])`` returns ``loss_actor, loss_qvalue, loss_alpha, alpha, entropy`` (scalars).
-    """
-    loss = SACLoss(
-        actor_network=actor,
-        qvalue_network=critic,
-        num_qvalue_nets=num_qvalue_nets,
-        loss_function=loss_function,
-        alpha_init=alpha_init,
-        min_alpha=min_alpha,
-        max_alpha=max_alpha,
-        fixed_alpha=fixed_alpha,
-        target_entropy=target_entropy,
-        action_spec=per_robot_action_spec(action_spec),
-        delay_actor=False,
-        delay_qvalue=True,
-        deactivate_vmap=deactivate_vmap,
-    )
-    loss.make_value_estimator(gamma=gamma)
-    return loss, SoftUpdate(loss, tau=tau)
-
-
-def make_discrete_sac_loss(
-    actor: ProbabilisticActor,
-    critic: TensorDictModule,
-    num_actions: int | TensorSpec,
-    gamma: float,
-    *,
-    action_space: str | None = None,
-    tau: float = 0.005,
     target_entropy_weight: float = 0.6,
-    target_entropy: str | float = "auto",
-    num_qvalue_nets: int = 2,
+    action_space: str | None = None,
     loss_function: str = "l2",
-    alpha_init: float = 1.0,
-    min_alpha: float | None = None,
-    max_alpha: float | None = None,
-    fixed_alpha: bool = False,
-    deactivate_vmap: bool = False,
-) -> tuple[DiscreteSACLoss, SoftUpdate]:
-    """Discrete SAC loss (twin delayed ``action_value`` critics, exact expectation over actions).
+    **loss_kwargs: Any,
+) -> tuple[SACLoss | DiscreteSACLoss, SoftUpdate]:
+    """(R-)SAC loss with twin delayed critics and a learned temperature, and its ``SoftUpdate(tau)``.
 
-    ``num_actions`` may be an int or the action spec; ``action_space`` defaults to ``"one-hot"`` for a
-    OneHot spec and ``"categorical"`` otherwise (int64 actions ``[B]``, the FieldEnv's discrete mode).
-    ``target_entropy="auto"`` is ``target_entropy_weight * log(num_actions)`` (0.6 by default: TorchRL's 0.98
-    lets the temperature run away with few actions). Returns ``(loss, SoftUpdate(loss, tau=tau))``.
+    A continuous ``action_spec`` (``Bounded``) gives TorchRL's ``SACLoss`` (v2: twin Q, no V network,
+    ``target_entropy="auto"`` = ``-act_dim``); a ``Categorical`` / ``OneHot`` spec or an int number of
+    actions gives ``DiscreteSACLoss`` (exact expectation over actions, ``"auto"`` =
+    ``target_entropy_weight * log(num_actions)``: TorchRL's 0.98 lets the temperature run away with few
+    actions). ``action_space`` (discrete only) defaults to ``"one-hot"`` for a OneHot spec, else
+    ``"categorical"`` (int64 actions ``[B]``, the FieldEnv's discrete mode). ``loss_function`` is the
+    critics' regression loss ("l2"; TorchRL's default is "smooth_l1"). ``loss_kwargs`` go to the
+    TorchRL loss unchanged: ``num_qvalue_nets`` (2), ``min_alpha``,
+    ``max_alpha``, ``fixed_alpha``, ``deactivate_vmap``.
+
+    The loss' ``forward(sample [B])`` returns ``loss_actor, loss_qvalue, loss_alpha, alpha, entropy``
+    (scalars) and writes ``sample["td_error"] [B]``.
     """
-    if action_space is None:
-        is_onehot = isinstance(num_actions, TensorSpec) and isinstance(per_robot_action_spec(num_actions), OneHot)
-        action_space = "one-hot" if is_onehot else "categorical"
-    loss = DiscreteSACLoss(
-        actor_network=actor,
-        qvalue_network=critic,
-        action_space=action_space,
-        num_actions=num_actions_from(num_actions),
-        num_qvalue_nets=num_qvalue_nets,
-        loss_function=loss_function,
-        alpha_init=alpha_init,
-        min_alpha=min_alpha,
-        max_alpha=max_alpha,
-        fixed_alpha=fixed_alpha,
-        target_entropy_weight=target_entropy_weight,
-        target_entropy=target_entropy,
-        delay_qvalue=True,
-        deactivate_vmap=deactivate_vmap,
-    )
+    discrete = isinstance(action_spec, int) or not isinstance(per_robot_action_spec(action_spec), Bounded)
+    common = dict(actor_network=actor, qvalue_network=critic, alpha_init=alpha_init, loss_function=loss_function)
+    common["delay_qvalue"] = True
+    if discrete:
+        if action_space is None:
+            is_onehot = isinstance(action_spec, TensorSpec) and isinstance(per_robot_action_spec(action_spec), OneHot)
+            action_space = "one-hot" if is_onehot else "categorical"
+        loss: SACLoss | DiscreteSACLoss = DiscreteSACLoss(
+            action_space=action_space,
+            num_actions=num_actions_from(action_spec),
+            target_entropy_weight=target_entropy_weight,
+            target_entropy=target_entropy,
+            **common,
+            **loss_kwargs,
+        )
+    else:
+        spec = per_robot_action_spec(action_spec)
+        loss = SACLoss(target_entropy=target_entropy, action_spec=spec, delay_actor=False, **common, **loss_kwargs)
     loss.make_value_estimator(gamma=gamma)
     return loss, SoftUpdate(loss, tau=tau)
 
@@ -147,3 +119,65 @@ def make_optimizer(
     if isinstance(log_alpha, nn.Parameter):
         groups.append(torch.optim.Adam([log_alpha], lr=alpha_lr if alpha_lr is not None else lr, eps=eps, fused=fused))
     return group_optimizers(*groups)
+
+
+class SAC(Algorithm):
+    """R-SAC / SAC (``algo.name`` ``rsac`` or ``sac``): continuous SAC, or discrete SAC on headings.
+
+    The networks are residual-like or plain MLPs (``model.residual``); the loss is :func:`make_sac_loss`;
+    expert pre-training is behaviour cloning of the actor (+ DAgger rounds) and Monte-Carlo regression of
+    the critics; during RL a BC term on the expert rows (``algo.bc_weight``, TD3+BC scale) keeps the
+    cloned behaviour. Shape contract: the actor reads ``observation [*B, D]`` and writes ``action``
+    (``[*B, 2]`` in [-1, 1] or ``[*B]`` int64); the critics write ``state_action_value`` / ``action_value``.
+    """
+
+    def __init__(self, algo: DictConfig, model: DictConfig, obs_dim: int, action_spec: Any, num_headings: int) -> None:
+        super().__init__(algo, model, obs_dim, action_spec, num_headings)
+        net = dict(hidden=model.hidden, depth=model.depth, residual=model.residual)
+        self.continuous = self.action_mode == "continuous"
+        self.actor = build_policy(self.meta())
+        make_critic = make_sac_critic if self.continuous else make_discrete_critic
+        critic = make_critic(obs_dim, action_spec, **net)
+        self.loss, self.target_updater = make_sac_loss(
+            self.actor,
+            critic,
+            action_spec,
+            algo.gamma,
+            tau=algo.target_update,
+            alpha_init=algo.alpha_init,
+            target_entropy=algo.target_entropy if algo.target_entropy == "auto" else float(algo.target_entropy),
+            target_entropy_weight=algo.target_entropy_weight,
+        )
+        self.behaviour = self.actor
+
+    def make_updater(self, with_demos: bool) -> Updater:
+        a = self.cfg
+        objective = ExpertRegularizedLoss(self.loss, a.bc_weight if with_demos else 0.0, self.continuous)
+        keys = ["loss_actor", "loss_qvalue", "loss_alpha"] + (["loss_bc"] if objective.bc_weight > 0 else [])
+        optimizer = make_optimizer(self.loss, a.lr, fused=True if a.fused else None)
+        return Updater(
+            objective, optimizer, self.target_updater, loss_keys=keys, max_grad_norm=a.grad_clip, compile=a.compile
+        )
+
+    def pretrain(
+        self, demos: TensorDictBase, seed: int, relabel: Relabel | None = None, rounds: int = 0, round_steps: int = 0
+    ) -> tuple[TensorDictBase, list[dict[str, float]]]:
+        """BC of the actor (then ``rounds`` DAgger rounds of ``round_steps`` BC steps each, on demos grown by
+        ``relabel``), then MC regression of the critics on the complete episodes; targets start as copies."""
+        a = self.cfg
+        steps, bs, lr = a.pretrain_steps, a.pretrain_batch_size or a.batch_size, a.pretrain_lr or a.lr
+        sup = dict(continuous=self.continuous, cosine=a.pretrain_cosine)
+        flat = demos.reshape(-1)
+        bc = pretrain_actor(self.loss, flat, steps, bs, lr, seed=seed, **sup)
+        logs: list[dict[str, float]] = []
+        for r in range(rounds if relabel is not None else 0):
+            demos = torch.cat([demos, relabel(self.actor, r)], 0)
+            flat = demos.reshape(-1)
+            bc = pretrain_actor(self.loss, flat, round_steps or steps, bs, lr, seed=seed + r + 1, **sup)
+            logs.append({f"pretrain/dagger_{r}_bc_loss": bc[-1], "expert/frames": demos.numel()})
+        g = mc_returns(demos, a.gamma).reshape(-1)
+        keep = demos["episode_complete"].reshape(-1)
+        qc = pretrain_critic(self.loss, flat[keep], g[keep], steps, bs, lr, seed=seed, **sup)
+        self.target_updater.init_()  # target critics start as copies of the pre-trained critics
+        logs.append({"pretrain/bc_loss": bc[-1], "pretrain/critic_loss": qc[-1]})
+        return demos, logs

@@ -1,19 +1,25 @@
 """Figures: evaluated paths over the obstacles (like the paper's Figs. 7, 8, 10, 11) and training curves with
-confidence bands (Figs. 9, 12-16)."""
+confidence bands (Figs. 9, 12-16).
+
+Every episode is drawn by :func:`draw_episode`; figures are plain :class:`matplotlib.figure.Figure` objects
+(no pyplot, no backend switch), so importing this module leaves a notebook's backend alone.
+"""
 
 from __future__ import annotations
 
+import textwrap
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-import matplotlib
 import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.patches import Rectangle  # noqa: E402
+from rsac_rl.analysis.episodes import OUTCOME_COLORS, outcome_of
+from rsac_rl.planning.visgraph import shortest_path
 
-from rsac_rl.planning.visgraph import shortest_path  # noqa: E402
+__all__ = ["OUTCOME_COLORS", "draw_episode", "draw_field", "plot_curve_bands", "plot_path_grid", "plot_paths"]
 
 
 def draw_field(ax: Any, obstacles: Any, width: float, height: float, color: str = "0.45") -> None:
@@ -25,47 +31,10 @@ def draw_field(ax: Any, obstacles: Any, width: float, height: float, color: str 
     ax.set_aspect("equal")
 
 
-def plot_paths(rollouts: dict[str, Any], out_dir: str | Path, env: Any, max_paths: int = 8) -> list[Path]:
-    """One PNG per target: up to ``max_paths`` evaluated paths and the exact optimum over the obstacles
-    (dynamic fields: obstacles where they were when the first plotted episode ended, the start layout
-    dashed). Returns the written paths."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    written = []
-    for key, res in rollouts.items():
-        fig, ax = plt.subplots(figsize=(5, 5), dpi=110)
-        draw_field(ax, res["obstacles_end"][0], env.width, env.height)
-        if env.dynamic:
-            for x, y, w, h in res["obstacles_start"][0].tolist():
-                ax.add_patch(Rectangle((x, y), w, h, fill=False, ls="--", ec="0.3", zorder=1))
-        n = min(max_paths, res.batch_size[0])
-        for i in range(n):
-            T = int(res["steps"][i]) + 1
-            xy = res["positions"][i, :T]
-            color = "tab:blue" if res["success"][i] else "tab:red"
-            ax.plot(xy[:, 0], xy[:, 1], "-", color=color, lw=1.4, alpha=0.8, zorder=3)
-        plan = shortest_path(
-            res["start"][0].tolist(),
-            res["target"][0].tolist(),
-            res["obstacles_start"][0],
-            env.width,
-            env.height,
-            radius=env.robot_radius,
-        )
-        if plan.ok:
-            wx, wy = zip(*plan.waypoints, strict=True)
-            ax.plot(wx, wy, "--", color="k", lw=1.0, zorder=2, label=f"optimum {plan.length:.1f}")
-        ax.plot(*res["start"][0].tolist(), "go", zorder=4)
-        ax.plot(*res["target"][0].tolist(), "r*", ms=12, zorder=4)
-        sr = float(res["success"].float().mean())
-        pl = float(res["path_length"][res["success"]].mean()) if res["success"].any() else float("nan")
-        ax.set_title(f"target {key}: success {sr:.2f}, path {pl:.1f}")
-        ax.legend(loc="lower right", fontsize=8)
-        p = out_dir / f"path_{key.replace(',', '_')}.png"
-        fig.savefig(p, bbox_inches="tight")
-        plt.close(fig)
-        written.append(p)
-    return written
+def draw_outlines(ax: Any, obstacles: Any, lw: float = 1.0) -> None:
+    """Obstacles ``[K, 4]`` as dashed outlines (where moving obstacles were at an episode's start)."""
+    for x, y, w, h in obstacles.tolist():
+        ax.add_patch(Rectangle((x, y), w, h, fill=False, ls="--", ec="0.3", lw=lw, zorder=1))
 
 
 def draw_episode(
@@ -78,37 +47,99 @@ def draw_episode(
     robot_radius: float = 0.0,
     optimum: bool = True,
     title: str | None = None,
+    *,
+    goal_radius: float = 0.0,
+    background: bool = True,
+    color: str | None = None,
+    label: str | None = None,
+    legend: bool = True,
 ) -> None:
-    """One evaluated episode on ``ax`` in the paper's style (Figs. 7, 8, 10, 11).
+    """Episode ``index`` of ``res`` on ``ax`` in the paper's style (Figs. 7, 8, 10, 11): the one episode drawer.
 
-    ``res`` is one target's rollouts (a TensorDict ``[N]`` or dict of tensors, see
-    :func:`rsac_rl.analysis.runs.load_rollouts`): the obstacles ``obstacles_end[index]`` (where they were at the
-    episode's last step) in grey, for dynamic fields ``obstacles_start[index]`` dashed, the path
-    ``positions[index, : steps + 1]`` (blue: reached the target, red: did not), the start (green dot), the
-    target (red star) and, for static fields with ``optimum``, the exact shortest path (black dashed).
+    ``res``: episode results (a TensorDict ``[N]`` or dict of tensors, :func:`rsac_rl.evaluation.rollout.rollout`
+    / :func:`rsac_rl.analysis.runs.load_rollouts`) with ``start``, ``target`` ``[N, 2]``, ``obstacles_start``,
+    ``obstacles_end`` ``[N, K, 4]``, ``steps`` ``[N]``, ``positions`` ``[N, T + 1, 2]`` and the outcome flags.
+
+    With ``background``: the obstacles ``obstacles_end[index]`` (where they were at the episode's last step)
+    in grey, for dynamic fields ``obstacles_start[index]`` dashed, and, for static fields with ``optimum``,
+    the exact shortest path to within ``goal_radius`` of the target (black dashed, labelled with its length).
+    Always: the path ``positions[index, : steps + 1]`` (``color``, default by outcome, see
+    :data:`OUTCOME_COLORS`; legend ``label``), the start (green dot) and the target (red star). Several
+    episodes share one axes by drawing the first with ``background`` and the rest without.
     """
-    draw_field(ax, res["obstacles_end"][index], width, height)
-    if dynamic:
-        for x, y, w, h in res["obstacles_start"][index].tolist():
-            ax.add_patch(Rectangle((x, y), w, h, fill=False, ls="--", ec="0.3", zorder=1))
-    start = res["start"][index].tolist()
-    target = res["target"][index].tolist()
-    if optimum and not dynamic:
-        plan = shortest_path(start, target, res["obstacles_start"][index], width, height, radius=robot_radius)
-        if plan.ok:
-            wx, wy = zip(*plan.waypoints, strict=True)
-            ax.plot(wx, wy, "--", color="k", lw=0.9, zorder=2, label=f"optimum {plan.length:.1f}")
-    steps = int(res["steps"][index])
-    xy = res["positions"][index, : steps + 1]
-    ok = bool(res["success"][index])
-    ax.plot(xy[:, 0], xy[:, 1], "-", color="tab:blue" if ok else "tab:red", lw=1.4, zorder=3)
-    ax.plot(*start, "go", ms=5, zorder=4)
-    ax.plot(*target, "r*", ms=11, zorder=4)
+    start, target = res["start"][index].tolist(), res["target"][index].tolist()
+    if background:
+        draw_field(ax, res["obstacles_end"][index], width, height)
+        if dynamic:
+            draw_outlines(ax, res["obstacles_start"][index])
+        if optimum and not dynamic:
+            obstacles = res["obstacles_start"][index]
+            plan = shortest_path(start, target, obstacles, width, height, radius=robot_radius, goal_radius=goal_radius)
+            if plan.ok:
+                wx, wy = zip(*plan.waypoints, strict=True)
+                ax.plot(wx, wy, "--", color="k", lw=1.0, zorder=2, label=f"optimum {plan.length:.1f}")
+    xy = np.asarray(res["positions"][index, : int(res["steps"][index]) + 1])
+    color = color if color is not None else OUTCOME_COLORS[outcome_of(res, index)]
+    ax.plot(xy[:, 0], xy[:, 1], "-", color=color, lw=1.4, alpha=0.85, zorder=3, label=label)
+    ax.plot(*start, "o", color="tab:green", ms=5, zorder=4)
+    ax.plot(*target, "*", color="tab:red", ms=11, zorder=4)
     if title is not None:
         ax.set_title(title, fontsize=8)
     ax.tick_params(labelsize=6)
-    if ax.get_legend_handles_labels()[0]:
+    if legend and ax.get_legend_handles_labels()[0]:
         ax.legend(loc="lower right", fontsize=6)
+
+
+def draw_episodes(
+    ax: Any, res: Any, indices: Iterable[int], env: Any, optimum: bool = True, title: str | None = None
+) -> None:
+    """Episodes ``indices`` of ``res`` over one field with :func:`draw_episode` (the first one's obstacles
+    and optimum; paths coloured by outcome, each outcome in the legend once). ``env`` supplies ``width``,
+    ``height``, ``dynamic``, ``robot_radius``, ``goal_radius``."""
+    seen: set[str] = set()
+    for j, i in enumerate(indices):
+        o = outcome_of(res, i)
+        draw_episode(
+            ax,
+            res,
+            i,
+            env.width,
+            env.height,
+            dynamic=bool(getattr(env, "dynamic", False)),
+            robot_radius=float(getattr(env, "robot_radius", 0.0)),
+            optimum=optimum,
+            goal_radius=float(getattr(env, "goal_radius", 0.0)),
+            background=j == 0,
+            label=o if o not in seen else None,
+            legend=False,
+        )
+        seen.add(o)
+    if title is not None:
+        ax.set_title(title, fontsize=9)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="lower right", fontsize=7)
+
+
+def plot_paths(rollouts: dict[str, Any], out_dir: str | Path, env: Any, max_paths: int = 8) -> list[Path]:
+    """One PNG per target (``out_dir/path_<x>_<y>.png``): up to ``max_paths`` evaluated episodes of
+    ``rollouts`` (``{target_key: episode results [N]}``) drawn with :func:`draw_episodes` (dynamic fields:
+    obstacles where they were when the first episode ended, its start layout dashed; static: the first
+    episode's exact optimum). ``env`` supplies the field geometry. Returns the written paths."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for key, res in rollouts.items():
+        fig = Figure(figsize=(5, 5), dpi=110)
+        ax = fig.add_subplot()
+        success = res["success"]
+        sr = float(success.float().mean())
+        pl = float(res["path_length"][success].mean()) if success.any() else float("nan")
+        n = min(max_paths, res["steps"].shape[0])
+        draw_episodes(ax, res, range(n), env, title=f"target {key}: success {sr:.2f}, path {pl:.1f}")
+        p = out_dir / f"path_{key.replace(',', '_')}.png"
+        fig.savefig(p, bbox_inches="tight")
+        written.append(p)
+    return written
 
 
 def plot_path_grid(
@@ -120,19 +151,17 @@ def plot_path_grid(
     dynamic: bool = False,
     robot_radius: float = 0.0,
     suptitle: str | None = None,
+    goal_radius: float = 0.0,
 ) -> Path:
     """A grid of episode panels: row ``r`` (labelled ``row_labels[r]``) holds ``(title, res)`` panels drawn
     with :func:`draw_episode` (episode 0 of ``res``); ``res=None`` draws a panel saying there are no
     rollouts, a ``None`` panel is left blank. Returns the written PNG path."""
-    import textwrap
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     nrows = max(1, len(panels))
     ncols = max(1, max((len(r) for r in panels), default=1))
-    fig, axes = plt.subplots(
-        nrows, ncols, figsize=(3.0 * ncols + 0.4, 3.2 * nrows + 0.4), dpi=100, squeeze=False, layout="constrained"
-    )
+    fig = Figure(figsize=(3.0 * ncols + 0.4, 3.2 * nrows + 0.4), dpi=100, layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False)
     for r in range(nrows):
         row = panels[r] if r < len(panels) else []
         for c in range(ncols):
@@ -148,7 +177,8 @@ def plot_path_grid(
                 ax.set_yticks([])
                 ax.set_title(title, fontsize=8)
             else:
-                draw_episode(ax, res, 0, width, height, dynamic=dynamic, robot_radius=robot_radius, title=title)
+                geometry = {"dynamic": dynamic, "robot_radius": robot_radius, "goal_radius": goal_radius}
+                draw_episode(ax, res, 0, width, height, title=title, **geometry)
         if r < len(row_labels):
             label = textwrap.fill(row_labels[r], 32)
             first = next((c for c in range(ncols) if axes[r][c].axison), None)
@@ -162,7 +192,6 @@ def plot_path_grid(
     if suptitle:
         fig.suptitle(textwrap.fill(suptitle, max(40, 45 * ncols)), fontsize=10)
     fig.savefig(path)
-    plt.close(fig)
     return path
 
 
@@ -181,6 +210,8 @@ def plot_curve_bands(
             arrays of one length (``lo``/``hi`` may equal ``mean``: no band is drawn then). An empty list
             draws a panel that says there is no data.
         path: the PNG to write.
+        ylabel, xlabel: axis labels.
+        suptitle: the figure's title.
         logy: log-scaled y axis (when every value is positive).
 
     Returns the written PNG path.
@@ -188,7 +219,8 @@ def plot_curve_bands(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     n = max(1, len(groups))
-    fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 3.8), dpi=100, squeeze=False, layout="constrained")
+    fig = Figure(figsize=(5.2 * n, 3.8), dpi=100, layout="constrained")
+    axes = fig.subplots(1, n, squeeze=False)
     items = list(groups.items()) or [("", [])]
     for ax, (title, series) in zip(axes[0], items, strict=False):
         if not series:
@@ -211,9 +243,6 @@ def plot_curve_bands(
         if series:
             ax.legend(fontsize=7)
     if suptitle:
-        import textwrap
-
         fig.suptitle(textwrap.fill(suptitle, 55 * n), fontsize=10)
     fig.savefig(path)
-    plt.close(fig)
     return path

@@ -3,7 +3,9 @@
 A *run dir* is any directory holding an ``eval.json``; a Hydra multirun dir (``multirun/DATE/TIME/`` with
 ``multirun.yaml`` and job dirs ``0/``, ``1/``, ...) holds several. What a run dir contains:
 
-- ``.hydra/config.yaml``: the composed config; ``.hydra/overrides.yaml``: the job's command-line overrides.
+- ``.hydra/config.yaml``: the composed config (Hydra saves it unresolved: interpolations such as the
+  ``arm: ${algo.name}`` tag of ``conf/experiment/compare.yaml`` resolve when read, see :attr:`Run.arm`);
+  ``.hydra/overrides.yaml``: the job's command-line overrides.
 - ``eval.json``: ``{"targets": {"x,y" | "random": row}, "train_wall_s", "env_frames", "algo", ...}`` with
   per-target rows (``success_rate``, ``mean_steps``, ``mean_path_length``, ``optimal_path_length``, ...).
 - ``curves.json``: ``{metric: [[step, value], ...]}`` (``train/episode_reward``, ``train/td_error``, ...).
@@ -32,7 +34,11 @@ from tensordict import TensorDict
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Run", "find_runs", "load_curves", "load_rollouts", "load_run"]
+__all__ = ["REWARD_METRIC", "TD_METRIC", "Run", "find_runs", "load_curves", "load_rollouts", "load_run"]
+
+#: The ``curves.json`` metrics of the report's training-curve figures.
+REWARD_METRIC = "train/episode_reward"
+TD_METRIC = "train/td_error"
 
 
 @dataclass
@@ -72,6 +78,27 @@ class Run:
     def has_config(self) -> bool:
         """Whether ``.hydra/config.yaml`` was found."""
         return len(self.config) > 0
+
+    @property
+    def experiment(self) -> str | None:
+        """The ``experiment`` tag (``conf/experiment/*.yaml``), resolved; None when unset."""
+        return self._tag("experiment")
+
+    @property
+    def arm(self) -> str | None:
+        """The ``arm`` tag (``conf/arm/*.yaml`` or an experiment's interpolation such as ``${algo.name}``),
+        resolved; ``"expert"`` for ``rsac-eval policy=expert`` runs; None when unset."""
+        if self._tag("policy") == "expert":
+            return "expert"
+        return self._tag("arm")
+
+    def _tag(self, key: str) -> str | None:
+        try:
+            v = self.config.get(key)
+        except Exception as e:  # an interpolation that does not resolve outside the Hydra app
+            log.warning("%s: cannot resolve %s (%s)", self.path, key, e)
+            return None
+        return None if v is None else str(v)
 
 
 def _natural_key(path: Path) -> list[Any]:

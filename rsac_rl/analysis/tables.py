@@ -1,11 +1,43 @@
-"""Markdown tables: the one table writer of the package (reports, notebooks, trajectory tables)."""
+"""Markdown tables: the one table writer of the package (:func:`markdown_grid`), rows of dicts on top of it
+(:func:`markdown_table`, for notebooks and trajectory tables), and the report's two tables of
+:func:`~rsac_rl.analysis.summary.summarize_section` rows (:func:`steps_table`, :func:`quality_table`)."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-__all__ = ["markdown_table"]
+__all__ = [
+    "MISSING",
+    "format_ci",
+    "format_cell",
+    "markdown_grid",
+    "markdown_table",
+    "quality_table",
+    "steps_table",
+    "target_title",
+]
+
+#: The cell of a missing value.
+MISSING = "—"
+
+
+def markdown_grid(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    """A Markdown table of a header and rows of cells (``str(cell)``, ``|`` escaped)."""
+    esc = [[str(c).replace("|", "\\|") for c in r] for r in rows]
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in esc])
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return MISSING
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, list | tuple):
+        return "(" + ", ".join(_cell(x) for x in v) + ")" if v else MISSING
+    return str(v)
 
 
 def markdown_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[str] | None = None) -> str:
@@ -14,16 +46,89 @@ def markdown_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[str] | N
     if not rows:
         return "_no rows_"
     cols = list(columns) if columns is not None else list(rows[0])
+    return markdown_grid(cols, [[_cell(r.get(c)) for c in cols] for r in rows])
 
-    def cell(v: Any) -> str:
-        if v is None:
-            return "—"
-        if isinstance(v, float):
-            return f"{v:g}"
-        if isinstance(v, list | tuple):
-            return "(" + ", ".join(cell(x) for x in v) + ")" if v else "—"
-        return str(v).replace("|", "\\|")
 
-    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
-    lines += ["| " + " | ".join(cell(r.get(c)) for c in cols) + " |" for r in rows]
-    return "\n".join(lines)
+def target_title(key: str) -> str:
+    """A target key as a table cell: ``"500,500" -> "(500, 500)"``; ``"random"`` as it is."""
+    return f"({key.replace(',', ', ')})" if key != "random" else "random"
+
+
+def _num(x: float | None, nd: int) -> str:
+    return MISSING if x is None or not math.isfinite(x) else f"{x:.{nd}f}"
+
+
+def format_ci(mean: float | None, lo: float | None, hi: float | None, spec: str = ".4g") -> str:
+    """``mean [lo, hi]`` with format ``spec``, a plain ``mean`` when ``lo == hi``, ``—`` when not finite."""
+    if mean is None or not math.isfinite(mean):
+        return MISSING
+    if lo == hi:
+        return f"{mean:{spec}}"
+    return f"{mean:{spec}} [{lo:{spec}}, {hi:{spec}}]"
+
+
+def format_cell(stat: Mapping[str, Any], nd: int, seeds: int | None = None) -> str:
+    """A summary metric ``{"mean", "lo", "hi", "n"}`` as ``mean [lo, hi]`` (95 % bootstrap CI over seeds) with
+    ``nd`` decimals, a plain ``mean`` for one seed, ``—`` for none; ``(k/n)`` appended when only ``k`` of
+    ``seeds`` seeds had a value."""
+    n = stat["n"]
+    if n == 0:
+        return MISSING
+    s = (
+        _num(stat["mean"], nd)
+        if n == 1
+        else f"{_num(stat['mean'], nd)} [{_num(stat['lo'], nd)}, {_num(stat['hi'], nd)}]"
+    )
+    if seeds is not None and n < seeds:
+        s += f" ({n}/{seeds})"
+    return s
+
+
+def steps_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Markdown: Target | Arm | Seeds | Steps | Path length | Paper steps | Paper path length | Paper source |
+    Optimum (the paper's format, Tables 3-7, with our CI and the exact optimum)."""
+    body = []
+    for r in rows:
+        m, p = r["metrics"], r["paper"]
+        body.append(
+            [
+                target_title(r["target"]),
+                r["arm"],
+                r["seeds"],
+                format_cell(m["steps"], 1, r["seeds"]),
+                format_cell(m["path_length"], 2, r["seeds"]),
+                MISSING if p is None else f"{p['steps']:g}",
+                MISSING if p is None else f"{p['path_length']:.2f}",
+                MISSING if p is None else p["source"],
+                _num(r["optimum"], 2),
+            ]
+        )
+    header = ["Target", "Arm", "Seeds", "Steps", "Path length", "Paper steps", "Paper path length", "Paper source"]
+    return markdown_grid([*header, "Optimum"], body)
+
+
+def quality_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Markdown: Target | Arm | Seeds | Episodes | Success | Collision | Out of field | Timeout |
+    Optimality ratio | SPL | Optimum to goal disk | Paper ratio."""
+    body = []
+    for r in rows:
+        m, p = r["metrics"], r["paper"]
+        ratio = f"{p['path_length'] / r['optimum']:.3f}" if p is not None and r["optimum"] else MISSING
+        body.append(
+            [
+                target_title(r["target"]),
+                r["arm"],
+                r["seeds"],
+                r["episodes"],
+                *(
+                    format_cell(m[k], 2)
+                    for k in ("success_rate", "collision_rate", "out_of_field_rate", "timeout_rate")
+                ),
+                format_cell(m["optimality_ratio"], 3, r["seeds"]),
+                format_cell(m["spl"], 3),
+                format_cell(m["optimal_path_length"], 2),
+                ratio,
+            ]
+        )
+    header = ["Target", "Arm", "Seeds", "Episodes", "Success", "Collision", "Out of field", "Timeout"]
+    return markdown_grid([*header, "Optimality ratio", "SPL", "Optimum to goal disk (ours)", "Paper ratio"], body)

@@ -1,8 +1,98 @@
-"""``rsac-eval``: console script (see the README)."""
+"""``rsac-eval``: score a checkpoint or the expert with the project's evaluator (a Hydra app over the same
+config tree as ``rsac-train``), writing ``eval.json`` and ``plots/path_*.png`` into the run dir.
 
-from rsac_rl.evaluation.evaluate import main
+``rsac-eval policy=expert env.target=[500,500]`` or ``rsac-eval checkpoint=PATH env.dynamic=true
+eval.episodes=1000``. Bad input (config values, a missing or foreign checkpoint) logs one line and exits
+with status 2.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+
+from rsac_rl.cli.common import hydra_app
+from rsac_rl.configs import ConfigError, env_kwargs, eval_env_config, eval_env_record, to_plain
+from rsac_rl.envs import FieldEnv
+from rsac_rl.evaluation.evaluate import evaluate, write_eval_json
 
 __all__ = ["main"]
+
+log = logging.getLogger(__name__)
+
+
+def _policy(cfg: DictConfig, probe: FieldEnv) -> tuple[Any, str, Any]:
+    """``(policy, name, training env config or None)`` of ``checkpoint=`` or ``policy=expert``.
+
+    Raises:
+        ConfigError, ValueError: neither is given, or the checkpoint is unreadable or does not fit ``probe``.
+    """
+    if cfg.get("checkpoint"):
+        from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint, trained_env
+
+        ckpt = read_checkpoint(cfg.checkpoint)
+        policy, meta = load_policy(ckpt)
+        if meta["obs_dim"] != probe.obs_dim or meta["action"] != probe.action_mode:
+            raise ConfigError(
+                f"checkpoint={cfg.checkpoint!r} expects obs_dim {meta['obs_dim']} / action "
+                f"{meta['action']!r}, the env gives {probe.obs_dim} / {probe.action_mode!r}"
+            )
+        return policy, str(cfg.checkpoint), trained_env(ckpt)
+    if cfg.get("policy") == "expert":
+        from rsac_rl.planning.expert import EnvBoundExpert
+
+        return EnvBoundExpert(clearance=float(cfg.expert.clearance)), "expert", None
+    raise ConfigError("rsac-eval needs policy=expert or checkpoint=PATH")
+
+
+def _check(cfg: DictConfig) -> None:
+    """Build the evaluation env once, so geometry errors (a target inside an obstacle) fail before any work."""
+    FieldEnv(**env_kwargs(eval_env_config(cfg), num_envs=1))
+
+
+def _run(cfg: DictConfig) -> None:
+    """Score the policy of ``cfg`` and write ``eval.json`` (and plots) into the Hydra run dir."""
+    kw = env_kwargs(eval_env_config(cfg))
+    probe = FieldEnv(**{**kw, "num_envs": 1})
+    try:
+        policy, name, train_env = _policy(cfg, probe)
+    except (ConfigError, ValueError) as e:
+        log.error("%s", e)
+        sys.exit(2)
+    if cfg.get("threads"):
+        torch.set_num_threads(int(cfg.threads))
+    torch.manual_seed(int(cfg.seed))  # sampled actions (eval.deterministic=false): the same seed, the same episodes
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    result = evaluate(
+        policy,
+        kw,
+        targets=to_plain(cfg.eval.targets),
+        episodes=int(cfg.eval.episodes),
+        start=to_plain(cfg.eval.get("start")),
+        random_episodes=cfg.eval.get("random_episodes"),
+        seed=int(cfg.seed),
+        deterministic=bool(cfg.eval.deterministic),
+        max_steps=cfg.eval.max_steps,
+        keep_rollouts=bool(cfg.eval.plots),
+    )
+    write_eval_json(result, out_dir / "eval.json", policy=name, **eval_env_record(cfg, train_env))
+    if cfg.eval.plots:
+        from rsac_rl.analysis.figures import plot_paths
+
+        plot_paths(result["rollouts"], out_dir / "plots", probe)
+    log.info("wrote %s", out_dir / "eval.json")
+
+
+def main() -> None:
+    """Console script ``rsac-eval`` (Hydra app over ``conf/``, see :func:`rsac_rl.cli.common.hydra_app`)."""
+    hydra_app(_run, check=_check)
+
 
 if __name__ == "__main__":
     main()

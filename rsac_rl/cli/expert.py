@@ -1,8 +1,64 @@
-"""``rsac-expert``: console script (see the README)."""
+"""``rsac-expert``: collect an expert dataset and save it in the Hydra run dir (see the README).
 
-from rsac_rl.data.expert_dataset import main
+``rsac-expert expert.frames=100000 expert.num_envs=256 env.target=random`` rolls the expert out for
+``expert.num_envs`` robots at once (:func:`~rsac_rl.data.expert_dataset.collect_expert_data`) and writes
+``<run dir>/expert_dataset``. A bad config or env geometry logs one line and exits with status 2.
+"""
 
-__all__ = ["main"]
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from rsac_rl.cli.common import hydra_app
+from rsac_rl.configs import env_kwargs
+
+log = logging.getLogger(__name__)
+
+__all__ = ["check_inputs", "main"]
+
+
+def check_inputs(cfg: DictConfig) -> None:
+    """Build the env once, so geometry errors (a start inside an obstacle, a bad layout file) raise
+    ``ValueError`` before any work."""
+    from rsac_rl.envs import FieldEnv
+
+    FieldEnv(**env_kwargs(cfg.env, num_envs=1))
+
+
+def _collect(cfg: DictConfig) -> None:
+    """Collect ``expert.frames`` transitions and save them as ``<run dir>/expert_dataset``."""
+    import torch
+    from hydra.core.hydra_config import HydraConfig
+
+    from rsac_rl.data.expert_dataset import collect_expert_data, dataset_meta, save_dataset
+
+    if cfg.get("threads"):
+        torch.set_num_threads(int(cfg.threads))
+    kw = env_kwargs(cfg.env)
+    out = Path(HydraConfig.get().runtime.output_dir) / "expert_dataset"
+    data = collect_expert_data(
+        kw,
+        int(cfg.expert.frames),
+        int(cfg.expert.num_envs),
+        float(cfg.expert.clearance),
+        float(cfg.expert.noise),
+        bool(cfg.expert.random_starts),
+        int(cfg.seed),
+    )
+    meta = dataset_meta(data, kw, clearance=cfg.expert.clearance, noise=cfg.expert.noise, seed=cfg.seed)
+    save_dataset(data, out, meta)
+    size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
+    mb, frames = size / 1e6, meta["frames"]
+    log.info("wrote %d transitions to %s (%.1f MB, %.1f MB per 1e5)", frames, out, mb, mb * 1e5 / frames)
+
+
+def main() -> None:
+    """Console script ``rsac-expert`` (Hydra app over ``conf/``)."""
+    hydra_app(_collect, check=check_inputs)
+
 
 if __name__ == "__main__":
     main()

@@ -1,8 +1,126 @@
-"""``rsac-plan``: console script (see the README)."""
+"""``rsac-plan``: the exact shortest path for one start and target, printed as one JSON object.
 
-from rsac_rl.planning.cli import main
+Examples::
 
-__all__ = ["main"]
+    rsac-plan --target 500 500
+    rsac-plan --start 10 10 --target 600 300 --layout my_field.yaml --radius 5 --clearance 2
+    rsac-plan --target 500 500 --layout random:17 --goal-radius 10
+
+Exit status: 0 a path was found; 1 no collision-free path exists (the JSON then has ``"ok": false`` and
+``"length": null``); 2 bad arguments (a point outside the field or inside an obstacle, an unreadable
+layout file, a negative radius...), with one line on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+from rsac_rl.planning import blocked_reason, shortest_path
+
+if TYPE_CHECKING:
+    from rsac_rl.envs.layouts import Layout
+
+PROG = "rsac-plan"
+
+
+class _UsageError(Exception):
+    """A bad argument, reported as one line on stderr with exit status 2."""
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description="Exact shortest collision-free path (visibility graph) on a field layout; prints JSON.",
+    )
+    p.add_argument("--target", type=float, nargs=2, required=True, metavar=("X", "Y"), help="target point")
+    p.add_argument("--start", type=float, nargs=2, default=(0.0, 0.0), metavar=("X", "Y"), help="default 0 0")
+    p.add_argument(
+        "--layout",
+        default="paper",
+        help="'paper' (default), 'random:SEED' (a seeded random field) or the path of a YAML layout file",
+    )
+    p.add_argument("--radius", type=float, default=0.0, help="robot radius (obstacles grow by it)")
+    p.add_argument("--clearance", type=float, default=0.0, help="extra safety margin around obstacles")
+    p.add_argument("--goal-radius", type=float, default=0.0, help="stop at this distance from the target")
+    return p
+
+
+def _load(spec: str) -> Layout:
+    """The layout ``--layout`` names (imported lazily so ``--help`` stays fast)."""
+    from rsac_rl.envs.layouts import load_layout, random_layout
+
+    if spec.startswith("random:"):
+        try:
+            seed = int(spec.split(":", 1)[1])
+        except ValueError:
+            raise _UsageError(f"--layout {spec!r}: expected random:SEED with an integer seed") from None
+        return random_layout(seed)
+    try:
+        return load_layout(spec)
+    except ValueError as e:
+        raise _UsageError(f"--layout: {str(e).removeprefix('env.layout: ')}") from None
+
+
+def _run(args: argparse.Namespace) -> tuple[dict[str, Any], int]:
+    """The JSON object to print and the exit status (0 path found, 1 none); bad arguments raise ``_UsageError``."""
+    for name in ("radius", "clearance", "goal_radius"):
+        v = getattr(args, name)
+        if not (math.isfinite(v) and v >= 0):
+            raise _UsageError(f"--{name.replace('_', '-')} must be a non-negative number, got {v:g}")
+    for name in ("start", "target"):
+        if not all(math.isfinite(v) for v in getattr(args, name)):
+            raise _UsageError(f"--{name} must be two finite numbers, got {getattr(args, name)}")
+    layout = _load(args.layout)
+    start, target = tuple(args.start), tuple(args.target)
+    for name, pt in (("start", start), ("target", target)):
+        why = blocked_reason(pt, layout.obstacles, layout.width, layout.height, args.radius, args.clearance)
+        if why is not None:
+            raise _UsageError(f"--{name}: {why}")
+    res = shortest_path(
+        start,
+        target,
+        layout.obstacles,
+        layout.width,
+        layout.height,
+        radius=args.radius,
+        clearance=args.clearance,
+        goal_radius=args.goal_radius,
+    )
+    out: dict[str, Any] = {
+        "ok": res.ok,
+        "length": res.length if res.ok else None,
+        "waypoints": [[x, y] for x, y in res.waypoints],
+        "start": list(start),
+        "target": list(target),
+        "layout": layout.name,
+        "width": layout.width,
+        "height": layout.height,
+        "radius": args.radius,
+        "clearance": args.clearance,
+        "goal_radius": args.goal_radius,
+    }
+    if not res.ok:
+        out["message"] = f"no collision-free path from {list(start)} to {list(target)} on layout {layout.name!r}"
+        return out, 1
+    return out, 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``rsac-plan``; returns the exit status (argparse errors raise ``SystemExit(2)``)."""
+    args = _parser().parse_args(argv)
+    try:
+        out, code = _run(args)
+    except _UsageError as e:
+        sys.stderr.write(f"{PROG}: error: {e}\n")
+        return 2
+    sys.stdout.write(json.dumps(out) + "\n")
+    return code
+
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,8 +1,53 @@
-"""``rsac-report``: console script (see the README)."""
+"""``rsac-report DIR [DIR ...] [--out OUT]``: the paper-style report (:func:`rsac_rl.analysis.report.build_report`)
+of run dirs and multirun sweeps."""
 
-from rsac_rl.analysis.report import main
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+
+from rsac_rl.analysis.report import build_report
 
 __all__ = ["main"]
 
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="rsac-report",
+        description="Tables (like the paper's Tables 3-7) and figures (paths, reward and TD-error curves) "
+        "from rsac-train run dirs and multirun sweeps; runs are grouped by their experiment/arm tags.",
+    )
+    ap.add_argument("dirs", nargs="+", help="run dirs or multirun sweep dirs (searched for eval.json)")
+    ap.add_argument("--out", default=None, help="output dir for report.md and the PNGs (default: the first DIR)")
+    ap.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples (default 2000)")
+    ap.add_argument("--seed", type=int, default=0, help="bootstrap RNG seed (default 0)")
+    ap.add_argument("--smooth", type=int, default=1, help="moving-average window of the curves (default 1: raw)")
+    ap.add_argument(
+        "--ignore",
+        action="append",
+        default=[],
+        metavar="KEY",
+        help="config key (or prefix) that does not separate runs without experiment/arm tags (repeatable)",
+    )
+    ap.add_argument("-v", "--verbose", action="store_true", help="log progress")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console script ``rsac-report``: writes the report, prints the path of ``report.md``; returns the exit
+    status (2: no runs)."""
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
+    try:
+        report = build_report(args.dirs, args.out, args.resamples, args.seed, args.smooth, args.ignore)
+    except FileNotFoundError as e:
+        print(f"rsac-report: error: {e}", file=sys.stderr)  # noqa: T201 - the CLI's output
+        return 2
+    print(report)  # noqa: T201 - the CLI's output
+    return 0
+
+
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -11,14 +11,14 @@ Dataset keys (batch ``[N, T]``): ``observation``, ``action`` (executed), ``exper
 ``episode_complete`` (the transition belongs to an episode that ended inside the rollout, so its Monte
 Carlo return is exact).
 
-CLI: ``rsac-expert expert.frames=100000 env.target=random`` writes ``<run dir>/expert_dataset``.
+CLI (:mod:`rsac_rl.cli.expert`): ``rsac-expert expert.frames=100000 env.target=random`` writes
+``<run dir>/expert_dataset``.
 """
 
 from __future__ import annotations
 
 import json
 import logging
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -63,7 +63,7 @@ def collect_expert_data(
         TensorDict ``[num_envs, T]`` (keys in the module docstring).
     """
     if frames < 1 or num_envs < 1:
-        raise ValueError(f"expert.frames and expert.episodes must be >= 1, got {frames}, {num_envs}")
+        raise ValueError(f"expert.frames and expert.num_envs must be >= 1, got {frames}, {num_envs}")
     kw = {**env_kwargs, "num_envs": num_envs, "seed": seed}
     if random_starts:
         kw["start"] = "random"
@@ -108,6 +108,7 @@ def mc_returns(data: TensorDict, gamma: float) -> torch.Tensor:
 
 
 def dataset_meta(data: TensorDict, env_kwargs: dict[str, Any], **extra: Any) -> dict[str, Any]:
+    """The ``dataset.json`` record of ``data`` ``[N, T]``: size, observation size, action mode, env kwargs."""
     n, t = data.batch_size
     return {
         "frames": n * t,
@@ -146,50 +147,3 @@ def load_dataset(path: str | Path, obs_dim: int | None = None, action: str | Non
     if action is not None and meta.get("action") != action:
         raise ValueError(f"expert.dataset: {str(path)!r} has {meta.get('action')!r} actions, the env uses {action!r}")
     return TensorDict.load_memmap(path)
-
-
-def main() -> None:
-    """Console script ``rsac-expert``: collect and save an expert dataset (Hydra app over ``conf/``)."""
-    import hydra
-    from hydra.core.hydra_config import HydraConfig
-    from omegaconf import DictConfig
-
-    from rsac_rl.configs import ConfigError, conf_dir, env_kwargs, validate
-
-    @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="config")
-    def _run(cfg: DictConfig) -> None:
-        try:
-            validate(cfg)
-            kw = env_kwargs(cfg.env)
-            FieldEnv(**{**kw, "num_envs": 1})  # geometry errors before any work
-        except (ConfigError, ValueError) as e:
-            log.error("%s", e)
-            sys.exit(2)
-        if cfg.get("threads"):
-            torch.set_num_threads(int(cfg.threads))
-        out = Path(HydraConfig.get().runtime.output_dir) / "expert_dataset"
-        data = collect_expert_data(
-            kw,
-            int(cfg.expert.frames),
-            int(cfg.expert.episodes),
-            float(cfg.expert.clearance),
-            float(cfg.expert.noise),
-            bool(cfg.expert.random_starts),
-            int(cfg.seed),
-        )
-        meta = dataset_meta(data, kw, clearance=cfg.expert.clearance, noise=cfg.expert.noise, seed=cfg.seed)
-        save_dataset(data, out, meta)
-        size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
-        log.info(
-            "wrote %d transitions to %s (%.1f MB, %.1f MB per 1e5)",
-            meta["frames"],
-            out,
-            size / 1e6,
-            size / 1e6 * 1e5 / meta["frames"],
-        )
-
-    _run()
-
-
-if __name__ == "__main__":
-    main()

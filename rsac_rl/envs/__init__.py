@@ -1,6 +1,6 @@
 """Field environment, layouts and geometry."""
 
-from rsac_rl.envs.field_env import FieldEnv, RewardConfig
+from rsac_rl.envs.field_env import FieldEnv
 from rsac_rl.envs.layouts import (
     Layout,
     RandomLayoutSpec,
@@ -9,6 +9,7 @@ from rsac_rl.envs.layouts import (
     paper_layout,
     random_layout,
 )
+from rsac_rl.envs.reward import RewardConfig
 
 __all__ = [
     "FieldEnv",

@@ -3,33 +3,17 @@
 ``FieldEnv(num_envs=N)`` steps ``N`` robots at once, each in its own copy of the field with its own
 obstacles, target and episode state, all held as ``[N, ...]`` tensors. Nothing here knows about learners.
 
-Dynamics of one step, for every robot:
-
-1. In dynamic mode every obstacle proposes a move of ``obstacle_speed`` in a fresh random direction,
-   clipped so it stays inside the field. A move whose swept area would cover the robot (at its position
-   before the step) or the target is cancelled for that obstacle, so every collision is the robot's doing.
-2. The robot's displacement is ``action * step_length`` clipped to norm ``step_length`` (continuous) or a
-   full step along heading ``2*pi*k/num_headings`` (discrete). The end point is clipped to the field:
-   a robot that tries to leave the field is held at the boundary, gets ``reward.out_of_field`` and the
-   episode goes on (``out_of_field`` is set for the episode).
-3. The travelled segment is tested against every obstacle inflated by ``robot_radius``, in each moving
-   obstacle's frame (relative displacement), so no step tunnels through a corner. Touching an edge is
-   allowed; entering an interior is a collision: the episode ends and the robot stays where the step
-   started (that point is never inside an obstacle, even one that keeps moving).
-4. If the segment comes within ``goal_radius`` of the target before any collision, the robot stops at the
-   first point of the goal disk, the episode ends with success and ``reward.goal`` is added.
-5. ``max_steps`` truncates the episode.
-
-Reward (the paper's §3.3, magnitudes from ``reward``): ``progress * (d_prev - d) / step_length`` plus
-``closer`` when the robot got closer to the target than at the previous step, otherwise ``farther``, plus
-``step`` every step; ``collision`` replaces it on a collision; ``goal`` and ``out_of_field`` are added.
+The pure tensor step (motion, swept collisions, goal test, lidar, obstacle motion) and its rules are in
+:mod:`rsac_rl.envs.physics`, the reward in :mod:`rsac_rl.envs.reward` and the sampling of random starts and
+targets in :mod:`rsac_rl.envs.sampling`; this module holds the env around them: specs, resets by mask,
+episode state and the step's wiring.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict
 from typing import Any
 
 import torch
@@ -37,39 +21,13 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from rsac_rl.envs.geometry import entry_time, inflate, points_in_boxes, ray_cast, segment_goal_time
+from rsac_rl.envs.geometry import inflate, points_in_boxes, ray_cast
 from rsac_rl.envs.layouts import Layout, RandomLayoutSpec, as_point, load_layout, random_layout
+from rsac_rl.envs.physics import _clean_unit, _Geometry, displacement, observation, physics_step
+from rsac_rl.envs.reward import RewardConfig, step_reward
+from rsac_rl.envs.sampling import sample_free_points
 
 ACTION_MODES = ("continuous", "discrete")
-
-
-@dataclass(frozen=True)
-class RewardConfig:
-    """Reward magnitudes (``env.reward.*``). See the module docstring for how they combine."""
-
-    progress: float = 1.0
-    closer: float = 0.0
-    farther: float = -0.1
-    step: float = 0.0
-    collision: float = -10.0
-    out_of_field: float = -1.0
-    goal: float = 10.0
-
-    @classmethod
-    def from_any(cls, value: RewardConfig | Mapping[str, float] | None) -> RewardConfig:
-        if value is None:
-            return cls()
-        if isinstance(value, RewardConfig):
-            return value
-        known = {f.name for f in fields(cls)}
-        unknown = set(value) - known
-        if unknown:
-            raise ValueError(f"env.reward: unknown key(s) {sorted(unknown)}; allowed: {sorted(known)}")
-        out = cls(**{k: float(v) for k, v in value.items()})
-        for k, v in asdict(out).items():
-            if not math.isfinite(v):
-                raise ValueError(f"env.reward.{k} must be finite, got {v}")
-        return out
 
 
 def _positive(name: str, value: float) -> float:
@@ -178,31 +136,47 @@ class FieldEnv(EnvBase):
         self._start = as_point(start, "env.start")
         self._target = as_point(target, "env.target")
 
+        self._init_layout(layout, random_layout, layout_seeds)
+        self._check_fixed_point(self._start, "env.start")
+        self._check_fixed_point(self._target, "env.target")
+        if self._start is not None and self._target is not None:
+            if math.dist(self._start, self._target) <= self.goal_radius:
+                raise ValueError("env.target lies within goal_radius of env.start: nothing to do")
+        self._init_state(seed, compile)
+        self._make_specs()
+
+    def _init_layout(
+        self,
+        layout: str | Layout | None,
+        random_layout: RandomLayoutSpec | Mapping[str, Any] | None,
+        layout_seeds: Sequence[int],
+    ) -> None:
+        """The fixed layout, or the spec and seed range of ``layout="random"`` fields; the field size."""
         self.random_layouts = isinstance(layout, str) and layout == "random"
         if self.random_layouts:
-            spec_kw = dict(random_layout or {}) if not isinstance(random_layout, RandomLayoutSpec) else {}
-            keep = tuple(p for p in (self._start, self._target) if p is not None)
-            base = random_layout if isinstance(random_layout, RandomLayoutSpec) else RandomLayoutSpec(**spec_kw)
-            self.layout_spec = RandomLayoutSpec(**{**asdict(base), "keep_free": keep})
+            self.layout_spec = self._random_spec(random_layout)
             lo, hi = (int(v) for v in layout_seeds)
             if not 0 <= lo < hi:
                 raise ValueError(f"env.layout_seeds must be [low, high) with 0 <= low < high, got {layout_seeds}")
             self.layout_seeds = (lo, hi)
             self.width, self.height = self.layout_spec.width, self.layout_spec.height
             self.layout: Layout | None = None
-            num_obstacles = self.layout_spec.num_obstacles
         else:
             self.layout = load_layout(layout)
             self.width, self.height = self.layout.width, self.layout.height
             self.layout_seeds = (-1, -1)
-            num_obstacles = self.layout.num_obstacles
-        self._check_fixed_point(self._start, "env.start")
-        self._check_fixed_point(self._target, "env.target")
-        if self._start is not None and self._target is not None:
-            if math.dist(self._start, self._target) <= self.goal_radius:
-                raise ValueError("env.target lies within goal_radius of env.start: nothing to do")
 
-        N, K, R = num_envs, num_obstacles, lidar_rays
+    def _random_spec(self, random_layout: RandomLayoutSpec | Mapping[str, Any] | None) -> RandomLayoutSpec:
+        """The spec of ``layout="random"`` fields, keeping a fixed start and target free."""
+        spec_kw = dict(random_layout or {}) if not isinstance(random_layout, RandomLayoutSpec) else {}
+        keep = tuple(p for p in (self._start, self._target) if p is not None)
+        base = random_layout if isinstance(random_layout, RandomLayoutSpec) else RandomLayoutSpec(**spec_kw)
+        return RandomLayoutSpec(**{**asdict(base), "keep_free": keep})
+
+    def _init_state(self, seed: int | None, compile: bool) -> None:
+        """The generator, constant tensors, per-robot episode state ``[N, ...]`` and the (compiled) step."""
+        K = self.layout_spec.num_obstacles if self.layout is None else self.layout.num_obstacles
+        N, R = self.num_envs, self.lidar_rays
         self.num_obstacles = K
         self.obs_dim = 5 + 2 * R
         dev = self.device
@@ -210,10 +184,9 @@ class FieldEnv(EnvBase):
         self.rng.manual_seed(0 if seed is None else int(seed))
         ang = torch.arange(R, dtype=torch.float64) * (2 * math.pi / max(R, 1))
         self._ray_dirs = _clean_unit(ang).to(dev)
-        hang = torch.arange(num_headings, dtype=torch.float64) * (2 * math.pi / num_headings)
+        hang = torch.arange(self.num_headings, dtype=torch.float64) * (2 * math.pi / self.num_headings)
         self._headings = _clean_unit(hang).to(dev)
         self._field = torch.tensor([self.width, self.height], device=dev)
-        self._scale = max(self.width, self.height)
 
         # per-robot episode state
         self._pos = torch.zeros(N, 2, device=dev)
@@ -241,7 +214,6 @@ class FieldEnv(EnvBase):
         # torch.compile fuses the step's ~100 tensor ops into a few loops (about 6x faster at 4,096 robots on
         # a 2-core CPU) at the price of a one-off compilation of ~20-30 s; worth it for large batches only
         self._physics = torch.compile(physics_step, dynamic=False) if compile else physics_step
-        self._make_specs()
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
@@ -286,48 +258,17 @@ class FieldEnv(EnvBase):
                 k = int(inside.nonzero()[0])
                 raise ValueError(f"{name}={list(pt)} lies inside obstacle {k} {list(self.layout.obstacles[k])}")
 
-    def _sample_free_points(self, boxes: torch.Tensor, avoid: torch.Tensor | None) -> torch.Tensor:
-        """One collision-free point per row of ``boxes`` ``[M, K, 4]`` (at least ``min_target_distance``
-        from ``avoid`` ``[M, 2]`` when given), by vectorised rejection sampling."""
-        M = boxes.shape[0]
-        out = torch.zeros(M, 2, device=self.device)
-        todo = torch.ones(M, dtype=torch.bool, device=self.device)
-        grown = inflate(boxes, self.robot_radius + 1.0)
-        for _ in range(100):
-            idx = todo.nonzero().squeeze(-1)
-            if idx.numel() == 0:
-                return out
-            C = 32
-            cand = torch.rand(idx.numel(), C, 2, generator=self.rng, device=self.device) * self._field
-            if avoid is not None and self.edge_target_prob > 0:  # targets: some on the boundary
-                u = torch.rand(idx.numel(), C, 3, generator=self.rng, device=self.device)
-                snap = u[..., 0] < self.edge_target_prob
-                axis = (u[..., 1] < 0.5).long()  # which coordinate goes to the wall
-                wall = torch.where(u[..., 2] < 0.5, 0.0, self._field[axis])
-                snapped = cand.scatter(-1, axis.unsqueeze(-1), wall.unsqueeze(-1))
-                cand = torch.where(snap.unsqueeze(-1), snapped, cand)
-            ok = ~points_in_boxes(cand, grown[idx].unsqueeze(1)).any(-1)  # [m, C]
-            if avoid is not None:
-                ok &= (cand - avoid[idx].unsqueeze(1)).norm(dim=-1) >= max(
-                    self.min_target_distance, 2 * self.goal_radius
-                )
-            has = ok.any(-1)
-            first = ok.float().argmax(-1)
-            chosen = cand[torch.arange(idx.numel()), first]
-            out[idx[has]] = chosen[has]
-            todo[idx[has]] = False
-        raise RuntimeError("could not sample a collision-free start/target point in 100 rounds")
-
-    def _observation(self, lidar: torch.Tensor, prev_lidar: torch.Tensor) -> torch.Tensor:
-        rel = (self._tgt - self._pos) / self._scale
-        parts = [
-            self._pos / self._field * 2 - 1,
-            rel,
-            rel.norm(dim=-1, keepdim=True),
-            lidar / self.lidar_range,
-            ((lidar - prev_lidar) / (2 * self.step_length)).clamp(-1, 1),
-        ]
-        return torch.cat(parts, dim=-1)
+    def _free_points(self, boxes: torch.Tensor, avoid: torch.Tensor | None) -> torch.Tensor:
+        """Random free starts (``avoid`` None) or targets ``[M, 2]`` for the fields ``boxes`` ``[M, K, 4]``."""
+        return sample_free_points(
+            boxes,
+            avoid,
+            self._field,
+            self.rng,
+            self.robot_radius,
+            max(self.min_target_distance, 2 * self.goal_radius),
+            self.edge_target_prob,
+        )
 
     def _lidar_at(self, idx: torch.Tensor) -> torch.Tensor:
         if self.lidar_rays == 0:
@@ -374,11 +315,11 @@ class FieldEnv(EnvBase):
                 self._obs_xywh[idx] = self.layout.obstacle_tensor().to(self.device)  # type: ignore[union-attr]
             boxes = self._obs_xywh[idx]
             if self._start is None:
-                start = self._sample_free_points(boxes, None)
+                start = self._free_points(boxes, None)
             else:
                 start = torch.tensor(self._start, device=self.device).expand(M, 2)
             if self._target is None:
-                tgt = self._sample_free_points(boxes, start)
+                tgt = self._free_points(boxes, start)
             else:
                 tgt = torch.tensor(self._target, device=self.device).expand(M, 2)
             self._pos[idx] = start
@@ -391,32 +332,15 @@ class FieldEnv(EnvBase):
             self._oof[idx] = False
             self._lidar = self._lidar.clone()
             self._lidar[idx] = self._lidar_at(idx)
-        obs = self._observation(self._lidar, self._lidar)
+        obs = observation(self._pos, self._tgt, self._lidar, self._lidar, self._field, self._geom)
         false = torch.zeros(N, 1, dtype=torch.bool, device=self.device)
         out = self._output(obs)
         out.update(done=false, terminated=false.clone(), truncated=false.clone())
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
-    def _displacement(self, action: torch.Tensor) -> torch.Tensor:
-        if self.action_mode == "continuous":
-            a = action.to(torch.float32).reshape(self.num_envs, 2)
-            if not torch.isfinite(a).all():
-                raise ValueError("action contains NaN or inf")
-            d = a * self.step_length
-            n = d.norm(dim=-1, keepdim=True)
-            return d * (self.step_length / n.clamp(min=self.step_length))
-        a = action.reshape(self.num_envs)
-        if a.is_floating_point():
-            if not torch.isfinite(a).all():
-                raise ValueError("action contains NaN or inf")
-            a = a.long()
-        if ((a < 0) | (a >= self.num_headings)).any():
-            raise ValueError(f"action must be a heading index in [0, {self.num_headings}), got {a.tolist()}")
-        return self._headings[a] * self.step_length
-
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        rc = self.reward_cfg
-        disp = self._displacement(tensordict.get("action"))
+        headings = None if self.action_mode == "continuous" else self._headings
+        disp = displacement(tensordict.get("action"), self.num_envs, self.step_length, headings)
         theta = None
         if self.dynamic and self.num_obstacles:
             theta = torch.rand(self.num_envs, self.num_obstacles, generator=self.rng, device=self.device)
@@ -427,12 +351,7 @@ class FieldEnv(EnvBase):
         self._obs_xywh = new_xywh
         self._path = self._path + step_len
         self._steps = self._steps + 1
-        closer = dist < self._dist
-        reward = rc.progress * (self._dist - dist) / self.step_length + rc.step
-        reward = reward + torch.where(closer, rc.closer, rc.farther)
-        out_now = left & ~success & ~collision
-        reward = reward + torch.where(out_now, rc.out_of_field, 0.0) + torch.where(success, rc.goal, 0.0)
-        reward = torch.where(collision, torch.full_like(reward, rc.collision), reward)
+        reward, out_now = step_reward(self.reward_cfg, self._dist, dist, success, collision, left, self.step_length)
         self._dist = dist
         self._success = self._success | success
         self._collision = self._collision | collision
@@ -441,7 +360,7 @@ class FieldEnv(EnvBase):
         truncated = (self._steps >= self.max_steps) & ~terminated
         prev_lidar = self._lidar
         self._lidar = lidar
-        out = self._output(self._observation(lidar, prev_lidar))
+        out = self._output(observation(self._pos, self._tgt, lidar, prev_lidar, self._field, self._geom))
         out.update(
             reward=reward.unsqueeze(-1),
             done=(terminated | truncated).unsqueeze(-1),
@@ -469,82 +388,3 @@ class FieldEnv(EnvBase):
             "dynamic": self.dynamic,
             "layout": None if self.layout is None else self.layout.name,
         }
-
-
-@dataclass(frozen=True)
-class _Geometry:
-    """The constants of :func:`physics_step` (hashable, so a compiled step specialises on them)."""
-
-    width: float
-    height: float
-    step_length: float
-    goal_radius: float
-    robot_radius: float
-    obstacle_speed: float
-    lidar_range: float
-
-
-def physics_step(
-    p0: torch.Tensor,
-    disp: torch.Tensor,
-    xywh: torch.Tensor,
-    target: torch.Tensor,
-    theta: torch.Tensor | None,
-    ray_dirs: torch.Tensor,
-    field: torch.Tensor,
-    g: _Geometry,
-) -> tuple[torch.Tensor, ...]:
-    """One step of motion, swept collision, goal test and lidar for ``N`` robots (pure tensor math).
-
-    Args:
-        p0: ``[N, 2]`` positions; disp: ``[N, 2]`` wanted displacements (norm <= step_length);
-        xywh: ``[N, K, 4]`` obstacles; target: ``[N, 2]``; theta: ``[N, K]`` uniform [0, 1) draws for the
-        obstacles' move directions (None: static); ray_dirs: ``[R, 2]``; field: ``[2]`` (width, height).
-
-    Returns:
-        new_pos ``[N, 2]``, new_xywh ``[N, K, 4]``, step_len ``[N]``, success ``[N]``, collision ``[N]``,
-        left (tried to leave the field) ``[N]``, dist (to target) ``[N]``, lidar ``[N, R]``.
-    """
-    p1 = torch.minimum(torch.clamp(p0 + disp, min=0.0), field)
-    left = (p1 != p0 + disp).any(-1)
-    d = p1 - p0
-    K = xywh.shape[-2]
-    boxes = inflate(xywh, g.robot_radius)
-    if theta is not None and K:
-        ang = theta * (2 * math.pi)
-        v = torch.stack([ang.cos(), ang.sin()], -1) * g.obstacle_speed
-        xy = xywh[..., :2]
-        new_xy = torch.minimum((xy + v).clamp(min=0.0), field - xywh[..., 2:])
-        v = new_xy - xy
-        # cancel moves whose swept area covers the robot or the target: in the obstacle's frame the
-        # point moves by -v, so this is the same swept test the robot's own step gets
-        grown = inflate(xywh, g.robot_radius + 1e-3)
-        hit_robot = entry_time(p0.unsqueeze(1), -v, grown).isfinite()
-        hit_target = entry_time(target.unsqueeze(1), -v, grown).isfinite()
-        v = torch.where((hit_robot | hit_target).unsqueeze(-1), torch.zeros_like(v), v)
-        t_hit = entry_time(p0.unsqueeze(1), d.unsqueeze(1) - v, boxes).amin(-1)
-        xywh = torch.cat([xy + v, xywh[..., 2:]], -1)
-        boxes = inflate(xywh, g.robot_radius)
-    elif K:
-        t_hit = entry_time(p0.unsqueeze(1), d.unsqueeze(1), boxes).amin(-1)
-    else:
-        t_hit = torch.full(p0.shape[:-1], float("inf"), dtype=p0.dtype, device=p0.device)
-    t_goal = segment_goal_time(p0, d, target, g.goal_radius)
-    success = t_goal.isfinite() & (t_goal <= t_hit)
-    collision = t_hit.isfinite() & ~success
-    t = torch.where(success, t_goal, torch.where(collision, torch.zeros_like(t_hit), torch.ones_like(t_hit)))
-    new_pos = p0 + d * t.unsqueeze(-1)
-    step_len = (new_pos - p0).norm(dim=-1)
-    dist = (target - new_pos).norm(dim=-1)
-    if ray_dirs.shape[0]:
-        lidar = ray_cast(new_pos, ray_dirs, boxes, g.width, g.height, g.lidar_range)
-    else:
-        lidar = new_pos.new_zeros(new_pos.shape[0], 0)
-    return new_pos, xywh, step_len, success, collision, left, dist, lidar
-
-
-def _clean_unit(angles: torch.Tensor) -> torch.Tensor:
-    """``[cos, sin]`` of ``angles`` (float64 in), with round-off below 1e-12 set to exactly 0, as float32."""
-    u = torch.stack([angles.cos(), angles.sin()], -1)
-    u = torch.where(u.abs() < 1e-12, torch.zeros_like(u), u)
-    return u.to(torch.float32)

@@ -51,14 +51,16 @@ class AgriFieldGymEnv(gym.Env):
             "out_of_field": bool(td["out_of_field"][0, 0]),
         }
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode: observation ``(obs_dim,)`` and ``info`` (``seed`` re-seeds the env)."""
         super().reset(seed=seed)
         if seed is not None:
             self._env.set_seed(seed)
         self._td = self._env.reset()
         return self._td["observation"][0].numpy().copy(), self._info(self._td)
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One step: observation ``(obs_dim,)``, reward, terminated, truncated and ``info``."""
         if self._td is None:
             raise RuntimeError("call reset() before step()")
         if self._env.action_mode == "continuous":
@@ -76,7 +78,8 @@ class AgriFieldGymEnv(gym.Env):
             self._info(nxt),
         )
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
+        """An ``(H, W, 3)`` uint8 picture of the field (``render_mode="rgb_array"``), else None."""
         if self.render_mode != "rgb_array" or self._td is None:
             return None
         import matplotlib

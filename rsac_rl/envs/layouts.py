@@ -50,6 +50,7 @@ class Layout:
 
     @property
     def num_obstacles(self) -> int:
+        """``K``, the number of obstacles."""
         return len(self.obstacles)
 
     def obstacle_tensor(self, dtype: torch.dtype = torch.float32) -> torch.Tensor:

@@ -8,6 +8,7 @@ at every step (so moving obstacles are handled).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Any
 
 import torch
 from tensordict import TensorDictBase
@@ -15,6 +16,9 @@ from tensordict.nn import TensorDictModuleBase
 
 from rsac_rl.envs.geometry import entry_time, inflate, points_in_boxes
 from rsac_rl.planning.visgraph import plan_batch
+
+if TYPE_CHECKING:
+    from rsac_rl.envs.field_env import FieldEnv
 
 
 class ExpertPolicy(TensorDictModuleBase):
@@ -75,7 +79,7 @@ class ExpertPolicy(TensorDictModuleBase):
         self.out_keys = ["action", "expert_action", "expert_cost_to_go"]
 
     @classmethod
-    def for_env(cls, env, **kwargs) -> ExpertPolicy:
+    def for_env(cls, env: FieldEnv, **kwargs: Any) -> ExpertPolicy:
         """An expert matching ``env``'s geometry and action mode (``kwargs``: clearance, noise, seed)."""
         return cls(
             env.width,
@@ -112,6 +116,9 @@ class ExpertPolicy(TensorDictModuleBase):
         return wp, cost
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
+        """Read ``position``, ``target`` ``[..., 2]`` and ``obstacles`` ``[..., K, 4]``; write ``action`` (with
+        DART noise) and ``expert_action`` (the clean label), ``[..., 2]`` float (continuous) or ``[...]`` int64
+        (discrete), and ``expert_cost_to_go`` ``[...]``."""
         pos, tgt, obs = td.get("position"), td.get("target"), td.get("obstacles")
         lead = pos.shape[:-1]
         pos, tgt = pos.reshape(-1, 2), tgt.reshape(-1, 2)
@@ -185,11 +192,12 @@ class EnvBoundExpert:
     """An :class:`ExpertPolicy` re-made for whatever env it is bound to (``bind_env``), for evaluators
     that build one env per target. Keyword arguments are :class:`ExpertPolicy`'s (clearance, noise, seed)."""
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         self.kwargs = kwargs
         self.expert: ExpertPolicy | None = None
 
-    def bind_env(self, env) -> None:
+    def bind_env(self, env: FieldEnv) -> None:
+        """Make the expert for ``env``'s geometry and action mode."""
         self.expert = ExpertPolicy.for_env(env, **self.kwargs)
 
     def __call__(self, td: TensorDictBase) -> TensorDictBase:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import random
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +28,36 @@ from rsac_rl.evaluation.checkpoint import atomic_save
 log = logging.getLogger(__name__)
 
 STATE_FILE = "state.pt"
+
+
+@dataclass
+class TrainState:
+    """The Trainer's counters: what checkpointing saves and resume restores (with the networks, optimizer,
+    replay and RNG states, which live in their own objects).
+
+    Attributes:
+        frames: env frames (robot-steps) collected in the RL phase so far.
+        iteration: collector batches so far.
+        learn_s: seconds spent in learner updates so far.
+        elapsed_s: wall seconds of the run before the current process started (a resumed run adds its own).
+        best: the best quick-eval score so far, ``(success, -path_length)``, or None before the first.
+    """
+
+    frames: int = 0
+    iteration: int = 0
+    learn_s: float = 0.0
+    elapsed_s: float = 0.0
+    best: tuple[float, float] | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        """The counters as saved in ``state.pt`` (``frames``, ``iteration``, ``learn_s``, ``elapsed_s``, ``best``)."""
+        return asdict(self)
+
+    @classmethod
+    def from_saved(cls, state: dict[str, Any]) -> TrainState:
+        """The counters of a loaded ``state.pt``."""
+        best = tuple(state["best"]) if state.get("best") is not None else None
+        return cls(int(state["frames"]), int(state["iteration"]), state["learn_s"], state["elapsed_s"], best)
 
 
 def save_state(run_dir: Path, state: dict[str, Any]) -> None:
@@ -53,6 +84,7 @@ def rng_state(env_rng: torch.Generator) -> dict[str, Any]:
 
 
 def set_rng_state(state: dict[str, Any], env_rng: torch.Generator) -> None:
+    """Restore what :func:`rng_state` saved."""
     torch.set_rng_state(state["torch"])
     np.random.set_state(state["numpy"])
     random.setstate(state["random"])

@@ -1,0 +1,7 @@
+- collector.total_frames=512
+- algo.pretrain_steps=300
+- expert.frames=4000
+- expert.num_envs=64
+- eval.episodes=4
+- eval.targets=[[500,500],[600,100],random]
+- eval.random_episodes=8

@@ -1,0 +1,14 @@
+- +arm=full
+- seed=1
+- +experiment=ablation
+- collector.num_envs=8
+- collector.frames_per_batch=64
+- collector.total_frames=1024
+- algo.pretrain_steps=1500
+- algo.batch_size=64
+- algo.utd_ratio=0.25
+- expert.frames=16384
+- expert.num_envs=64
+- model.hidden=64
+- eval.max_steps=400
+- eval.targets=[[500,500],[400,400],[200,400]]

@@ -1,0 +1,33 @@
+"""The run's logger: a TorchRL logger (csv / tensorboard / wandb / mlflow) in ``RUN/logs`` plus an in-memory
+copy of every curve (``curves.json``, plots, tests)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["RunLogger"]
+
+
+class RunLogger:
+    """Logs scalars ``{name: value}`` at an env-frame ``step``; ``history[name]`` is ``[(step, value), ...]``.
+
+    Args:
+        backend: TorchRL logger name (``csv``, ``tensorboard``, ``wandb``, ``mlflow``); empty: memory only.
+        run_dir: the run dir (files go to ``run_dir/logs``).
+    """
+
+    def __init__(self, backend: str, run_dir: Path) -> None:
+        from torchrl.record.loggers import get_logger
+
+        self.logger = (
+            get_logger(backend, logger_name=str(Path(run_dir) / "logs"), experiment_name="train") if backend else None
+        )
+        self.history: dict[str, list[tuple[int, float]]] = {}
+
+    def log(self, metrics: dict[str, float], step: int) -> None:
+        """Record every metric at ``step``."""
+        for k, v in metrics.items():
+            v = float(v)
+            self.history.setdefault(k, []).append((step, v))
+            if self.logger is not None:
+                self.logger.log_scalar(k, v, step=step)

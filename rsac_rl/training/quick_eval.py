@@ -1,0 +1,26 @@
+"""The quick evaluation behind ``best.pt``: a few deterministic episodes at the training target."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+
+from rsac_rl.envs import FieldEnv
+from rsac_rl.evaluation.evaluate import rollout
+
+__all__ = ["quick_eval"]
+
+
+def quick_eval(actor: Any, env_kw: dict[str, Any], target: Any, seed: int) -> dict[str, float]:
+    """One deterministic episode at the training target (random targets: 16 episodes in one batch).
+
+    Returns ``{"success": share of episodes that arrived, "path_length": their mean path (inf if none)}``.
+    """
+    n = 16 if isinstance(target, str) else 1
+    env = FieldEnv(**{**env_kw, "num_envs": n, "seed": seed + 99})
+    res = rollout(env, actor, deterministic=True)
+    s = res["success"].float().mean()
+    pl = res["path_length"][res["success"]].mean() if res["success"].any() else torch.tensor(math.inf)
+    return {"success": float(s), "path_length": float(pl)}

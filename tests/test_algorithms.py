@@ -1,0 +1,112 @@
+"""One learner step per algorithm, in process: priorities written back, target nets moved by tau, counters
+advanced, epsilon annealed; and the Trainer's phases on a tiny budget."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from fixtures.budgets import tiny_overrides
+from hydra import compose, initialize_config_dir
+
+from rsac_rl.algorithms import DQN, SAC, make_algorithm
+from rsac_rl.configs import conf_dir, register_configs, validate
+from rsac_rl.training.trainer import Trainer
+
+register_configs()
+
+
+def make_cfg(*overrides: str):
+    """The composed, validated config of ``rsac-train <tiny budget> <overrides>`` (no plots, memory logger)."""
+    tiny = tiny_overrides(eval__plots="false", logger__backend="''")
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        cfg = compose("config", overrides=[*tiny, *overrides])
+    validate(cfg)
+    return cfg
+
+
+ALGOS = {
+    "rsac": ["algo.utd_ratio=0.05"],
+    "sac": ["algo.utd_ratio=0.05", "collector.init_random_frames=0"],
+    "discrete_sac": ["env.action=discrete", "algo.utd_ratio=0.05"],
+    "dqn": ["algo=dqn", "algo.prioritized=true", "algo.utd_ratio=0.05"],
+    "d3qn": ["algo=d3qn", "algo.prioritized=true", "algo.n_step=3", "algo.utd_ratio=0.05"],
+}
+
+
+def _target_and_online(algo) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+    loss = algo.loss
+    if isinstance(algo, DQN):
+        online, target = loss.value_network_params, loss.target_value_network_params
+    else:
+        online, target = loss.qvalue_network_params, loss.target_qvalue_network_params
+    flat = lambda td: [v.detach().clone() for v in td.flatten_keys().values()]  # noqa: E731
+    return flat(target), flat(online)
+
+
+@pytest.mark.parametrize("name", list(ALGOS))
+def test_one_learner_step(tmp_path, name):
+    cfg = make_cfg(*ALGOS[name])
+    trainer = Trainer(cfg, tmp_path)
+    assert isinstance(trainer.algo, DQN if cfg.algo.name in ("dqn", "d3qn") else SAC)
+    trainer.expert_data()
+    trainer.pretrain()
+    trainer._build_learner()
+    with torch.no_grad():  # as in the Collector
+        data = trainer.env.rollout(32, trainer.algo.behaviour, break_when_any_done=False)  # [N, T]
+    assert data.batch_size == torch.Size([cfg.collector.num_envs, 32])
+    trainer.replay.extend(data)
+    batch = trainer.batches.sample()
+    if cfg.algo.prioritized:
+        assert torch.allclose(batch["priority_weight"], torch.ones_like(batch["priority_weight"]))
+    target0, _ = _target_and_online(trainer.algo)
+    out = trainer.updater(batch)
+    target1, online1 = _target_and_online(trainer.algo)
+    tau = cfg.algo.target_update
+    for t0, t1, o1 in zip(target0, target1, online1, strict=True):  # SoftUpdate: t1 = t0 + tau (o1 - t0)
+        torch.testing.assert_close(t1, t0 + tau * (o1 - t0), rtol=1e-5, atol=1e-6)
+    assert any(not torch.equal(a, b) for a, b in zip(target0, target1, strict=True))
+    assert torch.isfinite(out["loss"]) and out["td_error"] > 0
+    if cfg.algo.prioritized:  # the written-back priorities differ per row: the next IS weights are not all 1
+        trainer.batches.update_priorities(batch, trainer.algo.priority)
+        w = trainer.batches.sample()["priority_weight"]
+        assert w.min() < 0.999 and w.max() <= 1.0 + 1e-6
+
+
+def test_epsilon_annealed_per_batch():
+    cfg = make_cfg("algo=dqn", "algo.eps_init=1.0", "algo.eps_end=0.1", "algo.eps_annealing_frames=1000")
+    algo = make_algorithm(cfg.algo, cfg.model, 21, _discrete_spec(8), 8)
+    assert algo.on_batch(250)["train/eps"] == pytest.approx(1.0 - 0.9 * 0.25, abs=1e-4)
+    assert algo.on_batch(250)["train/eps"] == pytest.approx(1.0 - 0.9 * 0.5, abs=1e-4)
+    assert algo.on_batch(10_000)["train/eps"] == pytest.approx(0.1, abs=1e-6)  # then held
+    assert algo.extra_state()["exploration"]["eps"] == pytest.approx(0.1, abs=1e-6)
+
+
+def _discrete_spec(n: int):
+    from torchrl.data import Categorical
+
+    return Categorical(n=n, shape=(), dtype=torch.int64)
+
+
+def test_trainer_counters_advance_and_resume(tmp_path):
+    cfg = make_cfg("collector.total_frames=128", "checkpoint_interval=1")
+    first = Trainer(cfg, tmp_path)
+    first.expert_data()
+    first.pretrain()
+    first.learn()
+    assert (first.state.frames, first.state.iteration) == (128, 2)
+    assert first.state.best is not None and first.state.learn_s > 0
+    assert (tmp_path / "checkpoints" / "pretrained.pt").is_file()
+    saved = torch.load(tmp_path / "checkpoints" / "state.pt", weights_only=False)
+    assert (saved["frames"], saved["iteration"]) == (128, 2)
+    # a second Trainer in the same run dir with a larger budget resumes from the counters and the weights
+    more = make_cfg("collector.total_frames=192", "checkpoint_interval=1")
+    second = Trainer(more, tmp_path)
+    assert second.resumed is not None
+    second.expert_data()
+    second.pretrain()
+    second._build_learner()
+    second._restore(second.resumed)
+    assert (second.state.frames, second.state.iteration) == (128, 2)
+    actor0 = first.algo.actor.state_dict()
+    for k, v in second.algo.actor.state_dict().items():
+        torch.testing.assert_close(v, actor0[k])
