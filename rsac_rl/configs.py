@@ -296,8 +296,10 @@ def _fail(key: str, value: Any, allowed: str) -> None:
     raise ConfigError(f"{key}={value!r} is invalid: {allowed}")
 
 
-def _check_field(f: dataclasses.Field, value: Any, path: str) -> None:
+def _check_field(f: dataclasses.Field, value: Any, path: str, hint: Any = None) -> None:
     meta = f.metadata
+    if hint in (int, int | None) and value is not None and (isinstance(value, bool) or not isinstance(value, int)):
+        _fail(path, value, "must be an integer")
     if "choices" in meta and value not in meta["choices"]:
         _fail(path, value, "one of " + ", ".join(str(c) for c in meta["choices"] if c not in ("", None)))
     if "lo" not in meta or value is None:
@@ -331,7 +333,7 @@ def check_section(schema: type, section: Mapping[str, Any], prefix: str) -> None
         if isinstance(nested, type) and dataclasses.is_dataclass(nested) and isinstance(value, Mapping):
             check_section(nested, value, f"{prefix}.{f.name}")
         else:
-            _check_field(f, to_plain(value), f"{prefix}.{f.name}")
+            _check_field(f, to_plain(value), f"{prefix}.{f.name}", hints[f.name])
 
 
 def algo_schema(name: str) -> type:
@@ -366,8 +368,13 @@ def validate(cfg: DictConfig) -> None:
         if a.name in DQN_ALGOS:
             if cfg.env.get("action") != "discrete":
                 _fail("env.action", cfg.env.get("action"), f"algo.name={a.name} acts on headings: must be discrete")
-            if a.eps_end > a.eps_init:
-                _fail("algo.eps_end", a.eps_end, f"must be <= algo.eps_init={a.eps_init} (epsilon only decreases)")
+            check_epsilon(a.eps_init, a.eps_end)
+
+
+def check_epsilon(eps_init: float, eps_end: float) -> None:
+    """Epsilon-greedy exploration only anneals down: ``algo.eps_end <= algo.eps_init``."""
+    if eps_end > eps_init:
+        _fail("algo.eps_end", eps_end, f"must be <= algo.eps_init={eps_init} (epsilon only decreases)")
 
 
 def eval_env_config(cfg: DictConfig) -> DictConfig:

@@ -108,9 +108,18 @@ def test_rsac_eval_cli_bad_input(tmp_path):
     assert "env.target" in p.stderr + p.stdout and "Traceback" not in p.stderr
 
 
+def test_rsac_eval_cli_missing_checkpoint(tmp_path):
+    cmd = [str(BIN / "rsac-eval"), f"checkpoint={tmp_path / 'nope.pt'}", f"hydra.run.dir={tmp_path / 'r'}"]
+    p = subprocess.run(cmd, env=ENV, cwd=tmp_path, capture_output=True, text=True)
+    assert p.returncode == 2
+    errors = [line for line in (p.stderr + p.stdout).splitlines() if "ERROR" in line]
+    assert len(errors) == 1 and "does not exist" in errors[0] and "Traceback" not in p.stderr
+    assert not (tmp_path / "r" / "eval.json").exists()
+
+
 def test_rsac_expert_cli(tmp_path):
     out = tmp_path / "run"
-    cmd = [str(BIN / "rsac-expert"), "expert.frames=512", "expert.episodes=32", f"hydra.run.dir={out}"]
+    cmd = [str(BIN / "rsac-expert"), "expert.frames=512", "expert.num_envs=32", f"hydra.run.dir={out}"]
     subprocess.run(cmd, check=True, env=ENV, cwd=tmp_path, capture_output=True)
     ds = load_dataset(out / "expert_dataset", obs_dim=37, action="continuous")
     assert ds.batch_size == torch.Size([32, 16])

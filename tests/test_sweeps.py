@@ -47,7 +47,10 @@ def test_demo_sweep_is_a_small_real_ablation_multirun():
         assert run.experiment == "ablation" and run.arm in ARMS
         assert f"+arm={run.arm}" in run.overrides and f"seed={run.seed}" in run.overrides
         assert "demo" not in run.eval and run.eval["env_frames"] > 0 and run.eval["train_wall_s"] > 0
-        assert {REWARD_METRIC, TD_METRIC} <= set(run.curves) and run.rollouts
+        assert run.rollouts and "eval/success" in run.curves
+        # no_expert explores randomly for collector.init_random_frames (2048 > the 1024 frames here): no updates
+        learned = run.config.collector.total_frames > run.config.collector.init_random_frames
+        assert ({REWARD_METRIC, TD_METRIC} <= set(run.curves)) == learned == (run.arm != "no_expert")
 
 
 def test_demo_arms_come_from_the_tags(sections):
@@ -78,7 +81,8 @@ def test_demo_eval_rows_agree_with_their_rollouts():
                 assert row["mean_steps"] == pytest.approx(float(ro["steps"][ro["success"]].float().mean()))
             assert ro["start"][0].tolist() == list(paper.START)
         curves = load_curves(p)
-        assert (np.diff(curves[REWARD_METRIC][:, 0]) > 0).all() and (curves[TD_METRIC][:, 1] >= 0).all()
+        if TD_METRIC in curves:
+            assert (np.diff(curves[REWARD_METRIC][:, 0]) > 0).all() and (curves[TD_METRIC][:, 1] >= 0).all()
 
 
 def test_final_metrics_are_bootstrap_cis_over_the_seeds(sections):

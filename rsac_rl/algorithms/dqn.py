@@ -32,6 +32,7 @@ from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 from rsac_rl.algorithms.base import Algorithm, Relabel
 from rsac_rl.algorithms.pretrain import fit_supervised
 from rsac_rl.algorithms.updater import Updater
+from rsac_rl.configs import DQNConfig, check_epsilon, check_section
 from rsac_rl.data.expert_dataset import mc_returns
 from rsac_rl.models.builders import per_robot_action_spec
 from rsac_rl.models.policy import build_policy
@@ -86,15 +87,14 @@ def make_dqn_loss(
         action_space=action_space,
     )
     loss.make_value_estimator(gamma=float(gamma))
+    check_section(DQNConfig, {"hard_update_interval": hard_update_interval, "target_update": tau}, "algo")
     if hard_update_interval is not None:
-        if int(hard_update_interval) < 1:
-            raise ValueError(f"hard_update_interval must be >= 1, got {hard_update_interval}")
         # TorchRL 0.14.1's HardUpdate copies on every (interval + 1)-th step (its counter runs 0..interval);
         # interval - 1 makes the copy happen after every ``hard_update_interval`` updates
         updater: SoftUpdate | HardUpdate = HardUpdate(loss, value_network_update_interval=int(hard_update_interval) - 1)
     else:
-        if tau is None or not 0.0 < float(tau) <= 1.0:
-            raise ValueError(f"tau must be in (0, 1], got {tau}")
+        if tau is None:
+            raise ValueError("make_dqn_loss: tau is required without hard_update_interval")
         updater = SoftUpdate(loss, tau=float(tau))
     return loss, updater
 
@@ -125,10 +125,9 @@ def make_dqn_exploration(
     ``egreedy.step(frames)`` after each collected batch: epsilon falls linearly from ``eps_init`` to
     ``eps_end`` over ``annealing_num_steps`` frames. Returns ``(explore, egreedy)``.
     """
-    if not (0.0 <= eps_end <= eps_init <= 1.0):
-        raise ValueError(f"need 0 <= eps_end <= eps_init <= 1, got eps_init={eps_init}, eps_end={eps_end}")
-    if int(annealing_num_steps) < 1:
-        raise ValueError(f"annealing_num_steps must be >= 1, got {annealing_num_steps}")
+    ranges = {"eps_init": eps_init, "eps_end": eps_end, "eps_annealing_frames": annealing_num_steps}
+    check_section(DQNConfig, ranges, "algo")
+    check_epsilon(eps_init, eps_end)
     egreedy = EGreedyModule(
         spec=per_robot_action_spec(action_spec),
         eps_init=float(eps_init),

@@ -21,6 +21,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from rsac_rl.configs import EnvConfig, check_section
 from rsac_rl.envs.geometry import inflate, points_in_boxes, ray_cast
 from rsac_rl.envs.layouts import Layout, RandomLayoutSpec, as_point, load_layout, random_layout
 from rsac_rl.envs.physics import _clean_unit, _Geometry, displacement, observation, physics_step
@@ -28,12 +29,6 @@ from rsac_rl.envs.reward import RewardConfig, step_reward
 from rsac_rl.envs.sampling import sample_free_points
 
 ACTION_MODES = ("continuous", "discrete")
-
-
-def _positive(name: str, value: float) -> float:
-    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-        raise ValueError(f"env.{name} must be a positive number, got {value!r}")
-    return float(value)
 
 
 class FieldEnv(EnvBase):
@@ -101,24 +96,16 @@ class FieldEnv(EnvBase):
         device: str | torch.device = "cpu",
     ) -> None:
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
-            raise ValueError(f"env.num_envs must be an integer >= 1, got {num_envs!r}")
-        if action not in ACTION_MODES:
-            raise ValueError(f"env.action must be one of {ACTION_MODES}, got {action!r}")
-        if not isinstance(max_steps, int) or max_steps < 1:
-            raise ValueError(f"env.max_steps must be an integer >= 1, got {max_steps!r}")
-        if not isinstance(num_headings, int) or num_headings < 2:
-            raise ValueError(f"env.num_headings must be an integer >= 2, got {num_headings!r}")
-        if not isinstance(lidar_rays, int) or lidar_rays < 0:
-            raise ValueError(f"env.lidar_rays must be an integer >= 0, got {lidar_rays!r}")
-        self.step_length = _positive("step_length", step_length)
-        self.goal_radius = _positive("goal_radius", goal_radius)
-        self.lidar_range = _positive("lidar_range", lidar_range)
-        if not (math.isfinite(robot_radius) and robot_radius >= 0):
-            raise ValueError(f"env.robot_radius must be >= 0, got {robot_radius!r}")
-        if not (math.isfinite(obstacle_speed) and obstacle_speed >= 0):
-            raise ValueError(f"env.obstacle_speed must be >= 0, got {obstacle_speed!r}")
-        if not (math.isfinite(min_target_distance) and min_target_distance >= 0):
-            raise ValueError(f"env.min_target_distance must be >= 0, got {min_target_distance!r}")
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        scalars = dict(action=action, max_steps=max_steps, num_headings=num_headings, lidar_rays=lidar_rays)
+        scalars |= dict(step_length=step_length, goal_radius=goal_radius, lidar_range=lidar_range)
+        scalars |= dict(robot_radius=robot_radius, obstacle_speed=obstacle_speed, edge_target_prob=edge_target_prob)
+        check_section(EnvConfig, {**scalars, "min_target_distance": min_target_distance}, "env")  # the ranges
+        self.step_length, self.goal_radius, self.lidar_range = (
+            float(step_length),
+            float(goal_radius),
+            float(lidar_range),
+        )
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.num_envs = num_envs
         self.dynamic = bool(dynamic)
@@ -129,8 +116,6 @@ class FieldEnv(EnvBase):
         self.num_headings = num_headings
         self.lidar_rays = lidar_rays
         self.min_target_distance = float(min_target_distance)
-        if not 0.0 <= edge_target_prob <= 1.0:
-            raise ValueError(f"env.edge_target_prob must be in [0, 1], got {edge_target_prob!r}")
         self.edge_target_prob = float(edge_target_prob)
         self.reward_cfg = RewardConfig.from_any(reward)
         self._start = as_point(start, "env.start")
