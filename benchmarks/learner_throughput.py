@@ -196,6 +196,43 @@ def timed(fn: Callable[[TensorDict], object], batches: list[TensorDict], n: int,
     return time.perf_counter() - t0
 
 
+def in_loop(frames: int, chunks: int, chunk_updates: int, *overrides: str) -> dict[str, object]:
+    """Seconds per update inside a real ``Trainer`` learner loop (R-SAC defaults: batch 128, 3x256 residual
+    nets, n-step 5, prioritized replay, 50 % expert rows, BC term; sampling, loss, backward, optimizer,
+    priorities and target update all counted) vs the plain-torch update of the same networks, same process."""
+    from hydra import compose, initialize_config_dir
+
+    from rsac_rl.configs import conf_dir
+    from rsac_rl.training.trainer import Trainer
+
+    fast = ["expert.frames=8192", "expert.num_envs=64", "algo.pretrain_steps=100", "eval.plots=false"]
+    fast += [f"collector.total_frames={frames}", "logger.backend=''", "checkpoint_interval=100000", *overrides]
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        cfg = compose("config", overrides=fast)
+    trainer = Trainer(cfg, tempfile.mkdtemp(prefix="bench_loop_"))
+    trainer.expert_data()
+    trainer.pretrain()
+    trainer.learn()
+    updates = trainer.updater._calls
+    loop_s = trainer.state.learn_s / max(updates, 1)
+    learn = [v for _, v in trainer.logger.history["time/learn_s"]]  # cumulative, one entry per collector batch
+    per_batch = updates / len(learn)
+    steady_s = (learn[-1] - learn[1]) / (per_batch * (len(learn) - 2))  # without the first two (warm-up, compile)
+    plain, batches = plain_fn(PlainSAC(False), False), make_batches(False)
+    timed(plain, batches, 5)
+    plain_s = statistics.median(timed(plain, batches, chunk_updates) / chunk_updates for _ in range(chunks))
+    return {
+        "overrides": list(overrides),
+        "updates": updates,
+        "ms_per_update_in_loop": round(1e3 * loop_s, 2),
+        "ms_per_update_in_loop_steady": round(1e3 * steady_s, 2),
+        "warmup_s": round(learn[1] - 2 * per_batch * steady_s, 2),
+        "ms_per_update_plain": round(1e3 * plain_s, 2),
+        "ratio_in_loop_over_plain": round(loop_s / plain_s, 3),
+        "ratio_in_loop_steady_over_plain": round(steady_s / plain_s, 3),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (0: leave default)")
@@ -208,6 +245,8 @@ def main() -> None:
         "--warm-cache", action="store_true", help="reuse the inductor cache (default: fresh, cold compile)"
     )
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON to this file")
+    parser.add_argument("--in-loop-frames", type=int, default=2048, help="RL frames of the in-loop measurement")
+    parser.add_argument("--in-loop-only", action="store_true", help="only the in-loop measurement")
     args = parser.parse_args()
     if not args.warm_cache:  # time a cold compile, as a fresh training run pays it
         os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="inductor_bench_")
@@ -242,7 +281,11 @@ def main() -> None:
         },  # fmt: skip
         "unit": "updates/s (median over interleaved chunks)",
     }
-    for algo in ("sac", "discrete_sac"):
+    result["in_loop"] = in_loop(args.in_loop_frames, args.chunks, args.chunk_updates)
+    result["in_loop_fused_adam"] = in_loop(args.in_loop_frames, args.chunks, args.chunk_updates, "algo.fused=true")
+    if not args.no_compile:
+        result["in_loop_compiled"] = in_loop(args.in_loop_frames, args.chunks, args.chunk_updates, "algo.compile=true")
+    for algo in () if args.in_loop_only else ("sac", "discrete_sac"):
         discrete = algo == "discrete_sac"
         batches = make_batches(discrete)
         variants: dict[str, Callable[[TensorDict], object]] = {}

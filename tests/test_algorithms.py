@@ -55,7 +55,7 @@ def test_one_learner_step(tmp_path, name):
         data = trainer.env.rollout(32, trainer.algo.behaviour, break_when_any_done=False)  # [N, T]
     assert data.batch_size == torch.Size([cfg.collector.num_envs, 32])
     trainer.replay.extend(data)
-    batch = trainer.batches.sample()
+    batch = trainer.batches.sample(1)[0]
     if cfg.algo.prioritized:
         assert torch.allclose(batch["priority_weight"], torch.ones_like(batch["priority_weight"]))
     target0, _ = _target_and_online(trainer.algo)
@@ -67,8 +67,8 @@ def test_one_learner_step(tmp_path, name):
     assert any(not torch.equal(a, b) for a, b in zip(target0, target1, strict=True))
     assert torch.isfinite(out["loss"]) and out["td_error"] > 0
     if cfg.algo.prioritized:  # the written-back priorities differ per row: the next IS weights are not all 1
-        trainer.batches.update_priorities(batch, trainer.algo.priority)
-        w = trainer.batches.sample()["priority_weight"]
+        trainer.batches.update_priorities(0, batch, trainer.algo.priority)
+        w = trainer.batches.sample(2)["priority_weight"]
         assert w.min() < 0.999 and w.max() <= 1.0 + 1e-6
 
 

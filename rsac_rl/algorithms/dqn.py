@@ -31,7 +31,7 @@ from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
 from rsac_rl.algorithms.base import Algorithm, Relabel
 from rsac_rl.algorithms.pretrain import fit_supervised
-from rsac_rl.algorithms.updater import Updater
+from rsac_rl.algorithms.updater import ForeachSoftUpdate, Updater, adam
 from rsac_rl.configs import DQNConfig, check_epsilon, check_section
 from rsac_rl.data.expert_dataset import mc_returns
 from rsac_rl.models.builders import per_robot_action_spec
@@ -95,7 +95,7 @@ def make_dqn_loss(
     else:
         if tau is None:
             raise ValueError("make_dqn_loss: tau is required without hard_update_interval")
-        updater = SoftUpdate(loss, tau=float(tau))
+        updater = ForeachSoftUpdate(loss, tau=float(tau))
     return loss, updater
 
 
@@ -109,7 +109,7 @@ def make_dqn_optimizer(
 ) -> torch.optim.Adam:
     """Adam over the online Q-network's parameters (the target network is not trained)."""
     params = list(loss.value_network_params.flatten_keys().values())
-    return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, eps=eps, fused=fused)
+    return adam(params, lr, eps=eps, fused=fused, weight_decay=weight_decay)
 
 
 def make_dqn_exploration(
@@ -220,7 +220,7 @@ class DQN(Algorithm):
     def make_updater(self, with_demos: bool) -> Updater:
         """DQNLoss' one term (demo rows, if any, are plain TD rows: no BC term)."""
         a = self.cfg
-        optimizer = make_dqn_optimizer(self.loss, a.lr, fused=True if a.fused else None)
+        optimizer = make_dqn_optimizer(self.loss, a.lr, fused=a.fused)
         return Updater(
             self.loss,
             optimizer,

@@ -1,5 +1,5 @@
 """Offline expert experience for SAC (the paper's §3.2): behaviour cloning of the actor, Monte-Carlo
-regression of the critics, and a BC term that keeps the cloned behaviour during RL.
+regression of the critics (the BC term that keeps the cloned behaviour during RL is in ``sac_bc.py``).
 
 A cloned actor with a randomly initialised critic collapses once RL starts (IBRL, Cal-QL): the critics are
 pre-trained too, on the discounted returns of the demonstrations, and the target critics start as copies.
@@ -34,34 +34,6 @@ def bc_loss(loss: LossModule, td: TensorDictBase, continuous: bool) -> torch.Ten
     return nn.functional.cross_entropy(
         logits.reshape(-1, logits.shape[-1]), target.reshape(-1).long(), reduction="none"
     )
-
-
-class ExpertRegularizedLoss(nn.Module):
-    """A SAC / discrete-SAC loss plus a behaviour-cloning term on the expert rows of each batch.
-
-    ``forward(sample [B])`` returns the wrapped loss' terms plus
-    ``loss_bc = bc_weight * mean|Q| * mean(BC)`` over the rows with ``sample["is_expert"]`` (zero when the
-    batch has none). Scaling by the critic's mean ``|Q|`` (detached) makes ``bc_weight`` independent of the
-    reward scale, as in TD3+BC (Fujimoto & Gu 2021; their alpha = 2.5 is ``bc_weight = 0.4``).
-    ``bc_weight = 0`` gives the wrapped loss as is.
-    """
-
-    def __init__(self, loss: LossModule, bc_weight: float, continuous: bool) -> None:
-        super().__init__()
-        self.loss = loss
-        self.bc_weight = float(bc_weight)
-        self.continuous = continuous
-        self.tensor_keys = loss.tensor_keys
-
-    def forward(self, sample: TensorDictBase) -> TensorDictBase:
-        out = self.loss(sample)
-        if self.bc_weight > 0:
-            mask = sample.get("is_expert").reshape(-1).float()
-            per = bc_loss(self.loss, sample, self.continuous)
-            with torch.no_grad():
-                q_scale = _q_of(self.loss, 0, sample, self.continuous).abs().mean()
-            out.set("loss_bc", self.bc_weight * q_scale * (per * mask).sum() / mask.sum().clamp(min=1.0))
-        return out
 
 
 def fit_supervised(

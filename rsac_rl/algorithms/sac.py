@@ -19,11 +19,12 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.data import Bounded, OneHot, TensorSpec
 from torchrl.modules import ProbabilisticActor
-from torchrl.objectives import DiscreteSACLoss, LossModule, SACLoss, SoftUpdate, group_optimizers
+from torchrl.objectives import DiscreteSACLoss, LossModule, SACLoss
 
 from rsac_rl.algorithms.base import Algorithm, Relabel
-from rsac_rl.algorithms.pretrain import ExpertRegularizedLoss, pretrain_actor, pretrain_critic
-from rsac_rl.algorithms.updater import Updater
+from rsac_rl.algorithms.pretrain import pretrain_actor, pretrain_critic
+from rsac_rl.algorithms.sac_bc import BCDiscreteSACLoss, BCSACLoss
+from rsac_rl.algorithms.updater import ForeachSoftUpdate, Updater, adam
 from rsac_rl.data.expert_dataset import mc_returns
 from rsac_rl.models.builders import make_discrete_critic, make_sac_critic, num_actions_from, per_robot_action_spec
 from rsac_rl.models.policy import build_policy
@@ -44,7 +45,7 @@ def make_sac_loss(
     action_space: str | None = None,
     loss_function: str = "l2",
     **loss_kwargs: Any,
-) -> tuple[SACLoss | DiscreteSACLoss, SoftUpdate]:
+) -> tuple[SACLoss | DiscreteSACLoss, ForeachSoftUpdate]:
     """(R-)SAC loss with twin delayed critics and a learned temperature, and its ``SoftUpdate(tau)``.
 
     A continuous ``action_spec`` (``Bounded``) gives TorchRL's ``SACLoss`` (v2: twin Q, no V network,
@@ -67,7 +68,7 @@ def make_sac_loss(
         if action_space is None:
             is_onehot = isinstance(action_spec, TensorSpec) and isinstance(per_robot_action_spec(action_spec), OneHot)
             action_space = "one-hot" if is_onehot else "categorical"
-        loss: SACLoss | DiscreteSACLoss = DiscreteSACLoss(
+        loss: SACLoss | DiscreteSACLoss = BCDiscreteSACLoss(
             action_space=action_space,
             num_actions=num_actions_from(action_spec),
             target_entropy_weight=target_entropy_weight,
@@ -77,9 +78,9 @@ def make_sac_loss(
         )
     else:
         spec = per_robot_action_spec(action_spec)
-        loss = SACLoss(target_entropy=target_entropy, action_spec=spec, delay_actor=False, **common, **loss_kwargs)
+        loss = BCSACLoss(target_entropy=target_entropy, action_spec=spec, delay_actor=False, **common, **loss_kwargs)
     loss.make_value_estimator(gamma=gamma)
-    return loss, SoftUpdate(loss, tau=tau)
+    return loss, ForeachSoftUpdate(loss, tau=tau)
 
 
 def make_optimizer(
@@ -92,33 +93,27 @@ def make_optimizer(
     weight_decay: float = 0.0,
     eps: float = 1e-8,
     fused: bool | None = None,
-) -> torch.optim.Optimizer:
-    """Adam with separate parameter groups (actor, critic, temperature) merged by ``group_optimizers``.
+) -> torch.optim.Adam:
+    """One Adam with three parameter groups (actor, critics, temperature): one optimizer step per update.
 
     Works for ``SACLoss`` and ``DiscreteSACLoss`` (``actor_network_params``, ``qvalue_network_params``,
     ``log_alpha``); the alpha group is omitted when the temperature is fixed. ``weight_decay`` applies to
-    the network groups only. ``fused`` is passed to ``torch.optim.Adam`` (``None``: torch's default).
+    the network groups only. ``fused=True``: the fused Adam kernel; otherwise the multi-tensor (foreach)
+    implementation (torch's CPU default is a per-tensor Python loop).
     """
-    groups: list[torch.optim.Optimizer] = [
-        torch.optim.Adam(
-            list(loss.actor_network_params.flatten_keys().values()),
-            lr=actor_lr if actor_lr is not None else lr,
-            weight_decay=weight_decay,
-            eps=eps,
-            fused=fused,
-        ),
-        torch.optim.Adam(
-            list(loss.qvalue_network_params.flatten_keys().values()),
-            lr=critic_lr if critic_lr is not None else lr,
-            weight_decay=weight_decay,
-            eps=eps,
-            fused=fused,
-        ),
+    groups = [
+        {"params": list(loss.actor_network_params.flatten_keys().values()), "lr": lr if actor_lr is None else actor_lr},
+        {
+            "params": list(loss.qvalue_network_params.flatten_keys().values()),
+            "lr": lr if critic_lr is None else critic_lr,
+        },
     ]
+    for g in groups:
+        g["weight_decay"] = weight_decay
     log_alpha = getattr(loss, "log_alpha", None)
     if isinstance(log_alpha, nn.Parameter):
-        groups.append(torch.optim.Adam([log_alpha], lr=alpha_lr if alpha_lr is not None else lr, eps=eps, fused=fused))
-    return group_optimizers(*groups)
+        groups.append({"params": [log_alpha], "lr": lr if alpha_lr is None else alpha_lr, "weight_decay": 0.0})
+    return adam(groups, lr, eps=eps, fused=fused)
 
 
 class SAC(Algorithm):
@@ -152,11 +147,11 @@ class SAC(Algorithm):
 
     def make_updater(self, with_demos: bool) -> Updater:
         a = self.cfg
-        objective = ExpertRegularizedLoss(self.loss, a.bc_weight if with_demos else 0.0, self.continuous)
-        keys = ["loss_actor", "loss_qvalue", "loss_alpha"] + (["loss_bc"] if objective.bc_weight > 0 else [])
-        optimizer = make_optimizer(self.loss, a.lr, fused=True if a.fused else None)
+        self.loss.bc_weight = a.bc_weight if with_demos else 0.0  # the BC term of the actor loss (sac_bc.py)
+        keys = ["loss_actor", "loss_qvalue", "loss_alpha"] + (["loss_bc"] if self.loss.bc_weight > 0 else [])
+        optimizer = make_optimizer(self.loss, a.lr, fused=a.fused)
         return Updater(
-            objective, optimizer, self.target_updater, loss_keys=keys, max_grad_norm=a.grad_clip, compile=a.compile
+            self.loss, optimizer, self.target_updater, loss_keys=keys, max_grad_norm=a.grad_clip, compile=a.compile
         )
 
     def pretrain(

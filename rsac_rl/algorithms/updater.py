@@ -23,10 +23,36 @@ from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.objectives import LossModule
+from torchrl.objectives import LossModule, SoftUpdate
 from torchrl.objectives.utils import TargetNetUpdater
 
-__all__ = ["Updater"]
+__all__ = ["ForeachSoftUpdate", "Updater", "adam"]
+
+
+def adam(params: Any, lr: float, *, eps: float = 1e-8, fused: bool | None = None, **kw: Any) -> torch.optim.Adam:
+    """``torch.optim.Adam`` with the fused kernel (``fused=True``) or the multi-tensor (foreach)
+    implementation; on CPU torch's default is a per-tensor Python loop."""
+    impl = {"fused": True} if fused else {"foreach": True}
+    return torch.optim.Adam(params, lr=lr, eps=eps, **impl, **kw)
+
+
+class ForeachSoftUpdate(SoftUpdate):
+    """TorchRL's ``SoftUpdate`` (``target <- target + tau * (online - target)``) as one multi-tensor
+    ``torch._foreach_lerp_`` over every parameter, instead of a Python loop of per-tensor ``lerp_``."""
+
+    def step(self) -> None:
+        if not self.initialized:
+            raise RuntimeError(f"{type(self).__name__} must be initialized (init_()) before calling step()")
+        for name in self._target_names:
+            getattr(self.loss_module, name)
+        sources, targets = [], []
+        for key, source in self._sources.items(True, True):
+            target = self._targets.get(f"target_{key}" if isinstance(key, str) else (f"target_{key[0]}", *key[1:]))
+            if target.requires_grad:
+                raise RuntimeError("the target parameter is part of a graph.")
+            sources.append(source.data)
+            targets.append(target.data)
+        torch._foreach_lerp_(targets, sources, 1 - self.eps)
 
 
 class Updater:

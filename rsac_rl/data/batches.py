@@ -33,12 +33,15 @@ def with_expert_flag(td: TensorDictBase, flag: bool, action_like: torch.Tensor |
 
 
 class MixedBatches:
-    """Batches of ``batch_size`` rows: ``round(batch_size * expert_ratio)`` from the expert buffer (when
-    there is one) and the rest from the online replay.
+    """Learner batches of ``batch_size`` rows: ``round(batch_size * expert_ratio)`` from the expert buffer
+    (when there is one) and the rest from the online replay, drawn for several updates at once.
 
-    Shape contract: :meth:`sample` returns a flat TensorDict ``[B]`` with :data:`LOSS_KEYS`, ``is_expert``
-    ``[B]`` bool, ``expert_action`` (zeros on online rows), ``steps_to_next_obs`` (n-step replay) and
-    ``priority_weight`` ``[B]`` (prioritized replay; 1 on expert rows). Online rows come first.
+    Shape contract: :meth:`sample` ``(k)`` returns a TensorDict ``[k, B]`` (one row of ``B`` per update,
+    online rows first) with :data:`LOSS_KEYS`, ``is_expert`` ``[k, B]`` bool, ``expert_action`` (zeros on
+    online rows), ``steps_to_next_obs`` (n-step replay) and ``priority_weight`` (prioritized replay; 1 on
+    expert rows). Two buffer samples per call, whatever ``k``. With prioritized replay, the priorities of
+    update ``i`` are written back by :meth:`update_priorities` before update ``i + 1`` runs, but its rows
+    were drawn with the priorities of the call (as in distributed prioritized replay).
     """
 
     def __init__(
@@ -53,36 +56,38 @@ class MixedBatches:
         self.n_demo = int(round(batch_size * expert_ratio)) if demos is not None else 0
         self.n_online = batch_size - self.n_demo
         self.device = torch.device(device)
-        self._online: TensorDictBase | None = None
+        self.prioritized = isinstance(replay.sampler, PrioritizedSampler)
+        self._index: torch.Tensor | None = None
 
     def ready(self) -> bool:
         """Whether the online replay holds enough rows for a batch."""
         return len(self.replay) >= self.n_online
 
-    def sample(self) -> TensorDict:
-        """One learner batch (see the class docstring)."""
-        parts, online = [], None
+    def sample(self, k: int = 1) -> TensorDict:
+        """``k`` learner batches as one TensorDict ``[k, B]`` (see the class docstring)."""
+        parts, weighted = [], False
         if self.n_online:
-            online = self.replay.sample(self.n_online)
-            keys = [*LOSS_KEYS, *(k for k in ("steps_to_next_obs", "priority_weight") if k in online.keys())]
-            parts.append(with_expert_flag(online.select(*keys), False))
+            online = self.replay.sample(k * self.n_online)
+            weighted = "priority_weight" in online.keys()
+            keys = [*LOSS_KEYS, *(key for key in ("steps_to_next_obs", "priority_weight") if key in online.keys())]
+            self._index = online.get("index").reshape(k, self.n_online, -1) if self.prioritized else None
+            parts.append(with_expert_flag(online.select(*keys), False).reshape(k, self.n_online))
         if self.n_demo:
-            demo = self.demos.sample(self.n_demo)
-            keys = [*LOSS_KEYS, "expert_action", *(k for k in ("steps_to_next_obs",) if k in demo.keys())]
+            demo = self.demos.sample(k * self.n_demo)
+            keys = [*LOSS_KEYS, "expert_action", *(key for key in ("steps_to_next_obs",) if key in demo.keys())]
             demo = with_expert_flag(demo.select(*keys), True)
-            if online is not None and "priority_weight" in online.keys():
+            if weighted:
                 demo.set("priority_weight", torch.ones(demo.batch_size))
-            parts.append(demo)
-        self._online = online
-        batch = torch.cat(parts, 0)
+            parts.append(demo.reshape(k, self.n_demo))
+        batch = torch.cat(parts, 1) if len(parts) > 1 else parts[0]
         return batch if self.device.type == "cpu" else batch.to(self.device)
 
-    def update_priorities(self, batch: TensorDictBase, priority: Callable[[torch.Tensor], torch.Tensor]) -> None:
-        """Write ``priority(batch["td_error"])`` of the online rows of the last :meth:`sample` back into the
-        replay (no-op for a uniform replay)."""
-        online = self._online
-        if online is None or not isinstance(self.replay.sampler, PrioritizedSampler):
+    def update_priorities(
+        self, i: int, batch: TensorDictBase, priority: Callable[[torch.Tensor], torch.Tensor]
+    ) -> None:
+        """Write ``priority(batch["td_error"])`` of the online rows of update ``i`` of the last
+        :meth:`sample` into the replay (no-op for a uniform replay)."""
+        if self._index is None:
             return
         err = batch.get("td_error")[: self.n_online].detach().cpu()
-        online.set("td_error", priority(err))
-        self.replay.update_tensordict_priority(online)
+        self.replay.update_priority(self._index[i], priority(err))

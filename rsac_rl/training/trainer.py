@@ -267,13 +267,12 @@ class Trainer:
         n_updates = int(data.numel() * a.utd_ratio) if s.frames >= cfg.collector.init_random_frames else 0
         t0 = time.perf_counter()
         outs = []
-        for _ in range(n_updates):
-            if not self.batches.ready():
-                break
-            batch = self.batches.sample()
-            outs.append(self.updater(batch))
-            if a.prioritized:
-                self.batches.update_priorities(batch, self.algo.priority)
+        if n_updates and self.batches.ready():
+            chunk = self.batches.sample(n_updates)  # [n_updates, B]: two buffer samples per collector batch
+            for i in range(n_updates):
+                batch = chunk[i]
+                outs.append(self.updater(batch))
+                self.batches.update_priorities(i, batch, self.algo.priority)
         s.learn_s += time.perf_counter() - t0
         metrics |= self.algo.on_batch(data.numel())
         anneal_beta(self.replay, s.frames / cfg.collector.total_frames)
