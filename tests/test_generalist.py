@@ -16,13 +16,12 @@ from rsac_rl.configs import (
     conf_dir,
     env_kwargs,
     eval_env_config,
-    eval_env_record,
-    layout_seed_overlap,
     validate,
 )
 from rsac_rl.data.expert_dataset import collect_expert_data
 from rsac_rl.envs import FieldEnv
 from rsac_rl.envs.layouts import random_layout
+from rsac_rl.evaluation.env_record import eval_env_record, layout_seed_overlap
 
 LAYOUT = Path(__file__).parent / "data" / "simple_field.yaml"
 

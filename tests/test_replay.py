@@ -209,3 +209,35 @@ def test_prioritized_sampling_follows_priorities() -> None:
     assert anneal_beta(rb, 0.5) == pytest.approx(0.75)
     assert rb.sampler.beta == pytest.approx(0.75)
     assert anneal_beta(rb, 2.0) == pytest.approx(1.0)
+
+
+def test_mixed_batches_shapes_and_priorities() -> None:
+    """k learner batches from two buffer samples: online rows first, expert rows flagged, IS weights of
+    expert rows 1, and the priorities of update i written to the rows that update i used."""
+    from rsac_rl.data.batches import MixedBatches
+
+    torch.manual_seed(0)
+    online = make_replay_buffer(400, 8, n_step=1, prioritized=True, alpha=1.0, beta=1.0, num_envs=N)
+    demos = make_replay_buffer(400, 8, n_step=1, num_envs=N)
+    steps = 50
+    obs = torch.arange(N * steps, dtype=torch.float32).view(N, steps, 1)
+    data = {"observation": obs, "action": torch.zeros(N, steps, 2), ("next", "observation"): obs + 0.5}
+    data |= {("next", k): torch.zeros(N, steps, 1, dtype=torch.bool) for k in ("done", "terminated", "truncated")}
+    data[("next", "reward")] = torch.zeros(N, steps, 1)
+    online.extend(TensorDict(data, batch_size=[N, steps]))
+    demos.extend(TensorDict({**data, "expert_action": torch.ones(N, steps, 2)}, batch_size=[N, steps]))
+    mixed = MixedBatches(online, demos, batch_size=8, expert_ratio=0.25)
+    assert (mixed.n_online, mixed.n_demo) == (6, 2) and mixed.ready()
+    chunk = mixed.sample(3)
+    assert chunk.batch_size == torch.Size([3, 8])
+    assert chunk["is_expert"].tolist() == [[False] * 6 + [True] * 2] * 3
+    assert torch.equal(chunk["expert_action"][:, 6:], torch.ones(3, 2, 2))
+    assert torch.equal(chunk["expert_action"][:, :6], torch.zeros(3, 6, 2))
+    assert torch.equal(chunk["priority_weight"][:, 6:], torch.ones(3, 2))
+    # update 1 marks its online rows as very surprising: they dominate the next draw
+    batch = chunk[1]
+    hot = batch["observation"][:6].squeeze(-1)
+    batch.set("td_error", torch.full((8,), 1e3))
+    mixed.update_priorities(1, batch, lambda e: e)
+    draws = mixed.sample(20)["observation"][:, :6].reshape(-1)
+    assert torch.isin(draws, hot).float().mean() > 0.9

@@ -16,6 +16,8 @@ from torch import nn
 from torchrl.objectives import LossModule
 from tqdm.auto import tqdm
 
+from rsac_rl.algorithms.updater import adam
+
 log = logging.getLogger(__name__)
 
 
@@ -53,7 +55,7 @@ def fit_supervised(
     ``num_rows`` with a generator seeded by ``seed`` (optionally clipping the gradient norm; ``cosine``:
     the learning rate decays from ``lr`` to 0 on a cosine). Returns the per-step losses. The one loop behind
     every expert pre-training (BC, MC critic, DQN margin)."""
-    opt = torch.optim.Adam(params, lr=lr)
+    opt = adam(params, lr)  # multi-tensor Adam: the same numbers as torch's per-tensor loop, faster
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(steps, 1)) if cosine else None
     g = torch.Generator().manual_seed(seed)
     history: list[float] = []
@@ -83,6 +85,7 @@ def pretrain_actor(
 ) -> list[float]:
     """Behaviour cloning: ``steps`` Adam steps on :func:`bc_loss` over flat demos ``[M]``. Returns losses."""
     params = list(loss.actor_network_params.flatten_keys().values())
+    demos = demos.select(*loss.actor_network.in_keys, "expert_action")  # index only what BC reads
 
     def objective(idx: torch.Tensor) -> torch.Tensor:
         return bc_loss(loss, demos[idx], continuous).mean()
@@ -117,6 +120,7 @@ def pretrain_critic(
     """Regress every critic's ``Q(s, a)`` on the Monte-Carlo ``returns`` ``[M]`` of flat demos ``[M]``."""
     params = list(loss.qvalue_network_params.flatten_keys().values())
     n_q = loss.qvalue_network_params.batch_size[0]
+    demos = demos.select(*loss.qvalue_network.in_keys, "action", strict=False)  # index only what Q reads
 
     def objective(idx: torch.Tensor) -> torch.Tensor:
         batch, g = demos[idx], returns[idx]

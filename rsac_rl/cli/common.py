@@ -102,16 +102,21 @@ def _fail(message: str) -> None:
     sys.exit(2)
 
 
-def hydra_app(run: Callable[[DictConfig], None], check: Callable[[DictConfig], None] | None = None) -> None:
+def hydra_app(
+    run: Callable[[DictConfig], None], check: Callable[[DictConfig], None] | None = None, *, job_name: str
+) -> None:
     """Run a Hydra app over ``conf/config.yaml``: the command line is checked first, then every config is
     validated (:func:`rsac_rl.configs.validate`) and ``check(cfg)`` run; a :class:`ConfigError` or
-    ``ValueError`` there exits with code 2 and one logged line before any work. Then ``run(cfg)``."""
+    ``ValueError`` there exits with code 2 and one logged line before any work. Then ``run(cfg)``.
+    ``job_name`` names the job's log file (``RUN/<job_name>.log``) and Hydra's ``hydra.job.name``."""
     import hydra
 
     register_configs()
     line = check_command_line(sys.argv[1:])
     if line:
         _fail(line)
+    if not any(a.startswith("hydra.job.name=") for a in sys.argv[1:]):
+        sys.argv.append(f"hydra.job.name={job_name}")
 
     @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="config")
     def _main(cfg: DictConfig) -> None:

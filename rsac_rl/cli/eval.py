@@ -18,8 +18,9 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from rsac_rl.cli.common import hydra_app
-from rsac_rl.configs import ConfigError, env_kwargs, eval_env_config, eval_env_record, to_plain
+from rsac_rl.configs import ConfigError, env_kwargs, eval_env_config, to_plain
 from rsac_rl.envs import FieldEnv
+from rsac_rl.evaluation.env_record import eval_env_record
 from rsac_rl.evaluation.evaluate import evaluate, write_eval_json
 
 __all__ = ["main"]
@@ -91,7 +92,7 @@ def _run(cfg: DictConfig) -> None:
 
 def main() -> None:
     """Console script ``rsac-eval`` (Hydra app over ``conf/``, see :func:`rsac_rl.cli.common.hydra_app`)."""
-    hydra_app(_run, check=_check)
+    hydra_app(_run, check=_check, job_name="evaluate")
 
 
 if __name__ == "__main__":

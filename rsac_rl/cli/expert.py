@@ -57,7 +57,7 @@ def _collect(cfg: DictConfig) -> None:
 
 def main() -> None:
     """Console script ``rsac-expert`` (Hydra app over ``conf/``)."""
-    hydra_app(_collect, check=check_inputs)
+    hydra_app(_collect, check=check_inputs, job_name="expert_dataset")
 
 
 if __name__ == "__main__":

@@ -12,7 +12,8 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from rsac_rl.cli.common import hydra_app
-from rsac_rl.configs import ConfigError, env_kwargs, eval_env_config, layout_seed_overlap
+from rsac_rl.configs import ConfigError, env_kwargs, eval_env_config
+from rsac_rl.evaluation.env_record import layout_seed_overlap
 
 log = logging.getLogger(__name__)
 
@@ -63,7 +64,7 @@ def _train(cfg: DictConfig) -> None:
 
 def main() -> None:
     """Console script ``rsac-train``."""
-    hydra_app(_train, check=check_inputs)
+    hydra_app(_train, check=check_inputs, job_name="train")
 
 
 if __name__ == "__main__":

@@ -30,12 +30,13 @@ from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 from tqdm.auto import tqdm
 
 from rsac_rl.algorithms import make_algorithm
-from rsac_rl.configs import env_kwargs, eval_env_config, eval_env_record, to_plain
+from rsac_rl.configs import env_kwargs, eval_env_config, to_plain
 from rsac_rl.data.batches import LOSS_KEYS, MixedBatches
 from rsac_rl.data.expert_dataset import collect_expert_data, load_dataset
 from rsac_rl.data.replay import anneal_beta, make_replay_buffer
 from rsac_rl.envs import FieldEnv
 from rsac_rl.evaluation.checkpoint import atomic_save
+from rsac_rl.evaluation.env_record import eval_env_record
 from rsac_rl.evaluation.evaluate import evaluate, write_eval_json
 from rsac_rl.training.logger import RunLogger
 from rsac_rl.training.quick_eval import quick_eval
