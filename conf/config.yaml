@@ -18,7 +18,7 @@ arm: null                # tag of the arm within the grid (conf/arm/*.yaml or th
 collector:
   num_envs: 16           # robots stepped together while training (the env's num_envs for training)
   frames_per_batch: 256  # robot-steps per collector batch (over all robots)
-  total_frames: 20000    # RL frames after pre-training; 0 = pre-training only
+  total_frames: 10000    # RL frames after pre-training; 0 = pre-training only (make train: ~2 min here)
   init_random_frames: 0  # random-action frames before the policy acts (0: expert pre-training warms up)
 
 expert:

@@ -95,14 +95,14 @@ def pretrain_actor(
     )
 
 
-def _q_of(loss: LossModule, i: int, td: TensorDictBase, continuous: bool) -> torch.Tensor:
-    """Critic ``i``'s value ``[B]`` of the action in ``td``."""
-    with loss.qvalue_network_params[i].to_module(loss.qvalue_network):
-        out = loss.qvalue_network(td.clone(False))
+def _q_all(loss: LossModule, td: TensorDictBase, continuous: bool) -> torch.Tensor:
+    """Every critic's value ``[n_q, B]`` of the action in ``td`` (one vmapped pass, as the loss runs them)."""
+    out = loss._vmap_qnetworkN0(td.select(*loss.qvalue_network.in_keys, strict=False), loss.qvalue_network_params)
     if continuous:
         return out.get("state_action_value").squeeze(-1)
     q = out.get("action_value")
-    return q.gather(-1, td.get("action").long().reshape(-1, 1)).squeeze(-1)
+    idx = td.get("action").long().reshape(1, -1, 1).expand(q.shape[0], -1, 1)
+    return q.gather(-1, idx).squeeze(-1)
 
 
 def pretrain_critic(
@@ -119,12 +119,11 @@ def pretrain_critic(
 ) -> list[float]:
     """Regress every critic's ``Q(s, a)`` on the Monte-Carlo ``returns`` ``[M]`` of flat demos ``[M]``."""
     params = list(loss.qvalue_network_params.flatten_keys().values())
-    n_q = loss.qvalue_network_params.batch_size[0]
     demos = demos.select(*loss.qvalue_network.in_keys, "action", strict=False)  # index only what Q reads
 
-    def objective(idx: torch.Tensor) -> torch.Tensor:
+    def objective(idx: torch.Tensor) -> torch.Tensor:  # the mean over critics of each critic's MSE
         batch, g = demos[idx], returns[idx]
-        return sum(nn.functional.mse_loss(_q_of(loss, i, batch, continuous), g) for i in range(n_q)) / n_q
+        return (_q_all(loss, batch, continuous) - g).pow(2).mean()
 
     return fit_supervised(
         params,

@@ -8,7 +8,7 @@ from typing import Any
 import torch
 
 from rsac_rl.envs import FieldEnv
-from rsac_rl.evaluation.evaluate import rollout
+from rsac_rl.evaluation.rollout import rollout
 
 __all__ = ["quick_eval"]
 

@@ -306,9 +306,10 @@ class Trainer:
 
     def checkpoint(self) -> None:
         """Quick deterministic eval, then ``last.pt``, ``best.pt`` (if it improved) and ``state.pt``."""
-        s = self.state
+        s, t0 = self.state, time.perf_counter()
         score = quick_eval(self.algo.actor, env_kwargs(self.cfg.env), to_plain(self.cfg.env.target), self.cfg.seed)
-        self.logger.log({f"eval/{k}": v for k, v in score.items()}, s.frames)
+        s.quick_eval_s += time.perf_counter() - t0
+        self.logger.log({f"eval/{k}": v for k, v in score.items()} | {"time/quick_eval_s": s.quick_eval_s}, s.frames)
         record = self.policy_record(s.frames)
         atomic_save(record, self.ckpt_dir / "last.pt")
         key = (score["success"], -score["path_length"])
