@@ -3,10 +3,11 @@
 ``FieldEnv(num_envs=N)`` steps ``N`` robots at once, each in its own copy of the field with its own
 obstacles, target and episode state, all held as ``[N, ...]`` tensors. Nothing here knows about learners.
 
-The pure tensor step (motion, swept collisions, goal test, lidar, obstacle motion) and its rules are in
-:mod:`rsac_rl.envs.physics`, the reward in :mod:`rsac_rl.envs.reward` and the sampling of random starts and
-targets in :mod:`rsac_rl.envs.sampling`; this module holds the env around them: specs, resets by mask,
-episode state and the step's wiring.
+The whole step is one pure function of (state, action), :func:`rsac_rl.envs.step.env_step` (compiled in
+one graph with ``compile=True``); its rules are in :mod:`rsac_rl.envs.physics`, the reward in
+:mod:`rsac_rl.envs.reward` and the sampling of random starts, targets and fields in
+:mod:`rsac_rl.envs.sampling`. This module holds the env around them: specs, input validation, the state
+dict, resets by mask and cheap output TensorDicts.
 """
 
 from __future__ import annotations
@@ -22,16 +23,32 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from rsac_rl.configs import EnvConfig, check_section
-from rsac_rl.envs.geometry import inflate, points_in_boxes, ray_cast
-from rsac_rl.envs.layouts import Layout, RandomLayoutSpec, as_point, load_layout, random_layout
-from rsac_rl.envs.physics import _clean_unit, _Geometry, displacement, observation, physics_step
-from rsac_rl.envs.reward import RewardConfig, step_reward
-from rsac_rl.envs.sampling import sample_free_points
+from rsac_rl.envs.geometry import inflate, points_in_boxes, ray_cast_table, ray_table
+from rsac_rl.envs.layouts import Layout, RandomLayoutSpec, as_point, load_layout
+from rsac_rl.envs.physics import _clean_unit, _Geometry, check_action, observation
+from rsac_rl.envs.reward import RewardConfig
+from rsac_rl.envs.sampling import LayoutCache, sample_free_points
+from rsac_rl.envs.step import STATE_KEYS, StepConfig, StepTables, env_step
 
 ACTION_MODES = ("continuous", "discrete")
 
 
-class FieldEnv(EnvBase):
+class _FieldEnvMeta(type(EnvBase)):  # type: ignore[misc]
+    """TorchRL's env metaclass takes a ``compile=`` keyword for itself (it compiles the whole
+    ``step_and_maybe_reset``, graph breaks included); ``FieldEnv``'s ``compile`` compiles its pure step
+    instead, so it is taken out before TorchRL sees it (a dict still goes to TorchRL)."""
+
+    def __call__(cls, *args: Any, **kwargs: Any) -> Any:
+        compile = kwargs.pop("compile", False)
+        if isinstance(compile, dict):
+            kwargs["compile"] = compile
+            compile = False
+        env = super().__call__(*args, **kwargs)
+        env._use_compiled_step(bool(compile))
+        return env
+
+
+class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
     """``N`` robots in rectangular fields with rectangular obstacles, static or moving.
 
     Args:
@@ -172,22 +189,8 @@ class FieldEnv(EnvBase):
         hang = torch.arange(self.num_headings, dtype=torch.float64) * (2 * math.pi / self.num_headings)
         self._headings = _clean_unit(hang).to(dev)
         self._field = torch.tensor([self.width, self.height], device=dev)
-
-        # per-robot episode state
-        self._pos = torch.zeros(N, 2, device=dev)
-        self._tgt = torch.zeros(N, 2, device=dev)
-        self._obs_xywh = torch.zeros(N, K, 4, device=dev)
-        self._layout_seed = torch.full((N,), -1, dtype=torch.long, device=dev)
-        self._dist = torch.zeros(N, device=dev)
-        self._path = torch.zeros(N, device=dev)
-        self._steps = torch.zeros(N, dtype=torch.long, device=dev)
-        self._success = torch.zeros(N, dtype=torch.bool, device=dev)
-        self._collision = torch.zeros(N, dtype=torch.bool, device=dev)
-        self._oof = torch.zeros(N, dtype=torch.bool, device=dev)
-        self._lidar = torch.zeros(N, R, device=dev)
-        if self.layout is not None:
-            self._obs_xywh[:] = self.layout.obstacle_tensor().to(dev)
-        self._geom = _Geometry(
+        self._tables = StepTables(ray_table(self._ray_dirs, self.width, self.height), self._field, self._headings)
+        geom = _Geometry(
             float(self.width),
             float(self.height),
             self.step_length,
@@ -196,9 +199,52 @@ class FieldEnv(EnvBase):
             self.obstacle_speed,
             self.lidar_range,
         )
-        # torch.compile fuses the step's ~100 tensor ops into a few loops (about 6x faster at 4,096 robots on
-        # a 2-core CPU) at the price of a one-off compilation of ~20-30 s; worth it for large batches only
-        self._physics = torch.compile(physics_step, dynamic=False) if compile else physics_step
+        self._geom = geom
+        discrete = self.action_mode == "discrete"
+        self._cfg = StepConfig(geom, self.reward_cfg, int(self.max_steps), discrete, self.dynamic and K > 0)
+        self._check_headings = self.num_headings if discrete else None
+        self._layout_cache = None if self.layout is not None else LayoutCache(self.layout_spec, self.layout_seeds)
+        # the state (rsac_rl.envs.step): tensors are replaced, never written in place once emitted
+        zeros = dict(device=dev)
+        flag = dict(dtype=torch.bool, device=dev)
+        obstacles = torch.zeros(N, K, 4, **zeros)
+        if self.layout is not None:
+            obstacles[:] = self.layout.obstacle_tensor().to(dev)
+        self._s: dict[str, torch.Tensor] = {
+            "position": torch.zeros(N, 2, **zeros),
+            "target": torch.zeros(N, 2, **zeros),
+            "obstacles": obstacles,
+            "layout_seed": torch.full((N, 1), -1, dtype=torch.long, device=dev),
+            "path_length": torch.zeros(N, 1, **zeros),
+            "steps": torch.zeros(N, 1, dtype=torch.long, device=dev),
+            "success": torch.zeros(N, 1, **flag),
+            "collision": torch.zeros(N, 1, **flag),
+            "out_of_field": torch.zeros(N, 1, **flag),
+            "dist": torch.zeros(N, **zeros),
+            "lidar": torch.zeros(N, R, **zeros),
+        }
+        self._td_batch = torch.Size([N])
+        self._use_compiled_step(compile)
+
+    def _use_compiled_step(self, compile: bool) -> None:
+        """Step with ``torch.compile(env_step)`` (one graph) or eagerly."""
+        # the compiled step fuses ~150 tensor ops into a few loops, at the price of a one-off compilation of
+        # ~30-60 s; worth it for large batches
+        self.compiled = compile
+        self._step_fn = torch.compile(env_step, fullgraph=True, dynamic=False) if compile else env_step
+
+    # state views kept for tests and notebooks: [N, 2] positions, [N, R] lidar, [N] layout seeds
+    @property
+    def _pos(self) -> torch.Tensor:
+        return self._s["position"]
+
+    @property
+    def _lidar(self) -> torch.Tensor:
+        return self._s["lidar"]
+
+    @property
+    def _layout_seed(self) -> torch.Tensor:
+        return self._s["layout_seed"].squeeze(-1)
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
@@ -255,104 +301,71 @@ class FieldEnv(EnvBase):
             self.edge_target_prob,
         )
 
-    def _lidar_at(self, idx: torch.Tensor) -> torch.Tensor:
-        if self.lidar_rays == 0:
-            return self._lidar[idx]
-        boxes = inflate(self._obs_xywh[idx], self.robot_radius)
-        return ray_cast(self._pos[idx], self._ray_dirs, boxes, self.width, self.height, self.lidar_range)
+    def _reset_rows(self, idx: torch.Tensor) -> None:
+        """Start new episodes for the robots ``idx`` ``[M]`` (a new state dict; the old one is untouched)."""
+        M, dev = idx.numel(), self.device
+        s = {k: v.clone() for k, v in self._s.items()}  # copy-on-write: earlier outputs share the old tensors
+        if self._layout_cache is not None:
+            lo, hi = self.layout_seeds
+            seeds = torch.randint(lo, hi, (M,), generator=self.rng, device=dev)
+            s["layout_seed"][idx] = seeds.unsqueeze(-1)
+            s["obstacles"][idx] = self._layout_cache.obstacles(seeds).to(dev)
+        elif self.dynamic:
+            s["obstacles"][idx] = self.layout.obstacle_tensor().to(dev)  # type: ignore[union-attr]
+        boxes = s["obstacles"][idx]
+        start = self._free_points(boxes, None) if self._start is None else torch.tensor(self._start, device=dev)
+        start = start.expand(M, 2)
+        tgt = self._free_points(boxes, start) if self._target is None else torch.tensor(self._target, device=dev)
+        tgt = tgt.expand(M, 2)
+        s["position"][idx] = start
+        s["target"][idx] = tgt
+        s["dist"][idx] = (tgt - start).norm(dim=-1)
+        s["path_length"][idx] = 0.0
+        s["steps"][idx] = 0
+        for k in ("success", "collision", "out_of_field"):
+            s[k][idx] = False
+        if self.lidar_rays:
+            pos = s["position"][idx]
+            s["lidar"][idx] = ray_cast_table(
+                pos, self._tables.rays, inflate(boxes, self.robot_radius), self.lidar_range
+            )
+        self._s = s
 
-    def _output(self, obs: torch.Tensor) -> dict[str, torch.Tensor]:
-        # state tensors are replaced, never written in place after being emitted (see _reset), so the
-        # outputs can share them without copies
-        return {
-            "observation": obs,
-            "position": self._pos,
-            "target": self._tgt,
-            "obstacles": self._obs_xywh,
-            "path_length": self._path.unsqueeze(-1),
-            "steps": self._steps.unsqueeze(-1),
-            "layout_seed": self._layout_seed.unsqueeze(-1),
-            "success": self._success.unsqueeze(-1),
-            "collision": self._collision.unsqueeze(-1),
-            "out_of_field": self._oof.unsqueeze(-1),
-        }
+    def _reset_outputs(self) -> dict[str, torch.Tensor]:
+        """The reset outputs of every robot (the public state, its observation and False done flags)."""
+        s = self._s
+        out = {k: s[k] for k in STATE_KEYS[:-2]}
+        out["observation"] = observation(s["position"], s["target"], s["lidar"], s["lidar"], self._field, self._geom)
+        false = torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device)
+        out["done"], out["terminated"], out["truncated"] = false, false.clone(), false.clone()
+        return out
+
+    def _advance(self, action: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Validate ``action``, step every robot and return the public state and the step's outputs."""
+        check_action(action, self.num_envs, self._check_headings)
+        theta = None
+        if self._cfg.moving:
+            theta = torch.rand(self.num_envs, self.num_obstacles, generator=self.rng, device=self.device)
+        new, out = self._step_fn(self._s, action, theta, self._tables, self._cfg)
+        self._s = new
+        for k in STATE_KEYS[:-2]:
+            out[k] = new[k]
+        return out
 
     # ------------------------------------------------------------------ EnvBase API
     def _reset(self, tensordict: TensorDictBase | None, **kwargs: Any) -> TensorDictBase:
-        N = self.num_envs
         mask = tensordict.get("_reset", None) if tensordict is not None else None
-        mask = torch.ones(N, dtype=torch.bool, device=self.device) if mask is None else mask.reshape(N)
-        idx = mask.nonzero().squeeze(-1)
-        M = idx.numel()
-        if M:
-            # copy-on-write: earlier outputs share these tensors, so never modify them in place
-            for name in ("_pos", "_tgt", "_obs_xywh", "_layout_seed", "_dist", "_path", "_steps"):
-                setattr(self, name, getattr(self, name).clone())
-            for name in ("_success", "_collision", "_oof"):
-                setattr(self, name, getattr(self, name).clone())
-            if self.random_layouts:
-                lo, hi = self.layout_seeds
-                seeds = torch.randint(lo, hi, (M,), generator=self.rng, device=self.device)
-                self._layout_seed[idx] = seeds
-                rows = [random_layout(int(s), self.layout_spec).obstacle_tensor() for s in seeds.tolist()]
-                self._obs_xywh[idx] = torch.stack(rows).to(self.device).reshape(M, self.num_obstacles, 4)
-            elif self.dynamic:
-                self._obs_xywh[idx] = self.layout.obstacle_tensor().to(self.device)  # type: ignore[union-attr]
-            boxes = self._obs_xywh[idx]
-            if self._start is None:
-                start = self._free_points(boxes, None)
-            else:
-                start = torch.tensor(self._start, device=self.device).expand(M, 2)
-            if self._target is None:
-                tgt = self._free_points(boxes, start)
-            else:
-                tgt = torch.tensor(self._target, device=self.device).expand(M, 2)
-            self._pos[idx] = start
-            self._tgt[idx] = tgt
-            self._dist[idx] = (tgt - start).norm(dim=-1)
-            self._path[idx] = 0.0
-            self._steps[idx] = 0
-            self._success[idx] = False
-            self._collision[idx] = False
-            self._oof[idx] = False
-            self._lidar = self._lidar.clone()
-            self._lidar[idx] = self._lidar_at(idx)
-        obs = observation(self._pos, self._tgt, self._lidar, self._lidar, self._field, self._geom)
-        false = torch.zeros(N, 1, dtype=torch.bool, device=self.device)
-        out = self._output(obs)
-        out.update(done=false, terminated=false.clone(), truncated=false.clone())
-        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+        if mask is None:
+            idx = torch.arange(self.num_envs, device=self.device)
+        else:
+            idx = mask.reshape(self.num_envs).nonzero().squeeze(-1)
+        if idx.numel():
+            self._reset_rows(idx)
+        return TensorDict._new_unsafe(self._reset_outputs(), batch_size=self._td_batch, device=self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        headings = None if self.action_mode == "continuous" else self._headings
-        disp = displacement(tensordict.get("action"), self.num_envs, self.step_length, headings)
-        theta = None
-        if self.dynamic and self.num_obstacles:
-            theta = torch.rand(self.num_envs, self.num_obstacles, generator=self.rng, device=self.device)
-        new_pos, new_xywh, step_len, success, collision, left, dist, lidar = self._physics(
-            self._pos, disp, self._obs_xywh, self._tgt, theta, self._ray_dirs, self._field, self._geom
-        )
-        self._pos = new_pos
-        self._obs_xywh = new_xywh
-        self._path = self._path + step_len
-        self._steps = self._steps + 1
-        reward, out_now = step_reward(self.reward_cfg, self._dist, dist, success, collision, left, self.step_length)
-        self._dist = dist
-        self._success = self._success | success
-        self._collision = self._collision | collision
-        self._oof = self._oof | out_now
-        terminated = success | collision
-        truncated = (self._steps >= self.max_steps) & ~terminated
-        prev_lidar = self._lidar
-        self._lidar = lidar
-        out = self._output(observation(self._pos, self._tgt, lidar, prev_lidar, self._field, self._geom))
-        out.update(
-            reward=reward.unsqueeze(-1),
-            done=(terminated | truncated).unsqueeze(-1),
-            terminated=terminated.unsqueeze(-1),
-            truncated=truncated.unsqueeze(-1),
-        )
-        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+        out = self._advance(tensordict.get("action"))
+        return TensorDict._new_unsafe(out, batch_size=self._td_batch, device=self.device)
 
     def _set_seed(self, seed: int | None) -> None:
         self.rng.manual_seed(0 if seed is None else int(seed))

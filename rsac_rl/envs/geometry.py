@@ -6,10 +6,15 @@ size). *Interior* means the open rectangle: touching an edge or a corner is not 
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 
 #: Displacement components smaller than this are treated as exactly zero (cos(pi/2) is 6e-17, not 0).
 AXIS_EPS = 1e-9
+_INF = torch.tensor(float("inf"))
+#: Ray casts over at least this many (robot, obstacle) pairs group the rays by direction signs.
+_GROUPED_MIN = 256
 
 
 def segment_entry_time(p0: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor, tol: float = 0.0) -> torch.Tensor:
@@ -71,6 +76,52 @@ def inflate(boxes: torch.Tensor, r: float) -> torch.Tensor:
     return torch.cat([boxes[..., :2] - r, boxes[..., 2:] + 2 * r], dim=-1)
 
 
+class RayTable(NamedTuple):
+    """Constants of :func:`ray_cast_table` for ``R`` ray directions in a ``width x height`` field.
+
+    ``inv`` ``[R, 2]`` (``1/u`` on moving axes, 0 elsewhere), ``moving`` ``[R, 2]`` bool, ``bound`` ``[R, 2]``
+    (the wall each ray leaves through), ``inv_full`` ``[R, 2]`` (``1/u``, +-inf on a zero component; in
+    ``inv_grouped`` its rows permuted by ``order``) and
+    ``groups``: the rays by sign of ``(u_x, u_y)`` as ``(start, stop, near_x_is_lo, near_y_is_lo)`` slices
+    of ``order`` (``[R]``, the ray permutation) with ``unorder`` its inverse.
+    """
+
+    inv: torch.Tensor
+    moving: torch.Tensor
+    bound: torch.Tensor
+    inv_full: torch.Tensor
+    inv_grouped: torch.Tensor
+    order: torch.Tensor
+    unorder: torch.Tensor
+    groups: tuple[tuple[int, int, bool, bool], ...]
+    identity: bool
+
+
+def ray_table(directions: torch.Tensor, width: float, height: float) -> RayTable:
+    """Precompute :class:`RayTable` for the unit vectors ``directions`` ``[R, 2]``."""
+    u = directions
+    moving = u.abs() > AXIS_EPS
+    inv = torch.where(moving, 1.0 / torch.where(moving, u, torch.ones_like(u)), torch.zeros_like(u))
+    field = torch.tensor([width, height], dtype=u.dtype, device=u.device)
+    bound = torch.where(u > 0, field, torch.zeros_like(u))
+    inv_full = 1.0 / u
+    # a ray whose 1/u is >= 0 (+inf included) meets a box's low face first on that axis, else its high face
+    pos = (inv_full >= 0).tolist()
+    keys = [(True, True), (False, True), (False, False), (True, False)]
+    order: list[int] = []
+    groups = []
+    for kx, ky in keys:
+        members = [r for r, (px, py) in enumerate(pos) if px == kx and py == ky]
+        if members:
+            groups.append((len(order), len(order) + len(members), kx, ky))
+            order += members
+    order_t = torch.tensor(order, dtype=torch.long, device=u.device)
+    unorder = torch.empty_like(order_t)
+    unorder[order_t] = torch.arange(len(order), device=u.device)
+    identity = order == list(range(len(order)))
+    return RayTable(inv, moving, bound, inv_full, inv_full[order_t], order_t, unorder, tuple(groups), identity)
+
+
 def ray_cast(
     p: torch.Tensor,
     directions: torch.Tensor,
@@ -91,30 +142,53 @@ def ray_cast(
     Returns:
         ``[N, R]`` distances in field units.
     """
-    u = directions  # [R, 2]
-    moving = u.abs() > AXIS_EPS
-    inv = torch.where(moving, 1.0 / torch.where(moving, u, torch.ones_like(u)), torch.zeros_like(u))
+    return ray_cast_table(p, ray_table(directions, width, height), boxes, max_range)
+
+
+def ray_cast_table(p: torch.Tensor, table: RayTable, boxes: torch.Tensor, max_range: float) -> torch.Tensor:
+    """:func:`ray_cast` with the ray constants precomputed by :func:`ray_table` (``p`` ``[N, 2]``, ``boxes``
+    ``[N, K, 4]``; returns ``[N, R]``)."""
     # walls: the ray leaves [0, W] x [0, H] at t = (bound - p) / u along each moving axis
-    bound = torch.where(u > 0, torch.tensor([width, height], dtype=p.dtype), torch.zeros_like(u))  # [R, 2]
-    t_wall = torch.where(moving, (bound - p.unsqueeze(1)) * inv, torch.full((1, 1, 1), float("inf"))).amin(-1)
+    t_wall = torch.where(table.moving, (table.bound - p.unsqueeze(1)) * table.inv, _INF).amin(-1)
     t_wall = t_wall.clamp(min=0.0)  # [N, R]
     if boxes.shape[-2] == 0:
         return t_wall.clamp(max=max_range)
-    # obstacles: slab method per axis on [N, R, K] tensors. An axis the ray does not move along has
-    # inv = +-inf, so its slab times are +-inf (outside the slab: no hit) or NaN (exactly on a slab
-    # boundary, i.e. grazing an edge: NaN compares false, so no hit, as touching is allowed)
-    inv_full = 1.0 / u  # [R, 2], +-inf where a component is exactly 0
-    lo = (boxes[..., :2] - p.unsqueeze(1)).unsqueeze(1)  # [N, 1, K, 2]
-    hi = lo + boxes[..., 2:].unsqueeze(1)
-    ix, iy = inv_full[None, :, None, 0], inv_full[None, :, None, 1]  # [1, R, 1]
+    # obstacles: slab method per axis on [N, R, K] tensors. A ray enters a slab at its near face (the low
+    # face where 1/u >= 0) and leaves at the far one, so the rays are grouped by the signs of 1/u. An axis
+    # the ray does not move along has 1/u = +-inf, so its slab times are +-inf (outside the slab: no hit)
+    # or NaN (exactly on a slab boundary, i.e. grazing an edge: NaN compares false, so no hit)
+    lo = boxes[..., :2] - p.unsqueeze(1)  # [N, K, 2]
+    hi = lo + boxes[..., 2:]
+    if torch.compiler.is_compiling() or p.shape[0] * boxes.shape[-2] < _GROUPED_MIN:
+        # compiled (one fused loop) or few robots: fewer, larger ops beat fewer elements
+        return torch.minimum(t_wall, _slab_hits(lo, hi, table.inv_full)).clamp(max=max_range)
+    lo, hi = lo.unsqueeze(1), hi.unsqueeze(1)  # [N, 1, K, 2]
+    parts = []
+    for start, stop, x_lo, y_lo in table.groups:
+        inv = table.inv_grouped[start:stop]
+        ix, iy = inv[None, :, None, 0], inv[None, :, None, 1]  # [1, r, 1]
+        near_x, far_x = (lo, hi) if x_lo else (hi, lo)
+        near_y, far_y = (lo, hi) if y_lo else (hi, lo)
+        t_lo = torch.maximum(near_x[..., 0] * ix, near_y[..., 1] * iy).clamp_(min=0.0)  # [N, r, K]
+        t_hi = torch.minimum(far_x[..., 0] * ix, far_y[..., 1] * iy)
+        parts.append(torch.where(t_lo < t_hi, t_lo, _INF).amin(-1))  # [N, r]
+    t_box = parts[0] if len(parts) == 1 else torch.cat(parts, -1)
+    if not table.identity:
+        t_box = t_box[:, table.unorder]
+    return torch.minimum(t_wall, t_box).clamp(max=max_range)
+
+
+def _slab_hits(lo: torch.Tensor, hi: torch.Tensor, inv: torch.Tensor) -> torch.Tensor:
+    """First box hit ``[N, R]`` along rays ``1/u = inv`` ``[R, 2]`` from faces ``lo, hi`` ``[N, K, 2]``
+    (relative to the origins), by per-axis min/max of the slab times on ``[N, R, K]`` (same values as the
+    grouped form of :func:`ray_cast_table`)."""
+    lo, hi = lo.unsqueeze(1), hi.unsqueeze(1)  # [N, 1, K, 2]
+    ix, iy = inv[None, :, None, 0], inv[None, :, None, 1]  # [1, R, 1]
     tx1, tx2 = lo[..., 0] * ix, hi[..., 0] * ix  # [N, R, K]
     ty1, ty2 = lo[..., 1] * iy, hi[..., 1] * iy
-    t_lo = torch.maximum(torch.minimum(tx1, tx2), torch.minimum(ty1, ty2))
+    t_lo = torch.maximum(torch.minimum(tx1, tx2), torch.minimum(ty1, ty2)).clamp(min=0.0)
     t_hi = torch.minimum(torch.maximum(tx1, tx2), torch.maximum(ty1, ty2))
-    hit = (t_lo < t_hi) & (t_hi > 0)
-    big = torch.tensor(float("inf"), dtype=p.dtype)
-    t_box = torch.where(hit, t_lo.clamp(min=0.0), big).amin(-1)  # [N, R]
-    return torch.minimum(t_wall, t_box).clamp(max=max_range)
+    return torch.where(t_lo < t_hi, t_lo, _INF).amin(-1)
 
 
 def segment_goal_time(p0: torch.Tensor, d: torch.Tensor, target: torch.Tensor, radius: float) -> torch.Tensor:

@@ -28,9 +28,9 @@ from dataclasses import dataclass
 
 import torch
 
-from rsac_rl.envs.geometry import entry_time, inflate, ray_cast, segment_goal_time
+from rsac_rl.envs.geometry import RayTable, entry_time, inflate, ray_cast_table, segment_goal_time
 
-__all__ = ["displacement", "observation", "physics_step"]
+__all__ = ["check_action", "displacement", "observation", "physics_step"]
 
 
 @dataclass(frozen=True)
@@ -75,40 +75,46 @@ def _move_obstacles(
     # cancel moves whose swept area covers the robot or the target: in the obstacle's frame the
     # point moves by -v, so this is the same swept test the robot's own step gets
     grown = inflate(xywh, g.robot_radius + 1e-3)
-    hit_robot = entry_time(p0.unsqueeze(1), -v, grown).isfinite()
-    hit_target = entry_time(target.unsqueeze(1), -v, grown).isfinite()
-    v = torch.where((hit_robot | hit_target).unsqueeze(-1), torch.zeros_like(v), v)
+    points = torch.stack([p0, target], 1).unsqueeze(2)  # [N, 2, 1, 2]: the robot and the target
+    blocked = entry_time(points, (-v).unsqueeze(1), grown.unsqueeze(1)).isfinite().any(1)  # [N, K]
+    v = torch.where(blocked.unsqueeze(-1), 0.0, v)
     t_hit = entry_time(p0.unsqueeze(1), d.unsqueeze(1) - v, boxes).amin(-1)
     xywh = torch.cat([xy + v, xywh[..., 2:]], -1)
     return t_hit, xywh, inflate(xywh, g.robot_radius)
 
 
+def check_action(action: torch.Tensor, n: int, num_headings: int | None) -> None:
+    """Validate actions before :func:`displacement` (outside any compiled code; one host sync).
+
+    Args:
+        action: ``[N, 2]`` float (continuous, ``num_headings`` None) or ``[N]`` heading indices.
+
+    Raises:
+        ValueError: NaN or inf actions, or a heading index outside ``[0, num_headings)``.
+    """
+    if num_headings is None or action.is_floating_point():
+        if not bool(torch.isfinite(action).all()):
+            raise ValueError("action contains NaN or inf")
+    if num_headings is not None:
+        a = action.reshape(n).long()
+        lo, hi = torch.aminmax(a)
+        if lo < 0 or hi >= num_headings:
+            raise ValueError(f"action must be a heading index in [0, {num_headings}), got {a.tolist()}")
+
+
 def displacement(action: torch.Tensor, n: int, step_length: float, headings: torch.Tensor | None) -> torch.Tensor:
-    """The robots' wanted displacements ``[N, 2]`` (rule 2 of the module docstring).
+    """The robots' wanted displacements ``[N, 2]`` (rule 2 of the module docstring); no validation
+    (:func:`check_action` does it).
 
     Args:
         action: ``[N, 2]`` float in ``[-1, 1]`` (continuous, ``headings`` None) or ``[N]`` heading indices.
         n: the number of robots ``N``; headings: ``[H, 2]`` unit vectors of the discrete actions.
-
-    Raises:
-        ValueError: NaN or inf actions, or a heading index outside ``[0, H)``.
     """
     if headings is None:
-        a = action.to(torch.float32).reshape(n, 2)
-        if not torch.isfinite(a).all():
-            raise ValueError("action contains NaN or inf")
-        d = a * step_length
+        d = action.to(torch.float32).reshape(n, 2) * step_length
         norm = d.norm(dim=-1, keepdim=True)
         return d * (step_length / norm.clamp(min=step_length))
-    a = action.reshape(n)
-    if a.is_floating_point():
-        if not torch.isfinite(a).all():
-            raise ValueError("action contains NaN or inf")
-        a = a.long()
-    num_headings = headings.shape[0]
-    if ((a < 0) | (a >= num_headings)).any():
-        raise ValueError(f"action must be a heading index in [0, {num_headings}), got {a.tolist()}")
-    return headings[a] * step_length
+    return headings[action.reshape(n).long()] * step_length
 
 
 def physics_step(
@@ -117,7 +123,7 @@ def physics_step(
     xywh: torch.Tensor,
     target: torch.Tensor,
     theta: torch.Tensor | None,
-    ray_dirs: torch.Tensor,
+    rays: RayTable,
     field: torch.Tensor,
     g: _Geometry,
 ) -> tuple[torch.Tensor, ...]:
@@ -126,7 +132,7 @@ def physics_step(
     Args:
         p0: ``[N, 2]`` positions; disp: ``[N, 2]`` wanted displacements (norm <= step_length);
         xywh: ``[N, K, 4]`` obstacles; target: ``[N, 2]``; theta: ``[N, K]`` uniform [0, 1) draws for the
-        obstacles' move directions (None: static); ray_dirs: ``[R, 2]``; field: ``[2]`` (width, height).
+        obstacles' move directions (None: static); rays: the lidar's ``R`` rays; field: ``[2]`` (width, height).
 
     Returns:
         new_pos ``[N, 2]``, new_xywh ``[N, K, 4]``, step_len ``[N]``, success ``[N]``, collision ``[N]``,
@@ -150,8 +156,8 @@ def physics_step(
     new_pos = p0 + d * t.unsqueeze(-1)
     step_len = (new_pos - p0).norm(dim=-1)
     dist = (target - new_pos).norm(dim=-1)
-    if ray_dirs.shape[0]:
-        lidar = ray_cast(new_pos, ray_dirs, boxes, g.width, g.height, g.lidar_range)
+    if rays.inv.shape[0]:
+        lidar = ray_cast_table(new_pos, rays, boxes, g.lidar_range)
     else:
         lidar = new_pos.new_zeros(new_pos.shape[0], 0)
     return new_pos, xywh, step_len, success, collision, left, dist, lidar

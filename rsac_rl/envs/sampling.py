@@ -1,7 +1,9 @@
-"""Random collision-free starts and targets, drawn per episode by :class:`~rsac_rl.envs.field_env.FieldEnv`.
+"""Random collision-free starts and targets, and seeded random fields, drawn per episode by
+:class:`~rsac_rl.envs.field_env.FieldEnv`.
 
 Vectorised rejection sampling from the env's own generator (the global torch RNG is never touched), so a
-seeded env draws the same points whatever else runs.
+seeded env draws the same points whatever else runs; random fields come from a tensor cache gathered by
+seed in one indexing op (each field is built once, by :func:`~rsac_rl.envs.layouts.random_layout`).
 """
 
 from __future__ import annotations
@@ -9,8 +11,48 @@ from __future__ import annotations
 import torch
 
 from rsac_rl.envs.geometry import inflate, points_in_boxes
+from rsac_rl.envs.layouts import RandomLayoutSpec, random_layout
 
-__all__ = ["sample_free_points"]
+__all__ = ["LayoutCache", "sample_free_points"]
+
+#: Seed ranges up to this size are cached as one dense tensor; larger ones per seed.
+_DENSE_SEEDS = 1 << 16
+
+
+class LayoutCache:
+    """The obstacles of the random fields ``seed in [low, high)`` of ``spec``, built once per seed.
+
+    ``obstacles(seeds)`` maps ``[M]`` int64 seeds to ``[M, K, 4]`` float32 (CPU) by one gather from a dense
+    ``[high - low, K, 4]`` cache (ranges up to ``2**16`` seeds; larger ranges keep a per-seed dict).
+    """
+
+    def __init__(self, spec: RandomLayoutSpec, seeds: tuple[int, int]) -> None:
+        self.spec, (self.low, self.high) = spec, seeds
+        self.dense = self.high - self.low <= _DENSE_SEEDS
+        n = self.high - self.low if self.dense else 0
+        self._table = torch.zeros(n, spec.num_obstacles, 4)
+        self._filled = torch.zeros(n, dtype=torch.bool)
+        self._rows: dict[int, torch.Tensor] = {}
+
+    def _build(self, seed: int) -> torch.Tensor:
+        return random_layout(seed, self.spec).obstacle_tensor().reshape(self.spec.num_obstacles, 4)
+
+    def obstacles(self, seeds: torch.Tensor) -> torch.Tensor:
+        """``[M, K, 4]`` obstacles of the fields ``seeds`` ``[M]`` (on the CPU)."""
+        seeds = seeds.cpu()
+        if not self.dense:
+            for s in seeds.tolist():
+                if s not in self._rows:
+                    self._rows[s] = self._build(s)
+            rows = [self._rows[s] for s in seeds.tolist()]
+            return torch.stack(rows) if rows else self._table.new_zeros(0, self.spec.num_obstacles, 4)
+        rel = seeds - self.low
+        missing = rel[~self._filled[rel]].unique()
+        for r in missing.tolist():
+            self._table[r] = self._build(r + self.low)
+        self._filled[missing] = True
+        return self._table[rel]
+
 
 #: Candidates drawn per point and round.
 _CANDIDATES = 32

@@ -42,6 +42,7 @@ class TrainState:
         elapsed_s: wall seconds of the run before the current process started (a resumed run adds its own).
         best: the best quick-eval score so far, ``(success, -path_length)``, or None before the first.
         quick_eval_s: seconds spent in the quick evaluations behind ``best.pt`` so far.
+        collect_s: seconds spent waiting for the collector (env steps and policy forward) so far.
     """
 
     frames: int = 0
@@ -50,6 +51,7 @@ class TrainState:
     elapsed_s: float = 0.0
     best: tuple[float, float] | None = None
     quick_eval_s: float = 0.0
+    collect_s: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
         """The counters as saved in ``state.pt`` (``frames``, ``iteration``, ``learn_s``, ``elapsed_s``, ``best``)."""
@@ -60,7 +62,7 @@ class TrainState:
         """The counters of a loaded ``state.pt``."""
         best = tuple(state["best"]) if state.get("best") is not None else None
         counters = (int(state["frames"]), int(state["iteration"]), state["learn_s"], state["elapsed_s"], best)
-        return cls(*counters, state.get("quick_eval_s", 0.0))
+        return cls(*counters, state.get("quick_eval_s", 0.0), state.get("collect_s", 0.0))
 
 
 def save_state(run_dir: Path, state: dict[str, Any]) -> None:

@@ -186,7 +186,13 @@ class Trainer:
         )
         collector.set_seed(self.cfg.seed + self.state.frames)
         pbar = tqdm(total=total, initial=self.state.frames, desc="train", unit="frame")
-        for data in collector:
+        batches = iter(collector)
+        while True:
+            t0 = time.perf_counter()
+            data = next(batches, None)
+            self.state.collect_s += time.perf_counter() - t0
+            if data is None:
+                break
             self._learner_iteration(data)
             pbar.update(data.numel())
             collector.update_policy_weights_()
@@ -281,6 +287,7 @@ class Trainer:
             for k, v in torch.stack(outs).float().mean().items():
                 metrics[f"train/{k if isinstance(k, str) else '/'.join(k)}"] = float(v)
         metrics["time/learn_s"] = s.learn_s
+        metrics["time/collect_s"] = s.collect_s
         metrics["time/elapsed_s"] = self._elapsed()
         if s.iteration % cfg.logger.log_interval == 0:
             self.logger.log(metrics, s.frames)

@@ -1,0 +1,123 @@
+"""The whole step of :class:`~rsac_rl.envs.field_env.FieldEnv` as one pure function of (state, action).
+
+:func:`env_step` chains :func:`~rsac_rl.envs.physics.displacement`, the physics (obstacle motion, swept
+collisions, goal test, lidar; :func:`~rsac_rl.envs.physics.physics_step`), the reward
+(:func:`~rsac_rl.envs.reward.step_reward`), the episode flags and the observation. It reads no env
+attribute, draws no random number (the obstacles' direction draws come in as ``theta``) and never writes a
+tensor in place, so ``torch.compile(env_step, fullgraph=True)`` takes it in one graph, and the gymnasium
+envs call it directly on tensors. Input validation (:func:`~rsac_rl.envs.physics.check_action`) stays
+outside it.
+
+State (``N`` robots, ``K`` obstacles, ``R`` lidar rays): a ``dict`` with the keys :data:`STATE_KEYS`:
+``position``, ``target`` ``[N, 2]``; ``obstacles`` ``[N, K, 4]``; ``layout_seed``, ``steps`` ``[N, 1]``
+int64; ``path_length`` ``[N, 1]`` float32; ``success``, ``collision``, ``out_of_field`` ``[N, 1]`` bool
+(for the episode so far); ``dist`` ``[N]`` (distance to the target) and ``lidar`` ``[N, R]`` (the last
+readings). The first nine are also outputs of the env, with the same shapes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import torch
+
+from rsac_rl.envs.geometry import RayTable
+from rsac_rl.envs.physics import _Geometry, displacement, observation, physics_step
+from rsac_rl.envs.reward import RewardConfig, step_reward
+
+__all__ = ["OUTPUT_KEYS", "STATE_KEYS", "StepConfig", "StepTables", "env_step"]
+
+#: The state tensors; all but the last two are outputs of the env too.
+STATE_KEYS = (
+    "position",
+    "target",
+    "obstacles",
+    "layout_seed",
+    "path_length",
+    "steps",
+    "success",
+    "collision",
+    "out_of_field",
+    "dist",
+    "lidar",
+)
+#: What a step adds to the public state: ``observation`` ``[N, 5 + 2R]``, ``reward`` ``[N, 1]`` float32,
+#: ``done``, ``terminated``, ``truncated`` ``[N, 1]`` bool.
+OUTPUT_KEYS = ("observation", "reward", "done", "terminated", "truncated")
+
+
+@dataclass(frozen=True)
+class StepConfig:
+    """The constants of :func:`env_step` (hashable: a compiled step specialises on them).
+
+    Attributes: ``geometry`` (field size, radii, speeds), ``reward`` (magnitudes), ``max_steps``
+    (truncation), ``discrete`` (heading-index actions) and ``moving`` (obstacles move: ``theta`` given).
+    """
+
+    geometry: _Geometry
+    reward: RewardConfig
+    max_steps: int
+    discrete: bool
+    moving: bool
+
+
+class StepTables(NamedTuple):
+    """Constant tensors of :func:`env_step`: the lidar's rays, ``field`` ``[2]`` (width, height) and the
+    discrete actions' unit vectors ``headings`` ``[H, 2]``."""
+
+    rays: RayTable
+    field: torch.Tensor
+    headings: torch.Tensor
+
+
+def env_step(
+    state: dict[str, torch.Tensor],
+    action: torch.Tensor,
+    theta: torch.Tensor | None,
+    tables: StepTables,
+    cfg: StepConfig,
+) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+    """One step of ``N`` robots (motion, swept collisions, reward, flags, lidar, obstacle motion).
+
+    Args:
+        state: the state before the step (module docstring; never modified).
+        action: ``[N, 2]`` float in ``[-1, 1]`` (continuous) or ``[N]`` heading indices, already validated.
+        theta: ``[N, K]`` uniform ``[0, 1)`` draws of the obstacles' move directions (None: static field).
+        tables, cfg: the env's constants.
+
+    Returns:
+        The state after the step (new tensors) and the step's outputs :data:`OUTPUT_KEYS`.
+    """
+    g = cfg.geometry
+    p0 = state["position"]
+    headings = tables.headings if cfg.discrete else None
+    disp = displacement(action, p0.shape[0], g.step_length, headings)
+    new_pos, new_xywh, step_len, success, collision, left, dist, lidar = physics_step(
+        p0, disp, state["obstacles"], state["target"], theta if cfg.moving else None, tables.rays, tables.field, g
+    )
+    reward, out_now = step_reward(cfg.reward, state["dist"], dist, success, collision, left, g.step_length)
+    terminated = (success | collision).unsqueeze(-1)
+    steps = state["steps"] + 1
+    truncated = (steps >= cfg.max_steps) & ~terminated
+    new = {
+        "position": new_pos,
+        "target": state["target"],
+        "obstacles": new_xywh,
+        "layout_seed": state["layout_seed"],
+        "path_length": state["path_length"] + step_len.unsqueeze(-1),
+        "steps": steps,
+        "success": state["success"] | success.unsqueeze(-1),
+        "collision": state["collision"] | collision.unsqueeze(-1),
+        "out_of_field": state["out_of_field"] | out_now.unsqueeze(-1),
+        "dist": dist,
+        "lidar": lidar,
+    }
+    out = {
+        "observation": observation(new_pos, state["target"], lidar, state["lidar"], tables.field, g),
+        "reward": reward.unsqueeze(-1),
+        "done": terminated | truncated,
+        "terminated": terminated,
+        "truncated": truncated,
+    }
+    return new, out
