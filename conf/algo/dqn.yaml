@@ -27,7 +27,7 @@ algo:
   target_update: 0.005     # SoftUpdate tau of the target network (used when hard_update_interval is null)
   hard_update_interval: null  # copy the Q-network to the target every this many updates (HardUpdate) instead
   grad_clip: 10.0          # max gradient norm (null = off)
-  fused: false             # fused Adam kernel (torch.optim.Adam(fused=True)); false = torch's default
+  fused: true              # fused Adam kernel (~3x faster than multi-tensor on CPU); false = multi-tensor Adam
   compile: false           # torch.compile the whole learner update (first update runs eagerly)
   prefetch: null           # replay batches sampled ahead in background threads (null = off)
   loss_function: l2        # l2 | smooth_l1 (Huber) | l1 on the TD error

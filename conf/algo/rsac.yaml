@@ -25,6 +25,6 @@ alpha_init: 0.05         # initial SAC temperature
 target_entropy: auto     # auto = -action_dim (continuous); discrete uses target_entropy_weight
 target_entropy_weight: 0.6  # discrete SAC: target entropy = weight * log(num_actions)
 grad_clip: 10.0          # max gradient norm (null = off)
-fused: false             # fused Adam kernel (torch.optim.Adam(fused=True)); false = torch's default
+fused: true              # fused Adam kernel (~3x faster than multi-tensor on CPU); false = multi-tensor Adam
 compile: false           # torch.compile the whole learner update (first update runs eagerly)
 prefetch: null           # replay batches sampled ahead in background threads (null = off)
