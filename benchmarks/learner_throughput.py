@@ -282,7 +282,9 @@ def main() -> None:
         "unit": "updates/s (median over interleaved chunks)",
     }
     result["in_loop"] = in_loop(args.in_loop_frames, args.chunks, args.chunk_updates)
-    result["in_loop_fused_adam"] = in_loop(args.in_loop_frames, args.chunks, args.chunk_updates, "algo.fused=true")
+    result["in_loop_multi_tensor_adam"] = in_loop(
+        args.in_loop_frames, args.chunks, args.chunk_updates, "algo.fused=false"
+    )
     if not args.no_compile:
         result["in_loop_compiled"] = in_loop(args.in_loop_frames, args.chunks, args.chunk_updates, "algo.compile=true")
     for algo in () if args.in_loop_only else ("sac", "discrete_sac"):
