@@ -1,9 +1,10 @@
 """Learner throughput: our R-SAC update (TorchRL losses) vs a hand-written plain-torch update.
 
 Prints ONE JSON object. Setup: batch 128, obs_dim 37, residual-like nets (hidden 256, depth 3), twin critics
-with delayed targets, learned temperature, one Adam over (actor, critic, alpha) groups, SoftUpdate(tau).
+with delayed targets, learned temperature, one Adam over (actor, critic, alpha) groups (ours: fused, the
+config default; plain: torch's default), SoftUpdate(tau).
 Continuous SAC (2-D Tanh-Gaussian action) and discrete SAC (8 actions). "ours" is
-``rsac_rl.algorithms.Updater`` around ``make_sac_loss`` / ``make_sac_loss``; "plain" is the same
+``rsac_rl.algorithms.Updater`` around ``make_sac_loss`` (SACLoss or DiscreteSACLoss); "plain" is the same
 update written in pure torch on the same ``ResidualMLP`` networks (two critic modules, one backward,
 critic weights detached in the actor loss, ``torch._foreach_lerp_`` target update). Both run eagerly and
 under ``torch.compile`` (mode default, the first call eager and the compile warm-up timed separately).
@@ -89,7 +90,8 @@ def make_ours(discrete: bool, compile: bool) -> Updater:
         actor = make_sac_actor(OBS, spec, HIDDEN, DEPTH, True)
         critic = make_sac_critic(OBS, spec, HIDDEN, DEPTH, True)
         loss, target = make_sac_loss(actor, critic, spec, GAMMA, tau=TAU)
-    return Updater(loss, make_optimizer(loss, LR), target, compile=compile, compile_warmup=1)
+    optimizer = make_optimizer(loss, LR, fused=True)  # as the config default algo.fused=true
+    return Updater(loss, optimizer, target, compile=compile, compile_warmup=1)
 
 
 # ----------------------------------------------------------------------------------------------------------
