@@ -28,7 +28,7 @@ algo:
   hard_update_interval: null  # copy the Q-network to the target every this many updates (HardUpdate) instead
   grad_clip: 10.0          # max gradient norm (null = off)
   fused: true              # fused Adam kernel (~3x faster than multi-tensor on CPU); false = multi-tensor Adam
-  compile: false           # torch.compile the whole learner update (first update runs eagerly)
+  compile: false           # torch.compile the loss (forward + backward; ~50 s compile, then ~10 % faster)
   prefetch: null           # replay batches sampled ahead in background threads (null = off)
   loss_function: l2        # l2 | smooth_l1 (Huber) | l1 on the TD error
   eps_init: 1.0            # epsilon-greedy exploration: epsilon at the first frame ...

@@ -26,5 +26,5 @@ target_entropy: auto     # auto = -action_dim (continuous); discrete uses target
 target_entropy_weight: 0.6  # discrete SAC: target entropy = weight * log(num_actions)
 grad_clip: 10.0          # max gradient norm (null = off)
 fused: true              # fused Adam kernel (~3x faster than multi-tensor on CPU); false = multi-tensor Adam
-compile: false           # torch.compile the whole learner update (first update runs eagerly)
+compile: false           # torch.compile the loss (forward + backward; ~50 s compile, then ~10 % faster)
 prefetch: null           # replay batches sampled ahead in background threads (null = off)

@@ -11,8 +11,10 @@ One :meth:`Updater.update` call is one gradient step on one replay sample::
 and returns a detached TensorDict of the loss terms (``loss_*``), their sum (``loss``), whatever scalar the
 loss reports (``alpha``, ``entropy`` for SAC), ``td_error`` = mean ``|td_error|`` over the sample (after
 ``td_error_fn``, e.g. :func:`~rsac_rl.algorithms.dqn.dqn_priority` for DQNLoss' squared error), and
-``grad_norm`` (pre-clip total norm) when clipping is on. The whole step can be wrapped in
-``torch.compile``; the first ``compile_warmup`` calls run eagerly so that lazily-created state (Adam moments,
+``grad_norm`` (pre-clip total norm) when clipping is on. With ``compile=True`` the loss forward goes through
+``torch.compile`` (one graph, no graph break; AOTAutograd compiles its backward too), while backward, the
+fused optimizer and the target update stay eager (``Tensor.backward`` and the fused Adam kernel would break
+a whole-step graph anyway); the first ``compile_warmup`` calls run eagerly so that lazily-created state (Adam moments,
 SACLoss' target-entropy buffer, cached parameter views) exists before tracing.
 """
 
@@ -68,7 +70,7 @@ class Updater:
             ``"loss"`` (fixed at the first call).
         max_grad_norm: clip the total gradient norm of the optimizer's parameters to this value
             (``None``: no clipping).
-        compile: wrap the step in ``torch.compile``.
+        compile: run the loss forward (and its backward) through ``torch.compile``.
         compile_mode: ``torch.compile`` mode (``None`` = "default").
         compile_warmup: number of eager calls before the compiled step is used (>= 1 recommended).
         td_error_fn: maps the loss' per-sample ``td_error`` to ``|TD error|`` for the logged metric
@@ -104,22 +106,27 @@ class Updater:
         self.compile_mode = compile_mode
         self.compile_warmup = max(int(compile_warmup), 0)
         self._calls = 0
-        self._compiled: Callable[[TensorDictBase], TensorDictBase] | None = None
-        if compile:
-            self._compiled = torch.compile(self._step, mode=compile_mode)
+        self._compiled: Callable[[TensorDictBase], tuple[torch.Tensor, TensorDictBase]] | None = None
+        if compile:  # the loss forward (AOTAutograd compiles its backward too); optimizer and targets stay eager
+            self._compiled = torch.compile(self._objective, mode=compile_mode)
 
     @property
     def compiled(self) -> bool:
-        """Whether the step is wrapped in ``torch.compile``."""
+        """Whether the loss forward goes through ``torch.compile``."""
         return self._compiled is not None
 
-    def _step(self, sample: TensorDictBase) -> TensorDictBase:
+    def _objective(self, sample: TensorDictBase) -> tuple[torch.Tensor, TensorDictBase]:
+        """The loss terms of ``sample`` and their sum (the part ``compile=True`` compiles)."""
         out = self.loss_module(sample)
         keys = self.loss_keys
         assert keys is not None
         total = out[keys[0]]
         for key in keys[1:]:
             total = total + out[key]
+        return total, out
+
+    def _step(self, sample: TensorDictBase, objective: Callable | None = None) -> TensorDictBase:
+        total, out = (objective or self._objective)(sample)
         total.backward()
         metrics: dict[str, Any] = {}
         if self.max_grad_norm is not None:
@@ -147,7 +154,7 @@ class Updater:
         if self._compiled is not None and self._calls > self.compile_warmup:
             if self.compile_mode is not None and "reduce-overhead" in self.compile_mode:
                 torch.compiler.cudagraph_mark_step_begin()
-            return self._compiled(sample)
+            return self._step(sample, self._compiled)
         return self._step(sample)
 
     __call__ = update
