@@ -63,7 +63,9 @@ def test_demo_arms_come_from_the_tags(sections):
     assert text.startswith("**8 runs** in 4 arms") and "Full (`ablation/full`, seeds 0, 1)" in text
     rows = run_table(sections)
     assert [(r["arm"], r["seed"]) for r in rows[:2]] == [("w/o Expert Experience", 0), ("w/o Expert Experience", 1)]
-    assert all(0.0 <= r["success@500,500"] <= 1.0 for r in rows)
+    # the committed eval.json files: only Full, seed 1 (run 1/) reaches (500, 500)
+    arrived = [(r["arm"], r["seed"]) for r in rows if r["success@500,500"] == 1.0]
+    assert arrived == [("Full", 1)] and all(r["success@500,500"] in (0.0, 1.0) for r in rows)
     assert describe_sweep([]) == "_no runs found_"
 
 
