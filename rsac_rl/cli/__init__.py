@@ -1,1 +1,2 @@
-"""Thin console-script mains: ``rsac-train``, ``rsac-eval``, ``rsac-plan``, ``rsac-expert``, ``rsac-report``."""
+"""Thin console-script mains: ``rsac-train``, ``rsac-eval``, ``rsac-plan``, ``rsac-expert``, ``rsac-report``,
+``rsac-export``."""

@@ -1,0 +1,6 @@
+"""Deployment: trained policies exported for robots (ONNX, ``torch.export``) and a numpy-only runtime.
+
+``rsac_rl.deploy.runtime`` needs only numpy (and onnxruntime for ONNX files): a robot's software builds the
+observation from its position, target and lidar ranges with :func:`~rsac_rl.deploy.runtime.observation` and
+calls :class:`~rsac_rl.deploy.runtime.OnnxPolicy`. ``rsac_rl.deploy.export`` (torch) writes the files.
+"""

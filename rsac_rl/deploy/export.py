@@ -1,0 +1,106 @@
+"""Export a trained policy as a plain network ``observation [B, D] -> action``: ONNX or a ``torch.export``
+program (``rsac-export``). The exported network is the policy's deterministic action, as evaluated:
+
+* SAC (continuous): ``tanh(loc)`` mapped to the action box (``[B, 2]`` float32 in ``[-1, 1]``),
+* discrete SAC: the most probable heading, DQN / D3QN: the greedy heading (``[B]`` int64).
+
+The file carries the env constants a robot needs to build observations and turn actions into moves
+(``rsac_rl.deploy.runtime``): field size, lidar rays and range, step length, number of headings.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint, trained_env
+from rsac_rl.models.policy import Q_VALUE_ALGOS
+
+__all__ = ["DeterministicPolicy", "export_onnx", "export_pt2", "policy_constants"]
+
+#: The env keys (and defaults, as conf/env/static.yaml) the runtime needs, recorded in every exported file.
+CONSTANT_KEYS = {"step_length": 5.0, "lidar_range": 100.0, "num_headings": 8, "lidar_rays": 16}
+
+
+class DeterministicPolicy(nn.Module):
+    """``observation [B, D]`` float32 -> the policy's deterministic action (module docstring), as a plain
+    ``nn.Module`` over the checkpoint's network (no TensorDict, no TorchRL at run time)."""
+
+    def __init__(self, ckpt: dict[str, Any]) -> None:
+        super().__init__()
+        actor, meta = load_policy(ckpt)
+        self.continuous = meta["action"] == "continuous" and meta.get("algo") not in Q_VALUE_ALGOS
+        net = actor.module[0].module  # the nn.Module inside the first TensorDictModule
+        # SAC: Sequential(ResidualMLP -> [loc, raw scale], NormalParamExtractor); only loc matters here
+        self.net = net[0] if self.continuous else net  # discrete: logits; DQN / D3QN: Q-values
+        self.obs_dim = int(meta["obs_dim"])
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        out = self.net(observation)
+        if self.continuous:
+            return torch.tanh(out[..., : out.shape[-1] // 2])  # TanhNormal's deterministic sample on [-1, 1]
+        return out.argmax(-1)
+
+
+def policy_constants(ckpt: dict[str, Any]) -> dict[str, Any]:
+    """The env constants of a checkpoint (field size, lidar rays and range, step length, headings, action)."""
+    from rsac_rl.envs.layouts import load_layout
+
+    env = trained_env(ckpt) or {}
+    out = {k: env.get(k, v) for k, v in CONSTANT_KEYS.items()}
+    layout = env.get("layout", "paper")
+    field = load_layout(None if layout in ("paper", "random") else layout) if layout != "random" else None
+    out["width"], out["height"] = (600.0, 600.0) if field is None else (float(field.width), float(field.height))
+    if layout == "random":
+        from rsac_rl.envs.layouts import RandomLayoutSpec
+
+        spec = RandomLayoutSpec(**(env.get("random_layout") or {}))
+        out["width"], out["height"] = float(spec.width), float(spec.height)
+    meta = ckpt["policy_meta"]
+    out |= {"action": meta["action"], "algo": meta.get("algo", "rsac"), "obs_dim": int(meta["obs_dim"])}
+    return out
+
+
+def export_onnx(checkpoint: str | Path, out: str | Path, opset: int = 18) -> Path:
+    """Write the checkpoint's deterministic policy to ``out`` (ONNX, dynamic batch ``B``); the env constants
+    go into the model's metadata (``rsac_rl`` key, JSON)."""
+    import onnx
+
+    ckpt = read_checkpoint(checkpoint)
+    policy = DeterministicPolicy(ckpt).eval()
+    example = torch.zeros(1, policy.obs_dim)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    torch.onnx.export(
+        policy,
+        (example,),
+        str(out),
+        input_names=["observation"],
+        output_names=["action"],
+        dynamic_axes={"observation": {0: "batch"}, "action": {0: "batch"}},
+        opset_version=opset,
+        dynamo=False,
+    )
+    model = onnx.load(str(out))
+    entry = model.metadata_props.add()
+    entry.key, entry.value = "rsac_rl", json.dumps(policy_constants(ckpt))
+    onnx.save(model, str(out))
+    return out
+
+
+def export_pt2(checkpoint: str | Path, out: str | Path) -> Path:
+    """Write the checkpoint's deterministic policy as a ``torch.export`` program (``torch.export.load``),
+    dynamic batch; the env constants go into a ``<out>.json`` beside it."""
+    ckpt = read_checkpoint(checkpoint)
+    policy = DeterministicPolicy(ckpt).eval()
+    batch = torch.export.Dim("batch", min=1)
+    program = torch.export.export(policy, (torch.zeros(2, policy.obs_dim),), dynamic_shapes=({0: batch},))
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    torch.export.save(program, str(out))
+    out.with_suffix(out.suffix + ".json").write_text(json.dumps(policy_constants(ckpt), indent=1))
+    return out

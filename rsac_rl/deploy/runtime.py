@@ -1,0 +1,107 @@
+"""Run an exported policy on a robot with numpy and onnxruntime only (no torch, no TorchRL).
+
+Control loop (one decision per step; ``read_pose``, ``read_lidar``, ``drive`` are the robot's own)::
+
+    policy = OnnxPolicy("policy.onnx")                     # constants: field size, lidar, step length
+    prev = None
+    while not arrived:
+        lidar = read_lidar()                               # [R] ranges at the headings 2*pi*k/R
+        move = policy.act(read_pose(), target, lidar, prev)  # [2] displacement, at most step_length
+        drive(move)
+        prev = lidar
+
+Shapes: ``position``, ``target`` ``[2]`` or ``[N, 2]`` (field units, origin at the lower-left corner);
+``lidar`` ``[R]`` or ``[N, R]`` ranges (capped at ``lidar_range``); observations ``[N, 5 + 2R]`` float32.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["OnnxPolicy", "displacement", "headings", "observation"]
+
+
+def observation(
+    position: Any,
+    target: Any,
+    lidar: Any,
+    prev_lidar: Any | None = None,
+    *,
+    width: float,
+    height: float,
+    lidar_range: float,
+    step_length: float,
+) -> np.ndarray:
+    """The policy's observation ``[N, 5 + 2R]``, exactly as ``FieldEnv`` builds it: position scaled to
+    ``[-1, 1]``, the vector to the target and its length (over the field's longer side), lidar ranges over
+    ``lidar_range`` and their change since the previous step over ``2 * step_length`` (clipped to
+    ``[-1, 1]``; zero without ``prev_lidar``, as at an episode's start)."""
+    pos = np.atleast_2d(np.asarray(position, dtype=np.float32))
+    tgt = np.atleast_2d(np.asarray(target, dtype=np.float32))
+    ranges = np.minimum(np.atleast_2d(np.asarray(lidar, dtype=np.float32)), np.float32(lidar_range))
+    prev = (
+        ranges
+        if prev_lidar is None
+        else np.minimum(np.atleast_2d(np.asarray(prev_lidar, dtype=np.float32)), lidar_range)
+    )
+    field = np.array([width, height], dtype=np.float32)
+    rel = (tgt - pos) / np.float32(max(width, height))
+    parts = [
+        pos / field * 2 - 1,
+        rel,
+        np.linalg.norm(rel, axis=-1, keepdims=True),
+        ranges / np.float32(lidar_range),
+        np.clip((ranges - prev) / np.float32(2 * step_length), -1, 1),
+    ]
+    return np.concatenate(parts, axis=-1).astype(np.float32)
+
+
+def headings(num_headings: int) -> np.ndarray:
+    """The unit vectors ``[K, 2]`` of the discrete actions (heading ``k`` at ``2 * pi * k / K``)."""
+    ang = np.arange(num_headings, dtype=np.float64) * (2 * math.pi / num_headings)
+    u = np.stack([np.cos(ang), np.sin(ang)], -1)
+    return np.where(np.abs(u) < 1e-12, 0.0, u).astype(np.float32)
+
+
+def displacement(action: Any, step_length: float, num_headings: int | None = None) -> np.ndarray:
+    """The move ``[N, 2]`` an action asks for, as ``FieldEnv`` applies it: a continuous action ``[N, 2]``
+    in ``[-1, 1]`` scaled by ``step_length`` and clipped to that length; a heading index ``[N]`` one full step."""
+    if num_headings is not None:
+        return headings(num_headings)[np.asarray(action, dtype=np.int64).reshape(-1)] * np.float32(step_length)
+    d = np.atleast_2d(np.asarray(action, dtype=np.float32)) * np.float32(step_length)
+    norm = np.linalg.norm(d, axis=-1, keepdims=True)
+    return d * (np.float32(step_length) / np.maximum(norm, np.float32(step_length)))
+
+
+class OnnxPolicy:
+    """An exported policy file (``rsac-export format=onnx``) in onnxruntime.
+
+    ``policy(obs [N, D]) -> action`` (``[N, 2]`` float32 or ``[N]`` int64 headings); :meth:`act` goes from
+    the robot's readings to the move. ``constants`` holds what the file recorded about its env.
+    """
+
+    def __init__(self, path: str | Path, providers: tuple[str, ...] = ("CPUExecutionProvider",)) -> None:
+        import onnxruntime as ort
+
+        self.session = ort.InferenceSession(str(path), providers=list(providers))
+        meta = self.session.get_modelmeta().custom_metadata_map
+        if "rsac_rl" not in meta:
+            raise ValueError(f"{path}: not an rsac-export file (no rsac_rl metadata)")
+        self.constants: dict[str, Any] = json.loads(meta["rsac_rl"])
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.session.run(None, {"observation": np.asarray(obs, dtype=np.float32)})[0]
+
+    def act(self, position: Any, target: Any, lidar: Any, prev_lidar: Any | None = None) -> np.ndarray:
+        """The move ``[N, 2]`` (or ``[2]`` for one robot) toward ``target`` from the robot's readings."""
+        c = self.constants
+        geom = {k: c[k] for k in ("width", "height", "lidar_range", "step_length")}
+        action = self(observation(position, target, lidar, prev_lidar, **geom))
+        discrete = c["action"] == "discrete"
+        move = displacement(action, c["step_length"], c["num_headings"] if discrete else None)
+        return move[0] if np.ndim(position) == 1 else move

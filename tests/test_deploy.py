@@ -1,0 +1,102 @@
+"""Exported policies for robots: ONNX / torch.export files give the TorchRL actor's actions (within 1e-5 on
+1,000 observations) and run with numpy + onnxruntime only; the numpy observation equals FieldEnv's."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from smoke import BIN, ENV
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from rsac_rl.deploy.runtime import displacement, observation
+from rsac_rl.envs import FieldEnv
+from rsac_rl.evaluation.checkpoint import atomic_save
+from rsac_rl.models.policy import build_policy, policy_meta
+
+pytest.importorskip("onnxruntime")
+DEMO = Path(__file__).resolve().parent.parent / "benchmarks" / "results" / "demo_run" / "checkpoints" / "best.pt"
+MODEL = {"residual": True, "hidden": 32, "depth": 2}
+
+
+def _checkpoint(tmp_path: Path, algo: str, action: str) -> Path:
+    """An (untrained, seeded) checkpoint of ``algo`` in the format rsac-train writes."""
+    torch.manual_seed(1)
+    meta = policy_meta(37, action, 8, MODEL, algo=algo, dueling=algo == "d3qn")
+    path = tmp_path / f"{algo}_{action}.pt"
+    atomic_save({"policy_meta": meta, "actor": build_policy(meta).state_dict(), "cfg": {"env": {}}}, path)
+    return path
+
+
+def _torchrl_actions(checkpoint: Path, obs: np.ndarray) -> np.ndarray:
+    from rsac_rl.evaluation.checkpoint import load_policy
+
+    actor, _ = load_policy(checkpoint)
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        return actor(TensorDict({"observation": torch.from_numpy(obs)}, [len(obs)]))["action"].numpy()
+
+
+CASES = [("demo", None), ("rsac", "discrete"), ("dqn", "discrete"), ("d3qn", "discrete")]
+
+
+@pytest.mark.parametrize(("algo", "action"), CASES)
+def test_exported_onnx_equals_the_torchrl_actor_without_torchrl(tmp_path, algo, action):
+    ckpt = DEMO if algo == "demo" else _checkpoint(tmp_path, algo, action)
+    out = tmp_path / "policy.onnx"
+    p = subprocess.run(
+        [str(BIN / "rsac-export"), f"checkpoint={ckpt}", "format=onnx", f"out={out}"],
+        env=ENV, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr[-2000:]
+    obs = (np.random.default_rng(0).random((1000, 37), dtype=np.float32) * 2 - 1).astype(np.float32)
+    np.save(tmp_path / "obs.npy", obs)
+    code = (
+        "import sys, numpy as np\n"
+        "from rsac_rl.deploy.runtime import OnnxPolicy\n"
+        f"policy = OnnxPolicy({str(out)!r})\n"
+        f"np.save({str(tmp_path / 'act.npy')!r}, policy(np.load({str(tmp_path / 'obs.npy')!r})))\n"
+        "assert not any(m.split('.')[0] in ('torch', 'torchrl', 'tensordict') for m in sys.modules), 'imported torch'\n"
+        "print(policy.constants['step_length'])\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], env=ENV, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    got, want = np.load(tmp_path / "act.npy"), _torchrl_actions(ckpt, obs)
+    assert got.shape == want.shape
+    if want.dtype.kind == "i":  # headings: the same index
+        assert np.array_equal(got, want)
+    else:
+        assert np.abs(got - want).max() <= 1e-5
+
+
+def test_exported_program_equals_the_torchrl_actor(tmp_path):
+    from rsac_rl.deploy.export import export_pt2
+
+    out = export_pt2(DEMO, tmp_path / "policy.pt2")
+    obs = np.random.default_rng(1).random((1000, 37), dtype=np.float32) * 2 - 1
+    got = torch.export.load(str(out)).module()(torch.from_numpy(obs)).detach().numpy()
+    assert np.abs(got - _torchrl_actions(DEMO, obs)).max() <= 1e-5
+    assert json.loads(out.with_suffix(".pt2.json").read_text())["lidar_rays"] == 16
+
+
+def test_numpy_observation_and_move_equal_field_env():
+    env = FieldEnv(num_envs=6, dynamic=True, start="random", target="random", seed=4)
+    td = env.reset()
+    geom = dict(width=600.0, height=600.0, lidar_range=env.lidar_range, step_length=env.step_length)
+    prev = td["observation"][:, 5:21].numpy() * env.lidar_range
+    td["action"] = torch.rand(6, 2, generator=torch.Generator().manual_seed(0)) * 2.4 - 1.2
+    nxt = env.step(td)["next"]
+    lidar = nxt["observation"][:, 5:21].numpy() * env.lidar_range
+    obs = observation(nxt["position"].numpy(), nxt["target"].numpy(), lidar, prev, **geom)
+    np.testing.assert_allclose(obs, nxt["observation"].numpy(), atol=2e-6)
+    moved = nxt["position"].numpy() - td["position"].numpy()
+    hit = nxt["collision"].numpy()[:, 0] | nxt["out_of_field"].numpy()[:, 0] | nxt["success"].numpy()[:, 0]
+    want = displacement(td["action"].numpy(), env.step_length)
+    np.testing.assert_allclose(moved[~hit], want[~hit], atol=1e-4)
+    assert np.allclose(np.linalg.norm(displacement([[1, 1]], 5.0), axis=-1), 5.0)  # clipped to one step
+    assert np.allclose(displacement([2], 5.0, num_headings=8), [[0.0, 5.0]])  # heading 2 of 8: +y
