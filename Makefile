@@ -40,6 +40,7 @@ format: $(STAMP)
 bench: $(STAMP)
 	@mkdir -p benchmarks/results
 	@for b in benchmarks/*.py; do \
+	  grep -q '__main__' $$b || continue; \
 	  name=$$(basename $$b .py); out=benchmarks/results/$${name}_$$(git rev-parse --short HEAD).json; \
 	  echo "== $$b -> $$out"; $(BIN)/python $$b > $$out && cat $$out; \
 	done
