@@ -98,3 +98,12 @@ def test_bad_values_rejected_with_exit_2(tmp_path, override, key):
     assert p.returncode == 2, (override, p.stderr[-2000:])
     assert key in p.stderr + p.stdout and "Traceback" not in p.stderr
     assert not (run / "eval.json").exists() and not (run / "checkpoints").exists()
+
+
+def test_overrides_before_hydra_flags_still_parse(tmp_path):
+    """``rsac-train KEY=VALUE --cfg job``: the job-name override the CLI adds must not split the overrides."""
+    p = subprocess.run(
+        [str(BIN / "rsac-train"), "algo=sac", "seed=3", "--cfg", "job"], env=ENV, capture_output=True, text=True
+    )
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "seed: 3" in p.stdout and "name: sac" in p.stdout

@@ -116,7 +116,9 @@ def hydra_app(
     if line:
         _fail(line)
     if not any(a.startswith("hydra.job.name=") for a in sys.argv[1:]):
-        sys.argv.append(f"hydra.job.name={job_name}")
+        # beside the user's overrides: Hydra's parser takes the positional overrides as one contiguous run
+        first = next((i for i, a in enumerate(sys.argv) if i and "=" in a and not a.startswith("-")), len(sys.argv))
+        sys.argv.insert(first, f"hydra.job.name={job_name}")
 
     @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="config")
     def _main(cfg: DictConfig) -> None:
