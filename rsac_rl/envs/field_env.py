@@ -31,6 +31,8 @@ from rsac_rl.envs.sampling import LayoutCache, sample_free_points
 from rsac_rl.envs.step import STATE_KEYS, StepConfig, StepTables, env_step
 
 ACTION_MODES = ("continuous", "discrete")
+#: The keys a reset writes (the public state, the observation and the done flags).
+_RESET_KEYS = (*STATE_KEYS[:-2], "observation", "done", "terminated", "truncated")
 
 
 class _FieldEnvMeta(type(EnvBase)):  # type: ignore[misc]
@@ -118,11 +120,7 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         scalars |= dict(step_length=step_length, goal_radius=goal_radius, lidar_range=lidar_range)
         scalars |= dict(robot_radius=robot_radius, obstacle_speed=obstacle_speed, edge_target_prob=edge_target_prob)
         check_section(EnvConfig, {**scalars, "min_target_distance": min_target_distance}, "env")  # the ranges
-        self.step_length, self.goal_radius, self.lidar_range = (
-            float(step_length),
-            float(goal_radius),
-            float(lidar_range),
-        )
+        self.step_length, self.goal_radius, self.lidar_range = map(float, (step_length, goal_radius, lidar_range))
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.num_envs = num_envs
         self.dynamic = bool(dynamic)
@@ -190,16 +188,8 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         self._headings = _clean_unit(hang).to(dev)
         self._field = torch.tensor([self.width, self.height], device=dev)
         self._tables = StepTables(ray_table(self._ray_dirs, self.width, self.height), self._field, self._headings)
-        geom = _Geometry(
-            float(self.width),
-            float(self.height),
-            self.step_length,
-            self.goal_radius,
-            self.robot_radius,
-            self.obstacle_speed,
-            self.lidar_range,
-        )
-        self._geom = geom
+        sizes = (float(self.width), float(self.height), self.step_length, self.goal_radius, self.robot_radius)
+        geom = self._geom = _Geometry(*sizes, self.obstacle_speed, self.lidar_range)
         discrete = self.action_mode == "discrete"
         self._cfg = StepConfig(geom, self.reward_cfg, int(self.max_steps), discrete, self.dynamic and K > 0)
         self._check_headings = self.num_headings if discrete else None
@@ -340,9 +330,29 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         out["done"], out["terminated"], out["truncated"] = false, false.clone(), false.clone()
         return out
 
-    def _advance(self, action: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Validate ``action``, step every robot and return the public state and the step's outputs."""
-        check_action(action, self.num_envs, self._check_headings)
+    def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """TorchRL's ``maybe_reset`` (reset the robots whose ``done`` is set), same result, cheaper: only the
+        finished rows are rebuilt, instead of a reset of every output and a masked ``where`` over all keys."""
+        done = tensordict._get_str("done", None) if self._simple_done else None
+        if done is not None and not bool(done.any()):
+            return tensordict
+        if done is None or any(k not in tensordict.keys() for k in _RESET_KEYS):
+            return super().maybe_reset(tensordict)
+        idx = done.reshape(self.num_envs).nonzero().squeeze(-1)
+        self._reset_rows(idx)
+        s, obs, lidar = self._s, tensordict._get_str("observation", None).clone(), self._s["lidar"][idx]
+        obs[idx] = observation(s["position"][idx], s["target"][idx], lidar, lidar, self._field, self._geom)
+        new = {k: s[k] for k in STATE_KEYS[:-2]} | {"observation": obs}
+        new |= {k: torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device) for k in _RESET_KEYS[-3:]}
+        for k, v in new.items():
+            tensordict._set_str(k, v, validated=True, inplace=False, non_blocking=False)
+        return tensordict
+
+    def _advance(self, action: torch.Tensor, checked: bool = False) -> dict[str, torch.Tensor]:
+        """Validate ``action`` (unless the caller has: ``checked``), step every robot and return the public
+        state and the step's outputs."""
+        if not checked:
+            check_action(action, self.num_envs, self._check_headings)
         theta = None
         if self._cfg.moving:
             theta = torch.rand(self.num_envs, self.num_obstacles, generator=self.rng, device=self.device)

@@ -38,6 +38,8 @@ def entry_time(p: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor, tol: float
     """:func:`segment_entry_time` with one segment per box: ``p, d`` ``[..., K, 2]`` (broadcastable),
     ``boxes`` ``[..., K, 4]``; returns ``[..., K]``. Used for the swept test in a moving obstacle's frame,
     where each obstacle sees its own relative displacement."""
+    if tol == 0 and torch.compiler.is_compiling():
+        return _entry_time_planar(p, d, boxes)
     lo = boxes[..., :2]
     hi = lo + boxes[..., 2:]
     moving = d.abs() > AXIS_EPS
@@ -55,6 +57,34 @@ def entry_time(p: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor, tol: float
     else:
         hit = enter < leave
     return torch.where(hit, enter, torch.full_like(enter, float("inf")))
+
+
+def _slab(p: torch.Tensor, d: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Entry and exit times of ``p + t d`` through the open slab ``(lo, hi)`` on one axis (any shapes)."""
+    moving = d.abs() > AXIS_EPS
+    safe = torch.where(moving, d, 1.0)
+    t1 = (lo - p) / safe
+    t2 = (hi - p) / safe
+    inside = (p > lo) & (p < hi)
+    t_lo = torch.where(moving, torch.minimum(t1, t2), torch.where(inside, -float("inf"), float("inf")))
+    t_hi = torch.where(moving, torch.maximum(t1, t2), torch.where(inside, float("inf"), -float("inf")))
+    return t_lo, t_hi
+
+
+def _entry_time_planar(p: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
+    """:func:`entry_time` (``tol=0``) on separate x and y planes: the same arithmetic per element, but no
+    size-2 innermost dimension, which a compiled CPU kernel would vectorise 2 lanes wide."""
+    return entry_time_xy(*p.unbind(-1), *d.unbind(-1), *boxes.unbind(-1))
+
+
+def entry_time_xy(*planes: torch.Tensor) -> torch.Tensor:
+    """:func:`entry_time` (``tol=0``) from broadcastable planes ``px, py, dx, dy, x, y, w, h``."""
+    px, py, dx, dy, bx, by, bw, bh = planes
+    lo_x, hi_x = _slab(px, dx, bx, bx + bw)
+    lo_y, hi_y = _slab(py, dy, by, by + bh)
+    enter = torch.maximum(lo_x, lo_y).clamp(min=0.0)
+    leave = torch.minimum(hi_x, hi_y).clamp(max=1.0)
+    return torch.where(enter < leave, enter, float("inf"))
 
 
 def points_in_boxes(p: torch.Tensor, boxes: torch.Tensor, margin: float = 0.0) -> torch.Tensor:
@@ -95,6 +125,7 @@ class RayTable(NamedTuple):
     unorder: torch.Tensor
     groups: tuple[tuple[int, int, bool, bool], ...]
     identity: bool
+    inv_planes: torch.Tensor | None = None  # ``inv_full`` transposed, ``[2, R]`` contiguous
 
 
 def ray_table(directions: torch.Tensor, width: float, height: float) -> RayTable:
@@ -119,7 +150,8 @@ def ray_table(directions: torch.Tensor, width: float, height: float) -> RayTable
     unorder = torch.empty_like(order_t)
     unorder[order_t] = torch.arange(len(order), device=u.device)
     identity = order == list(range(len(order)))
-    return RayTable(inv, moving, bound, inv_full, inv_full[order_t], order_t, unorder, tuple(groups), identity)
+    planes = inv_full.t().contiguous()
+    return RayTable(inv, moving, bound, inv_full, inv_full[order_t], order_t, unorder, tuple(groups), identity, planes)
 
 
 def ray_cast(
@@ -159,6 +191,8 @@ def ray_cast_table(p: torch.Tensor, table: RayTable, boxes: torch.Tensor, max_ra
     # or NaN (exactly on a slab boundary, i.e. grazing an edge: NaN compares false, so no hit)
     lo = boxes[..., :2] - p.unsqueeze(1)  # [N, K, 2]
     hi = lo + boxes[..., 2:]
+    if torch.compiler.is_compiling() and table.inv_planes is not None:
+        return torch.minimum(t_wall, _slab_hits_planar(lo, hi, table.inv_planes)).clamp(max=max_range)
     if torch.compiler.is_compiling() or p.shape[0] * boxes.shape[-2] < _GROUPED_MIN:
         # compiled (one fused loop) or few robots: fewer, larger ops beat fewer elements
         return torch.minimum(t_wall, _slab_hits(lo, hi, table.inv_full)).clamp(max=max_range)
@@ -189,6 +223,17 @@ def _slab_hits(lo: torch.Tensor, hi: torch.Tensor, inv: torch.Tensor) -> torch.T
     t_lo = torch.maximum(torch.minimum(tx1, tx2), torch.minimum(ty1, ty2)).clamp(min=0.0)
     t_hi = torch.minimum(torch.maximum(tx1, tx2), torch.maximum(ty1, ty2))
     return torch.where(t_lo < t_hi, t_lo, _INF).amin(-1)
+
+
+def _slab_hits_planar(lo: torch.Tensor, hi: torch.Tensor, inv: torch.Tensor) -> torch.Tensor:
+    """:func:`_slab_hits` on ``[N, K, R]`` tensors with the rays innermost (``inv`` ``[2, R]``): what the
+    compiled step runs, as a compiled CPU kernel vectorises the innermost dimension (``R`` rays, not ``K``)."""
+    ix, iy = inv[0], inv[1]  # [R]
+    tx1, tx2 = lo[..., 0, None] * ix, hi[..., 0, None] * ix  # [N, K, R]
+    ty1, ty2 = lo[..., 1, None] * iy, hi[..., 1, None] * iy
+    t_lo = torch.maximum(torch.minimum(tx1, tx2), torch.minimum(ty1, ty2)).clamp(min=0.0)
+    t_hi = torch.minimum(torch.maximum(tx1, tx2), torch.maximum(ty1, ty2))
+    return torch.where(t_lo < t_hi, t_lo, float("inf")).amin(1)
 
 
 def segment_goal_time(p0: torch.Tensor, d: torch.Tensor, target: torch.Tensor, radius: float) -> torch.Tensor:

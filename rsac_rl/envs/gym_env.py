@@ -77,11 +77,13 @@ class AgriFieldGymEnv(gym.Env):
         """One step: observation ``(obs_dim,)``, reward, terminated, truncated and ``info``."""
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        if self._continuous:
-            a = torch.from_numpy(np.asarray(action, dtype=np.float32).reshape(1, 2))
+        if self._continuous:  # validated here, on numpy (check_action's test, without a tensor op)
+            arr = np.asarray(action, dtype=np.float32).reshape(1, 2)
+            if not np.isfinite(arr).all():
+                raise ValueError("action contains NaN or inf")
+            out = self._env._advance(torch.from_numpy(arr), checked=True)
         else:
-            a = torch.tensor([int(np.asarray(action).item())], dtype=torch.int64)
-        out = self._env._advance(a)
+            out = self._env._advance(torch.tensor([int(np.asarray(action).item())], dtype=torch.int64))
         v = torch.cat([out["reward"], out["terminated"], out["truncated"]], -1)[0].tolist()
         return out["observation"][0].numpy(), v[0], bool(v[1]), bool(v[2]), self._info(self._pack(out))
 
