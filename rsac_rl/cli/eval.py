@@ -34,7 +34,7 @@ def _policy(cfg: DictConfig, probe: FieldEnv) -> tuple[Any, str, Any]:
     Raises:
         ConfigError, ValueError: neither is given, or the checkpoint is unreadable or does not fit ``probe``.
     """
-    if cfg.get("checkpoint"):
+    if cfg.checkpoint:
         from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint, trained_env
 
         ckpt = read_checkpoint(cfg.checkpoint)
@@ -44,11 +44,11 @@ def _policy(cfg: DictConfig, probe: FieldEnv) -> tuple[Any, str, Any]:
                 f"checkpoint={cfg.checkpoint!r} expects obs_dim {meta['obs_dim']} / action "
                 f"{meta['action']!r}, the env gives {probe.obs_dim} / {probe.action_mode!r}"
             )
-        return policy, str(cfg.checkpoint), trained_env(ckpt)
-    if cfg.get("policy") == "expert":
+        return policy, cfg.checkpoint, trained_env(ckpt)
+    if cfg.policy == "expert":
         from rsac_rl.planning.expert import EnvBoundExpert
 
-        return EnvBoundExpert(clearance=float(cfg.expert.clearance)), "expert", None
+        return EnvBoundExpert(clearance=cfg.expert.clearance), "expert", None
     raise ConfigError("rsac-eval needs policy=expert or checkpoint=PATH")
 
 
@@ -66,21 +66,21 @@ def _run(cfg: DictConfig) -> None:
     except (ConfigError, ValueError) as e:
         log.error("%s", e)
         sys.exit(2)
-    if cfg.get("threads"):
-        torch.set_num_threads(int(cfg.threads))
-    torch.manual_seed(int(cfg.seed))  # sampled actions (eval.deterministic=false): the same seed, the same episodes
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)  # sampled actions (eval.deterministic=false): the same seed, the same episodes
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     result = evaluate(
         policy,
         kw,
         targets=to_plain(cfg.eval.targets),
-        episodes=int(cfg.eval.episodes),
-        start=to_plain(cfg.eval.get("start")),
-        random_episodes=cfg.eval.get("random_episodes"),
-        seed=int(cfg.seed),
-        deterministic=bool(cfg.eval.deterministic),
+        episodes=cfg.eval.episodes,
+        start=to_plain(cfg.eval.start),
+        random_episodes=cfg.eval.random_episodes,
+        seed=cfg.seed,
+        deterministic=cfg.eval.deterministic,
         max_steps=cfg.eval.max_steps,
-        keep_rollouts=bool(cfg.eval.plots),
+        keep_rollouts=cfg.eval.plots,
     )
     write_eval_json(result, out_dir / "eval.json", policy=name, **eval_env_record(cfg, train_env))
     if cfg.eval.plots:

@@ -35,18 +35,18 @@ def _collect(cfg: DictConfig) -> None:
 
     from rsac_rl.data.expert_dataset import collect_expert_data, dataset_meta, save_dataset
 
-    if cfg.get("threads"):
-        torch.set_num_threads(int(cfg.threads))
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
     kw = env_kwargs(cfg.env)
     out = Path(HydraConfig.get().runtime.output_dir) / "expert_dataset"
     data = collect_expert_data(
         kw,
-        int(cfg.expert.frames),
-        int(cfg.expert.num_envs),
-        float(cfg.expert.clearance),
-        float(cfg.expert.noise),
-        bool(cfg.expert.random_starts),
-        int(cfg.seed),
+        cfg.expert.frames,
+        cfg.expert.num_envs,
+        cfg.expert.clearance,
+        cfg.expert.noise,
+        cfg.expert.random_starts,
+        cfg.seed,
     )
     meta = dataset_meta(data, kw, clearance=cfg.expert.clearance, noise=cfg.expert.noise, seed=cfg.seed)
     save_dataset(data, out, meta)
