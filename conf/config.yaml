@@ -7,7 +7,7 @@ defaults:
   - algo: rsac           # rsac (residual + expert + n-step + PER) | sac (plain SAC, selects model=mlp) | dqn | d3qn (baselines: select env.action=discrete + model=mlp)
   - _self_
 
-policy: null             # rsac-eval: expert (the exact-planner expert) ...
+policy: null             # rsac-eval: expert (the exact-planner expert) | random (uniform random actions) ...
 checkpoint: null         # ... or the path of a checkpoint (checkpoints/last.pt or best.pt of a run)
 seed: 0                  # seeds torch, the env generators and the collector
 device: cpu              # torch device for networks and env
@@ -40,6 +40,7 @@ eval:
   max_steps: null        # null = env.max_steps
   plots: true            # write plots/path_*.png
   use_best: false        # rsac-train: evaluate checkpoints/best.pt (best quick eval) instead of the final policy
+  shield: false          # the policy wears the safety shield (rsac_rl/safety): unsafe moves replaced before a step
   env: {}                # env overrides for the final evaluation only, e.g. held-out fields:
                          # +eval.env.layout_seeds=[100000,110000] (+eval.env.layout=paper, +eval.env.dynamic=true)
 

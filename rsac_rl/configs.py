@@ -203,6 +203,7 @@ class EvalConfig:
     max_steps: int | None = num(lo=0)
     plots: bool = MISSING
     use_best: bool = MISSING
+    shield: bool = MISSING
     env: dict[str, Any] = field(default_factory=dict)
 
 
@@ -225,7 +226,7 @@ class Config:
     expert: ExpertConfig = MISSING
     eval: EvalConfig = MISSING
     logger: LoggerConfig = MISSING
-    policy: str | None = choice(MISSING, "expert", None)
+    policy: str | None = choice(MISSING, "expert", "random", None)
     checkpoint: str | None = MISSING
     seed: int = MISSING
     device: str = MISSING

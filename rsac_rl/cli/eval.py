@@ -29,7 +29,7 @@ log = logging.getLogger(__name__)
 
 
 def _policy(cfg: DictConfig, probe: FieldEnv) -> tuple[Any, str, Any]:
-    """``(policy, name, training env config or None)`` of ``checkpoint=`` or ``policy=expert``.
+    """``(policy, name, training env config or None)`` of ``checkpoint=``, ``policy=expert`` or ``policy=random``.
 
     Raises:
         ConfigError, ValueError: neither is given, or the checkpoint is unreadable or does not fit ``probe``.
@@ -49,7 +49,11 @@ def _policy(cfg: DictConfig, probe: FieldEnv) -> tuple[Any, str, Any]:
         from rsac_rl.planning.expert import EnvBoundExpert
 
         return EnvBoundExpert(clearance=cfg.expert.clearance), "expert", None
-    raise ConfigError("rsac-eval needs policy=expert or checkpoint=PATH")
+    if cfg.policy == "random":
+        from rsac_rl.evaluation.policies import UniformRandomPolicy
+
+        return UniformRandomPolicy(seed=cfg.seed), "random", None
+    raise ConfigError("rsac-eval needs policy=expert, policy=random or checkpoint=PATH")
 
 
 def _check(cfg: DictConfig) -> None:
@@ -66,6 +70,10 @@ def _run(cfg: DictConfig) -> None:
     except (ConfigError, ValueError) as e:
         log.error("%s", e)
         sys.exit(2)
+    if cfg.eval.shield:
+        from rsac_rl.safety import SafetyShield
+
+        policy = SafetyShield(policy)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)  # sampled actions (eval.deterministic=false): the same seed, the same episodes
@@ -82,7 +90,8 @@ def _run(cfg: DictConfig) -> None:
         max_steps=cfg.eval.max_steps,
         keep_rollouts=cfg.eval.plots,
     )
-    write_eval_json(result, out_dir / "eval.json", policy=name, **eval_env_record(cfg, train_env))
+    record = {"policy": name, "shield": cfg.eval.shield, **eval_env_record(cfg, train_env)}
+    write_eval_json(result, out_dir / "eval.json", **record)
     if cfg.eval.plots:
         from rsac_rl.analysis.figures import plot_paths
 

@@ -89,6 +89,8 @@ def evaluate(
         optimal = optimal_lengths(res, env)  # planned once per target: the metrics and the kept rollouts
         key = "random" if rand else target_key(tgt)
         rows[key] = summarize(res, optimal)
+        if hasattr(policy, "summary"):  # e.g. a SafetyShield's intervention counts for this target
+            rows[key] |= policy.summary()
         rows[key]["target"] = tgt if rand else [float(v) for v in tgt]
         if keep_rollouts:
             res["optimal_path_length"] = optimal

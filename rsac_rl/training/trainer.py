@@ -208,8 +208,13 @@ class Trainer:
             self.algo.actor.load_state_dict(best)
         final_kw = env_kwargs(eval_env_config(cfg))
         ev = cfg.eval
+        policy = self.algo.actor
+        if ev.shield:
+            from rsac_rl.safety import SafetyShield
+
+            policy = SafetyShield(policy)
         result = evaluate(
-            self.algo.actor,
+            policy,
             final_kw,
             targets=to_plain(ev.targets),
             episodes=ev.episodes,
@@ -229,6 +234,7 @@ class Trainer:
             train_wall_s=round(train_wall, 2),
             env_frames=self.state.frames,
             algo=self.algo.name,
+            shield=ev.shield,
             **eval_env_record(cfg, cfg.env),
         )
         if ev.plots:
