@@ -84,14 +84,15 @@ def check_command_line(argv: Sequence[str]) -> str | None:
             )
     try:
         concrete = _concrete(overrides)
-        line = _unknown_key_line(concrete, [o for o in concrete if _key(o) in GROUPS])
-        if line:
-            return line
         with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
             compose("config", overrides=concrete)
     except Exception as e:  # noqa: BLE001 - any composition error becomes one line
+        try:  # an unknown key gets the nearest known one (composes the groups alone: only on this path)
+            line = _unknown_key_line(concrete, [o for o in concrete if _key(o) in GROUPS])
+        except Exception:  # noqa: BLE001 - the groups themselves do not compose: Hydra's message says why
+            line = None
         parts = [str(e)] + ([str(e.__cause__)] if e.__cause__ is not None else [])
-        return " ".join(" ".join(parts).split())
+        return line or " ".join(" ".join(parts).split())
     return None
 
 

@@ -23,12 +23,12 @@ LOSS_KEYS = (
 )
 
 
-def with_expert_flag(td: TensorDictBase, flag: bool, action_like: torch.Tensor | None = None) -> TensorDictBase:
+def with_expert_flag(td: TensorDictBase, flag: bool) -> TensorDictBase:
     """Add ``is_expert`` ``[B]`` and, for online rows, an ``expert_action`` placeholder (so online and
     expert batches concatenate)."""
     td.set("is_expert", torch.full(td.batch_size, flag, dtype=torch.bool))
     if not flag and "expert_action" not in td.keys():
-        td.set("expert_action", torch.zeros_like(td.get("action") if action_like is None else action_like))
+        td.set("expert_action", torch.zeros_like(td.get("action")))
     return td
 
 

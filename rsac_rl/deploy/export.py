@@ -10,6 +10,7 @@ The file carries the env constants a robot needs to build observations and turn 
 
 from __future__ import annotations
 
+import inspect
 import json
 from pathlib import Path
 from typing import Any
@@ -22,8 +23,8 @@ from rsac_rl.models.policy import Q_VALUE_ALGOS
 
 __all__ = ["DeterministicPolicy", "export_onnx", "export_pt2", "policy_constants"]
 
-#: The env keys (and defaults, as conf/env/static.yaml) the runtime needs, recorded in every exported file.
-CONSTANT_KEYS = {"step_length": 5.0, "lidar_range": 100.0, "num_headings": 8, "lidar_rays": 16}
+#: The env keys the runtime needs, recorded in every exported file.
+CONSTANT_KEYS = ("step_length", "lidar_range", "num_headings", "lidar_rays")
 
 
 class DeterministicPolicy(nn.Module):
@@ -48,18 +49,15 @@ class DeterministicPolicy(nn.Module):
 
 def policy_constants(ckpt: dict[str, Any]) -> dict[str, Any]:
     """The env constants of a checkpoint (field size, lidar rays and range, step length, headings, action)."""
-    from rsac_rl.envs.layouts import load_layout
+    from rsac_rl.envs import FieldEnv
+    from rsac_rl.envs.layouts import RandomLayoutSpec, load_layout
 
-    env = trained_env(ckpt) or {}
-    out = {k: env.get(k, v) for k, v in CONSTANT_KEYS.items()}
-    layout = env.get("layout", "paper")
-    field = load_layout(None if layout in ("paper", "random") else layout) if layout != "random" else None
-    out["width"], out["height"] = (600.0, 600.0) if field is None else (float(field.width), float(field.height))
-    if layout == "random":
-        from rsac_rl.envs.layouts import RandomLayoutSpec
-
-        spec = RandomLayoutSpec(**(env.get("random_layout") or {}))
-        out["width"], out["height"] = float(spec.width), float(spec.height)
+    defaults = {k: p.default for k, p in inspect.signature(FieldEnv.__init__).parameters.items()}
+    env = {**defaults, **(trained_env(ckpt) or {})}  # a checkpoint without an env config: FieldEnv's defaults
+    out = {k: env[k] for k in CONSTANT_KEYS}
+    layout = env["layout"]
+    field = RandomLayoutSpec(**(env["random_layout"] or {})) if layout == "random" else load_layout(layout)
+    out["width"], out["height"] = float(field.width), float(field.height)
     meta = ckpt["policy_meta"]
     out |= {"action": meta["action"], "algo": meta.get("algo", "rsac"), "obs_dim": int(meta["obs_dim"])}
     return out

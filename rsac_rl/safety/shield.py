@@ -24,6 +24,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from rsac_rl.envs.geometry import entry_time, inflate
+from rsac_rl.envs.physics import displacement
 
 __all__ = ["SafetyShield"]
 
@@ -60,11 +61,7 @@ class SafetyShield(TensorDictModuleBase):
 
     def _moves(self, action: torch.Tensor) -> torch.Tensor:
         """The displacements ``[N, 2]`` the env would apply (continuous: scaled and clipped; discrete: headings)."""
-        s = self.env.step_length
-        if self.discrete:
-            return self.headings[action.reshape(-1).long()] * s
-        d = action.reshape(-1, 2).float() * s
-        return d * (s / d.norm(dim=-1, keepdim=True).clamp(min=s))
+        return displacement(action, action.shape[0], self.env.step_length, self.headings)
 
     def _unsafe(self, pos: torch.Tensor, moves: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
         """``[N, M]`` whether each of ``M`` moves ``[N, M, 2]`` from ``pos`` ``[N, 2]`` can hit a grown box."""

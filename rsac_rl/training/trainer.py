@@ -332,10 +332,8 @@ class Trainer:
         # everything a resumed run needs (written last: a kill before this line resumes from the previous one)
         counters = {**s.as_dict(), "elapsed_s": self._elapsed()}
         extra = {"optimizer": self.updater.optimizer.state_dict(), "replay": self.replay.state_dict()}
-        save_state(self.run_dir, {**record, **counters, **extra, "history": self.logger.history, "rng": self._rng()})
-
-    def _rng(self) -> dict[str, Any]:
-        return rng_state(self.base.rng)
+        extra |= {"history": self.logger.history, "rng": rng_state(self.base.rng)}
+        save_state(self.run_dir, {**record, **counters, **extra})
 
     def _restore(self, saved: dict[str, Any]) -> None:
         """Continue from ``state.pt``: networks, optimizer, replay, exploration, counters, curves, RNG."""
