@@ -1,6 +1,7 @@
 """The safety shield's effect and cost, as JSON: a checkpoint's policy with and without ``SafetyShield`` among
-moving obstacles, on the paper's 7 targets from (0, 0) and on seeded random start/target pairs, plus the time
-of one shielded decision vs an unshielded one (1,024 robots).
+moving obstacles, on the paper's 7 targets from (0, 0) and on seeded random start/target pairs, the shield's
+intervention rate, the SPL and path-length change over the episodes both finished (same pairs), and the
+time of one shielded decision vs an unshielded one (1,024 robots).
 
     python benchmarks/shield.py [--checkpoint RUN/checkpoints/last.pt] [--episodes 200] [--pairs 1000]
 """
@@ -22,15 +23,44 @@ from rsac_rl.evaluation.evaluate import evaluate
 from rsac_rl.safety import SafetyShield
 
 DEMO = Path(__file__).resolve().parent / "results" / "demo_run" / "checkpoints" / "best.pt"
-KEEP = ("success_rate", "collision_rate", "timeout_rate", "spl", "optimality_ratio", "mean_path_length")
+KEEP = ("success_rate", "collision_rate", "timeout_rate", "stuck_rate", "spl", "optimality_ratio", "mean_path_length")
 
 
-def rows(policy: object, kw: dict, targets: list, episodes: int, pairs: int) -> dict[str, dict]:
-    """eval.json rows of ``policy`` on ``targets`` (``episodes`` each) and ``pairs`` random pairs."""
-    fixed = evaluate(policy, {**kw, "start": [0, 0]}, targets=targets, episodes=episodes, seed=11)["targets"]
-    rand = evaluate(policy, kw, targets=["random"], episodes=pairs, seed=12)["targets"]
+def evaluate_all(policy: object, kw: dict, targets: list, episodes: int, pairs: int) -> dict[str, dict]:
+    """eval.json rows and episode results of ``policy`` on ``targets`` (``episodes`` each) and ``pairs`` pairs."""
+    fixed = evaluate(policy, {**kw, "start": [0, 0]}, targets=targets, episodes=episodes, seed=11, keep_rollouts=True)
+    rand = evaluate(policy, kw, targets=["random"], episodes=pairs, seed=12, keep_rollouts=True)
+    return {"targets": fixed["targets"] | rand["targets"], "rollouts": fixed["rollouts"] | rand["rollouts"]}
+
+
+def rows(result: dict) -> dict[str, dict]:
+    """The kept eval.json fields per target, with the shield's intervention rate where it was worn."""
     keep = (*KEEP, "shield_decisions", "shield_interventions", "shield_unresolved")
-    return {key: {k: row[k] for k in keep if k in row} for key, row in {**fixed, **rand}.items()}
+    out = {key: {k: row[k] for k in keep if k in row} for key, row in result["targets"].items()}
+    for row in out.values():
+        if row.get("shield_decisions"):
+            row["intervention_rate"] = round(row["shield_interventions"] / row["shield_decisions"], 5)
+    return out
+
+
+def paired(plain: dict, shielded: dict) -> dict[str, dict]:
+    """Per target, over the episodes both policies finished (same seeds, so the same start/target pairs):
+    the mean per-episode SPL of each and the mean path-length change of the shielded one."""
+    out = {}
+    for key, a in plain["rollouts"].items():
+        b = shielded["rollouts"][key]
+        both = a["success"] & b["success"] & torch.isfinite(a["optimal_path_length"])
+        n = int(both.sum())
+        if n == 0:
+            out[key] = {"both_success": 0}
+            continue
+        opt = a["optimal_path_length"][both]
+        spl_a = (opt / torch.maximum(a["path_length"][both], opt)).mean()
+        spl_b = (opt / torch.maximum(b["path_length"][both], opt)).mean()
+        change = (b["path_length"][both] / a["path_length"][both] - 1).mean()
+        out[key] = {"both_success": n, "spl_plain": round(float(spl_a), 4), "spl_shielded": round(float(spl_b), 4),
+                    "spl_change": round(float(spl_b - spl_a), 4), "path_change": round(float(change), 5)}  # fmt: skip
+    return out
 
 
 def decision_ms(policy: object, n: int = 1024, repeats: int = 30) -> float:
@@ -63,8 +93,10 @@ def main() -> None:
     out: dict[str, object] = {"benchmark": "shield", "checkpoint": str(args.checkpoint), "episodes": args.episodes}
     out["pairs"] = args.pairs
     with torch.no_grad():
-        out["plain"] = rows(actor, kw, targets, args.episodes, args.pairs)
-        out["shielded"] = rows(SafetyShield(actor), kw, targets, args.episodes, args.pairs)
+        plain = evaluate_all(actor, kw, targets, args.episodes, args.pairs)
+        shielded = evaluate_all(SafetyShield(actor), kw, targets, args.episodes, args.pairs)
+        out["plain"], out["shielded"] = rows(plain), rows(shielded)
+        out["where_both_succeed"] = paired(plain, shielded)
         out["decision_ms_1024_robots"] = {"plain": decision_ms(actor), "shielded": decision_ms(SafetyShield(actor))}
     print(json.dumps(out, indent=1))
 

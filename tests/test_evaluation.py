@@ -16,7 +16,7 @@ import rsac_rl.evaluation.evaluate as evaluate_mod
 from rsac_rl.analysis.figures import OUTCOME_COLORS, draw_episode, plot_path_grid, plot_paths
 from rsac_rl.envs import FieldEnv
 from rsac_rl.evaluation.evaluate import evaluate
-from rsac_rl.evaluation.metrics import summarize
+from rsac_rl.evaluation.metrics import STUCK_WINDOW, stuck, summarize
 from rsac_rl.evaluation.rollout import record_episodes, rollout
 from rsac_rl.planning.expert import EnvBoundExpert, ExpertPolicy
 
@@ -60,10 +60,12 @@ def test_rollout_freezes_an_episode_at_its_end():
     assert float(res["positions"][0, -1, 0]) < 60.0 + 1e-4  # held where the step began, outside the box
 
 
-def _episodes(success, collision, path, steps) -> TensorDict:
+def _episodes(success, collision, path, steps, positions=None) -> TensorDict:
     n = len(success)
     return TensorDict(
         {
+            "target": torch.full((n, 2), 100.0),
+            "positions": torch.zeros(n, 3, 2) if positions is None else positions,
             "success": torch.tensor(success),
             "collision": torch.tensor(collision),
             "out_of_field": torch.tensor([False] * (n - 1) + [True]),
@@ -91,6 +93,16 @@ def test_metrics_by_hand():
     assert row["mean_reward_sum"] == 1.5
     none = summarize(_episodes([False], [False], [10.0], [5]), torch.tensor([float("inf")]))
     assert none["spl"] is None and none["optimality_ratio"] is None and none["mean_steps"] is None
+
+
+def test_stuck_timeouts_told_apart_from_slow_ones():
+    T = STUCK_WINDOW + 20  # a target at (100, 100); all three episodes time out
+    toward = torch.linspace(0, 90, T + 1)[:, None].expand(-1, 2)  # walks ~127 units closer: still progressing
+    still = torch.full((T + 1, 2), 50.0)  # pressed against something: never moves
+    jitter = 50.0 + 3.0 * (torch.arange(T + 1) % 2)[:, None].expand(-1, 2).float()  # oscillates in place
+    res = _episodes([False] * 3, [False] * 3, [1.0] * 3, [T] * 3, positions=torch.stack([toward, still, jitter]))
+    assert stuck(res).tolist() == [False, True, True]
+    assert summarize(res, torch.full((3,), 200.0))["stuck_rate"] == pytest.approx(2 / 3, abs=1e-4)
 
 
 def test_evaluate_plans_once_per_target_and_keeps_that_optimum(monkeypatch):

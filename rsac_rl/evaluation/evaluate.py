@@ -7,9 +7,9 @@ episode counts.
 
 Metrics per target (``eval.json`` → ``targets`` → ``"x,y"`` or ``"random"``, see
 :mod:`rsac_rl.evaluation.metrics`): ``episodes``, ``success_rate``, ``collision_rate``,
-``out_of_field_rate``, ``timeout_rate``, ``mean_steps`` and ``mean_path_length`` (over successful
-episodes), ``optimal_path_length``, ``optimality_ratio``, ``spl``, ``unreachable``, ``mean_reward_sum``
-and ``target``.
+``out_of_field_rate``, ``timeout_rate``, ``stuck_rate`` (time-outs without progress), ``mean_steps`` and
+``mean_path_length`` (over successful episodes), ``optimal_path_length``, ``optimality_ratio``, ``spl``,
+``unreachable``, ``mean_reward_sum`` and ``target``.
 
 CLI: ``rsac-eval`` (:mod:`rsac_rl.cli.eval`).
 """

@@ -17,7 +17,13 @@ from tensordict import TensorDictBase
 from rsac_rl.envs import FieldEnv
 from rsac_rl.planning.visgraph import plan_batch
 
-__all__ = ["optimal_lengths", "summarize"]
+__all__ = ["STUCK_PROGRESS", "STUCK_WINDOW", "optimal_lengths", "stuck", "summarize"]
+
+#: A time-out is *stuck* when the robot got less than ``STUCK_PROGRESS`` units closer to its target over
+#: its last ``STUCK_WINDOW`` steps (pressed against a wall or an obstacle, or circling): the failure mode
+#: issue 14 asks to reduce, told apart from a robot that was still making its way when time ran out.
+STUCK_WINDOW = 100
+STUCK_PROGRESS = 5.0
 
 
 def optimal_lengths(res: TensorDictBase, env: FieldEnv) -> torch.Tensor:
@@ -36,6 +42,14 @@ def optimal_lengths(res: TensorDictBase, env: FieldEnv) -> torch.Tensor:
         goal_radius=env.goal_radius,
     )
     return plan.length.float()
+
+
+def stuck(res: TensorDictBase) -> torch.Tensor:
+    """``[N]`` bool: timed-out episodes whose robot made no progress (see :data:`STUCK_WINDOW`)."""
+    pos, tgt = res["positions"], res["target"]
+    k = min(STUCK_WINDOW, pos.shape[1] - 1)
+    progress = (pos[:, -1 - k] - tgt).norm(dim=-1) - (pos[:, -1] - tgt).norm(dim=-1)
+    return res["timeout"] & (progress < STUCK_PROGRESS)
 
 
 def summarize(res: TensorDictBase, optimal: torch.Tensor) -> dict[str, Any]:
@@ -59,6 +73,7 @@ def summarize(res: TensorDictBase, optimal: torch.Tensor) -> dict[str, Any]:
         "collision_rate": round(float(res["collision"].float().mean()), 4),
         "out_of_field_rate": round(float(res["out_of_field"].float().mean()), 4),
         "timeout_rate": round(float(res["timeout"].float().mean()), 4),
+        "stuck_rate": round(float(stuck(res).float().mean()), 4),
         "mean_steps": mean(torch.where(s, res["steps"].float(), nan)),
         "mean_path_length": mean(torch.where(s, p, nan)),
         "optimal_path_length": mean(torch.where(reachable, l, nan)),
