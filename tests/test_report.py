@@ -24,11 +24,24 @@ from rsac_rl.analysis.grouping import arm_config, group_runs
 from rsac_rl.analysis.paper_refs import ablation_label, paper_reference
 from rsac_rl.analysis.report_figures import first_episodes
 from rsac_rl.analysis.runs import Run, find_runs, load_rollouts, load_run
-from rsac_rl.analysis.stats import bootstrap_ci, curve_band
+from rsac_rl.analysis.stats import (
+    IQM_MIN_RUNS,
+    aggregate_ci,
+    bootstrap_ci,
+    curve_band,
+    performance_profile,
+    statistic_for,
+)
 from rsac_rl.analysis.tables import markdown_grid, markdown_table
 from rsac_rl.cli.report import main
 
-FIGURES = ("paths.png", "reward_curves.png", "td_error_curves.png")
+FIGURES = (
+    "paths.png",
+    "profiles.png",
+    "reward_curves.png",
+    "td_error_curves.png",
+    "td_error_per_step_curves.png",
+)
 
 
 def base_config(seed: int = 0, **over: Any) -> dict[str, Any]:
@@ -160,7 +173,32 @@ def assert_figures(out: Path, names=FIGURES) -> None:
         assert mpimg.imread(p).ndim == 3
 
 
-# --------------------------------------------------------------------------------------------- bootstrap CI
+# ------------------------------------------------------------------------------------------- rliable stats
+def rliable_direct(x: np.ndarray, fn, reps: int, seed: int):
+    """rliable called directly on one task ``[runs, 1]``, numpy's global RNG seeded like :mod:`stats` does."""
+    from rliable import library as rly
+
+    np.random.seed(seed)
+    point, ci = rly.get_interval_estimates({"x": x[:, None]}, lambda s: np.array([fn(s)]), reps=reps)
+    return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
+
+
+def test_bootstrap_ci_is_rliables_interval():
+    from rliable import metrics as rlm
+
+    few = np.array([3.0, 1.0, 4.0, 1.5])  # 4 < IQM_MIN_RUNS runs: mean
+    many = np.array([3.0, 1.0, 4.0, 1.5, 9.0, 2.6, 5.0])  # 7 runs: IQM
+    assert bootstrap_ci(few, n_resamples=500, seed=7) == rliable_direct(few, rlm.aggregate_mean, 500, 7)
+    assert bootstrap_ci(many, n_resamples=500, seed=7) == rliable_direct(many, rlm.aggregate_iqm, 500, 7)
+    assert bootstrap_ci(many, 500, seed=7, statistic="mean") == rliable_direct(many, rlm.aggregate_mean, 500, 7)
+    # deterministic per seed, and the caller's global numpy stream is left where it was
+    np.random.seed(123)
+    expected = np.random.rand()
+    np.random.seed(123)
+    assert bootstrap_ci(many, 200, seed=3) == bootstrap_ci(many, 200, seed=3) != bootstrap_ci(many, 200, seed=4)
+    assert np.random.rand() == expected
+
+
 def test_bootstrap_ci_hand_cases():
     # resample means of [1, 2, 3] lie in [1, 3]; all-1 / all-3 resamples have p = 1/27 > 2.5 % each
     assert bootstrap_ci([1.0, 2.0, 3.0]) == (2.0, 1.0, 3.0)
@@ -168,13 +206,52 @@ def test_bootstrap_ci_hand_cases():
     assert bootstrap_ci([4.0, 4.0, 4.0]) == (4.0, 4.0, 4.0)
     assert bootstrap_ci([2.0, None, float("nan"), 4.0])[0] == 3.0  # non-finite values dropped
     assert all(math.isnan(v) for v in bootstrap_ci([]))
-    assert bootstrap_ci([1, 5, 9, 2], seed=3) == bootstrap_ci([1, 5, 9, 2], seed=3)
-    # large normal sample: close to the normal-theory interval mean +- 1.96 sd / sqrt(n)
+    with pytest.raises(ValueError, match="statistic"):
+        bootstrap_ci([1.0, 2.0], statistic="median")
+    # large normal sample: the mean's interval is close to mean +- 1.96 sd / sqrt(n)
     x = np.random.default_rng(0).normal(10.0, 2.0, size=400)
-    m, lo, hi = bootstrap_ci(x, n_resamples=4000)
+    m, lo, hi = bootstrap_ci(x, n_resamples=4000, statistic="mean")
     half = 1.96 * x.std(ddof=1) / math.sqrt(x.size)
     assert m == pytest.approx(x.mean())
     assert lo == pytest.approx(m - half, abs=0.05) and hi == pytest.approx(m + half, abs=0.05)
+
+
+def test_iqm_from_five_runs_mean_below():
+    assert [statistic_for(n) for n in (1, 4, 5, 50)] == ["mean", "mean", "iqm", "iqm"] and IQM_MIN_RUNS == 5
+    # 4 runs: the mean (1 + 2 + 3 + 100) / 4; 5 runs: the IQM drops one run at each end, (2 + 3 + 4) / 3
+    assert bootstrap_ci([1.0, 2.0, 3.0, 100.0])[0] == pytest.approx(26.5)
+    assert bootstrap_ci([1.0, 2.0, 3.0, 4.0, 100.0])[0] == pytest.approx(3.0)
+    # 8 runs: trimming int(0.25 * 8) = 2 at each end leaves 2..5
+    assert bootstrap_ci([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 70.0])[0] == pytest.approx(3.5)
+    # over tasks: below 5 pooled runs the mean of the task means ((0 + 1) / 2 + 1) / 2 ...
+    m, lo, hi, stat, n = aggregate_ci([[0.0, 1.0], [1.0, None]])
+    assert (m, stat, n) == (pytest.approx(0.75), "mean", 3) and 0.5 <= lo <= m <= hi <= 1.0
+    # ... from 5 on the IQM of the pooled runs: sorted 0, 0, .2, .5, 1, 1, 1, 1 -> mean of .2, .5, 1, 1
+    m, lo, hi, stat, n = aggregate_ci([[0.0, 1.0, 1.0], [0.5, 0.2], [1.0, 0.0, 1.0]])
+    assert (m, stat, n) == (pytest.approx(0.675), "iqm", 8) and lo <= m <= hi
+    assert aggregate_ci([[2.0], [2.0, 2.0]])[:3] == (2.0, 2.0, 2.0)
+    assert aggregate_ci([[], [None]])[4] == 0
+
+
+def test_performance_profiles_hand_checked_on_three_runs():
+    from rliable import library as rly
+
+    taus = np.array([0.0, 0.4, 0.5, 0.9, 1.0])
+    succ = performance_profile([[0.0, 0.5, 1.0]], taus, n_resamples=300)
+    np.testing.assert_allclose(succ["profile"], [2 / 3, 2 / 3, 1 / 3, 1 / 3, 0.0])  # runs with success > tau
+    assert int(succ["n"]) == 3 and np.all(succ["lo"] <= succ["profile"]) and np.all(succ["profile"] <= succ["hi"])
+    # the same point values as rliable's own profile of the [3 runs, 1 task] score matrix
+    prof, _ = rly.create_performance_profile({"a": np.array([[0.0], [0.5], [1.0]])}, taus, reps=10)
+    np.testing.assert_allclose(succ["profile"], prof["a"])
+    # path ratio, lower is better: runs with ratio <= tau; the run with no successful episode never counts
+    ratio = performance_profile([[1.0, 1.2, None]], np.array([0.99, 1.0, 1.1, 1.2, 2.0]), lower_is_better=True)
+    np.testing.assert_allclose(ratio["profile"], [0.0, 1 / 3, 1 / 3, 2 / 3, 2 / 3])
+    # two targets pool their runs: 3 of 4 runs have success > 0.5
+    two = performance_profile([[1.0, 0.0], [0.75, 1.0]], np.array([0.5]), n_resamples=300, seed=1)
+    assert two["profile"][0] == pytest.approx(0.75) and two["hi"][0] == 1.0
+    assert performance_profile([[0.9, 0.1, 0.5]], taus, n_resamples=300, seed=2)["lo"].tolist() == (
+        performance_profile([[0.9, 0.1, 0.5]], taus, n_resamples=300, seed=2)["lo"].tolist()
+    )
 
 
 def test_curve_band_interpolates_onto_a_common_grid():
@@ -184,10 +261,53 @@ def test_curve_band_interpolates_onto_a_common_grid():
     assert band["x"][0] == 0 and band["x"][-1] == 10
     np.testing.assert_allclose(band["mean"], band["x"] + 1.0)
     assert np.all(band["lo"] <= band["mean"]) and np.all(band["hi"] >= band["mean"])
-    assert np.all(band["n"] == 2)
+    assert np.all(band["n"] == 2) and not band["iqm"].any()
     one = curve_band([a])
     np.testing.assert_allclose(one["lo"], one["mean"])
     assert curve_band([np.zeros((0, 2))])["x"].size == 0
+
+
+def test_curve_band_is_rliable_per_point():
+    from rliable import library as rly
+    from scipy.stats import trim_mean
+
+    rng = np.random.default_rng(0)
+    steps = np.arange(5.0)
+    ys = rng.normal(size=(6, 5))
+    band = curve_band([np.column_stack([steps, y]) for y in ys], n_points=5, n_resamples=400, seed=3)
+    # 6 runs per point: the IQM (25 % trimmed mean) per point, and rliable's per-point stratified interval
+    np.random.seed(3)
+    _, ci = rly.get_interval_estimates({"x": ys}, lambda s: trim_mean(s, 0.25, axis=0), reps=400)
+    assert band["iqm"].all() and np.all(band["n"] == 6)
+    np.testing.assert_allclose(band["mean"], trim_mean(ys, 0.25, axis=0))
+    np.testing.assert_allclose(band["lo"], ci["x"][0])
+    np.testing.assert_allclose(band["hi"], ci["x"][1])
+    # a run that covers only part of the grid: fewer runs (mean) where it is missing
+    short = np.column_stack([steps[:3], ys[0, :3]])
+    mixed = curve_band([short, *(np.column_stack([steps, y]) for y in ys[1:4])], n_points=5, n_resamples=200)
+    assert mixed["n"].tolist() == [4, 4, 4, 3, 3] and not mixed["iqm"].any()
+    np.testing.assert_allclose(mixed["mean"][3:], ys[1:4, 3:].mean(axis=0))
+
+
+def test_td_step_scale_is_the_discount_sum_of_the_n_step_return(tmp_path, monkeypatch):
+    import rsac_rl.analysis.figures as figs
+    from rsac_rl.analysis.report_figures import curve_figure, td_step_scale
+
+    runs = [
+        Run(tmp_path / str(n), OmegaConf.create(base_config(0, **{"algo.n_step": n, "algo.gamma": 0.9})), {})
+        for n in (1, 5)
+    ]
+    assert td_step_scale(runs[0]) == 1.0
+    assert td_step_scale(runs[1]) == pytest.approx(1 + 0.9 + 0.81 + 0.729 + 0.6561)
+    assert td_step_scale(Run(tmp_path, OmegaConf.create({}), {})) == 1.0  # no config: 1-step
+    for r in runs:
+        r.curves = {"train/td_error": np.array([[100.0, 4.0], [200.0, 2.0]])}
+    seen = {}
+    monkeypatch.setattr(figs, "plot_curve_bands", lambda groups, path, *a, **k: seen.update(groups) or path)
+    curve_figure(group_runs(runs), "train/td_error", tmp_path / "x.png", "TD", scale=td_step_scale, n_resamples=50)
+    means = {s["label"].split(" (")[0]: s["mean"].tolist() for s in seen["Static obstacles"]}
+    assert means["algo.n_step=1"] == [4.0, 2.0]
+    assert means["algo.n_step=5"] == pytest.approx([4.0 / 4.0951, 2.0 / 4.0951])
 
 
 # ------------------------------------------------------------------------------------------------ grouping
@@ -330,11 +450,44 @@ def test_table_values_mean_ci_and_paper_column(tmp_path):
     row2 = rows_of(data, "R-SAC", "200,400")
     assert row2["paper"]["steps"] == paper.RSAC_STATIC["200,400"][0] and row2["paper"]["source"] == "Table 3"
     md = (out / "report.md").read_text()
-    assert f"| (500, 500) | R-SAC | 3 | {np.mean(steps):.1f} [" in md
+    assert f"| (500, 500) | R-SAC | 3 | mean | {np.mean(steps):.1f} [" in md
     assert "| 171 | 860.87 | Tables 3, 4, 7 | 712.92 |" in md
-    assert "| (200, 400) | R-SAC | 3 | 131.0 [" in md
+    assert "| (200, 400) | R-SAC | 3 | mean | 131.0 [" in md
     assert md.index("(500, 500) | R-SAC") < md.index("(200, 400) | R-SAC")  # the paper's target order
     assert "optimum − `env.goal_radius`" in md  # the goal-disk note
+    assert_figures(out)
+
+
+def test_five_seeds_report_the_iqm_and_aggregate_over_targets(tmp_path):
+    steps = [170.0, 400.0, 172.0, 180.0, 171.0]  # IQM: sorted, drop one at each end: (171 + 172 + 180) / 3
+    for s, st in enumerate(steps):
+        rows = {"500,500": eval_row(st, 5.0 * st), "200,400": eval_row(None, None, 0.0, target=(200, 400))}
+        if s == 4:
+            rows["200,400"] = eval_row(130.0, 650.0, target=(200, 400))
+        make_run(tmp_path / "s" / str(s), base_config(seed=s), rows)
+    out = tmp_path / "o"
+    assert main([str(tmp_path / "s"), "--out", str(out), "--resamples", "300"]) == 0
+    data = report_json(out)
+    cell = rows_of(data, "R-SAC")["metrics"]["steps"]
+    assert cell["stat"] == "iqm" and cell["n"] == 5 and cell["mean"] == pytest.approx((171 + 172 + 180) / 3)
+    one = rows_of(data, "R-SAC", "200,400")["metrics"]
+    assert one["steps"]["stat"] == "mean" and one["steps"]["n"] == 1 and one["success_rate"]["stat"] == "iqm"
+    md = (out / "report.md").read_text()
+    assert f"| (500, 500) | R-SAC | 5 | IQM | {(171 + 172 + 180) / 3:.1f} [" in md
+    assert "| (200, 400) | R-SAC | 5 | IQM | 130.0 (1/5) (mean) |" in md
+    # aggregate over the 2 targets: 10 (run, target) success scores (five 1s, four 0s, one 1) -> IQM
+    (agg,) = data["aggregates"]
+    succ, ratio = agg["metrics"]["success_rate"], agg["metrics"]["optimality_ratio"]
+    assert (agg["targets"], agg["runs"], succ["stat"], succ["n"]) == (2, 10, "iqm", 10)
+    from scipy.stats import trim_mean
+
+    assert succ["mean"] == pytest.approx(trim_mean([1.0] * 6 + [0.0] * 4, 0.25))
+    ratios = [5.0 * st / (paper.OPTIMAL_LENGTH["500,500"] - 5.0) for st in steps]
+    ratios.append(650.0 / (paper.OPTIMAL_LENGTH["200,400"] - 5.0))
+    assert ratio["n"] == 6 and ratio["mean"] == pytest.approx(trim_mean(ratios, 0.25))
+    assert "### Aggregate over targets" in md and f"| R-SAC | 2 | 10 | IQM {succ['mean']:.2f} [" in md
+    assert "IQM** (interquartile mean" in md and "from 5 values on" in md  # the rule, stated
+    assert "(profiles.png)" in md and "(td_error_per_step_curves.png)" in md
     assert_figures(out)
 
 
@@ -343,8 +496,8 @@ def test_one_seed_prints_plain_values_and_missing_success(tmp_path):
     make_run(tmp_path / "b", base_config(seed=0, **{"algo.n_step": 1}), {"500,500": eval_row(None, None, 0.0)})
     assert main([str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "o")]) == 0
     md = (tmp_path / "o" / "report.md").read_text()
-    assert "| (500, 500) | algo.n_step=5 | 1 | 150.0 | 760.50 | 171 | 860.87 |" in md
-    assert "| (500, 500) | algo.n_step=1 | 1 | — | — | 174 | 876.42 | Table 7 |" in md
+    assert "| (500, 500) | algo.n_step=5 | 1 | mean | 150.0 | 760.50 | 171 | 860.87 |" in md
+    assert "| (500, 500) | algo.n_step=1 | 1 | mean | — | — | 174 | 876.42 | Table 7 |" in md
 
 
 def test_ablation_report_uses_paper_labels_and_table7(tmp_path):
@@ -369,7 +522,7 @@ def test_ablation_report_uses_paper_labels_and_table7(tmp_path):
         assert (row["paper"]["steps"], row["paper"]["path_length"]) == (s, p)
         assert row["metrics"]["steps"]["mean"] == pytest.approx(175.5)
     md = (tmp_path / "m" / "report.md").read_text()
-    assert "| (500, 500) | w/o Expert Experience | 2 | 175.5 [175.0, 176.0] |" in md
+    assert "| (500, 500) | w/o Expert Experience | 2 | mean | 175.5 [175.0, 176.0] |" in md
     assert_figures(tmp_path / "m")
 
 
@@ -392,8 +545,10 @@ def test_compare_static_and_dynamic_sections(tmp_path):
     assert rows_of(data, "R-SAC", section="dynamic")["paper"]["source"] == "Tables 5, 6"
     md = (out / "report.md").read_text()
     assert md.index("## Static obstacles") < md.index("## Dynamic obstacles")
-    assert_figures(out, ("paths_static.png", "paths_dynamic.png", "reward_curves.png", "td_error_curves.png"))
-    assert not (out / "paths.png").exists()
+    per_section = [f"{k}_{s}.png" for k in ("paths", "profiles") for s in ("static", "dynamic")]
+    assert_figures(out, (*per_section, "reward_curves.png", "td_error_curves.png", "td_error_per_step_curves.png"))
+    assert not (out / "paths.png").exists() and not (out / "profiles.png").exists()
+    assert md.index("(profiles_static.png)") < md.index("## Dynamic obstacles") < md.index("(profiles_dynamic.png)")
 
 
 def test_target_sweep_is_one_arm_with_a_row_per_target(tmp_path):

@@ -1,5 +1,6 @@
 """rsac_rl.analysis.sweeps on the committed real demo sweep (``benchmarks/results/demo_sweep``, a tiny
-``+experiment=ablation`` multirun): its layout and tags, tables with bootstrap CIs, curve endpoints."""
+``+experiment=ablation`` multirun): its layout and tags, tables with rliable CIs, performance profiles, curve
+endpoints."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from omegaconf import OmegaConf
 from rsac_rl import paper
 from rsac_rl.analysis.grouping import group_runs
 from rsac_rl.analysis.report import build_report
+from rsac_rl.analysis.report_figures import profile_data, td_step_scale
 from rsac_rl.analysis.runs import REWARD_METRIC, TD_METRIC, Run, find_runs, load_curves, load_rollouts, load_run
 from rsac_rl.analysis.stats import bootstrap_ci
 from rsac_rl.analysis.sweeps import (
@@ -87,7 +89,7 @@ def test_demo_eval_rows_agree_with_their_rollouts():
             assert (np.diff(curves[REWARD_METRIC][:, 0]) > 0).all() and (curves[TD_METRIC][:, 1] >= 0).all()
 
 
-def test_final_metrics_are_bootstrap_cis_over_the_seeds(sections):
+def test_final_metrics_are_rliable_cis_over_the_seeds(sections):
     rows = final_metrics(sections, metrics=("success_rate", "steps"))
     targets = {t for a in sections[0].arms for r in a.runs for t in r.targets}
     assert len(rows) == 4 * len(targets) * 2
@@ -114,6 +116,47 @@ def test_report_of_the_demo_sweep_compares_with_table7(tmp_path):
         a: v for a, v in paper.ABLATION.items() if a != "Full"
     }
     assert refs["Full"]["source"] == "Tables 3, 4, 7"
+    # the rliable additions: profiles, the per-step TD-error curves, the aggregate over the 3 targets
+    for name in (
+        "paths.png",
+        "profiles.png",
+        "reward_curves.png",
+        "td_error_curves.png",
+        "td_error_per_step_curves.png",
+    ):
+        assert (tmp_path / name).stat().st_size > 1000, name
+    assert data["figures"]["train/td_error_per_step"] == "td_error_per_step_curves.png"
+    assert data["figures"]["profiles_static"] == "profiles.png" and data["iqm_min_runs"] == 5
+    md = (tmp_path / "report.md").read_text()
+    assert "![performance profiles](profiles.png)" in md and "![TD error / S_n](td_error_per_step_curves.png)" in md
+    agg = {r["arm"]: r["metrics"]["success_rate"] for r in data["aggregates"]}
+    assert all(a["n"] == 6 and a["stat"] == "iqm" for a in agg.values())  # 2 seeds x 3 targets
+    # Full: of its 6 (run, target) scores only seed 1 at (500, 500) is 1, five are 0: IQM 0, the CI reaches above
+    assert agg["Full"]["mean"] == 0.0 and agg["Full"]["hi"] > 0.0
+
+
+def test_demo_profiles_count_the_runs(sections):
+    (sec,) = sections
+    success, ratio = profile_data(sec, n_resamples=100)
+    by_arm = {s["label"].split(" (")[0]: s for s in success["series"]}
+    for arm in sec.arms:
+        scores = [r.targets[t]["success_rate"] for r in arm.runs for t in r.targets]
+        prof = by_arm[arm.label]
+        assert int(prof["n"]) == len(scores) == 6
+        np.testing.assert_allclose(prof["profile"], [np.mean(np.array(scores) > t) for t in prof["tau"]])
+    full = next(s for s in ratio["series"] if s["label"].startswith("Full"))
+    # one run x target with a ratio (Full, seed 1, (500, 500)): 1/6 of them at or below it, 0 below
+    r = next(
+        run.targets["500,500"]["optimality_ratio"]
+        for a in sec.arms
+        if a.label == "Full"
+        for run in a.runs
+        if run.targets["500,500"]["optimality_ratio"] is not None
+    )
+    assert full["profile"][full["tau"] >= r].tolist() == pytest.approx([1 / 6] * int((full["tau"] >= r).sum()))
+    assert np.all(full["profile"][full["tau"] < r] == 0.0)
+    scales = {a.label: td_step_scale(a.runs[0]) for a in sec.arms}
+    assert scales["w/o Multi-step TD-error"] == 1.0 and scales["Full"] == pytest.approx((1 - 0.99**5) / 0.01)
 
 
 def _run(tmp: Path, name: str, n_step: int, seed: int, reward: np.ndarray) -> Run:

@@ -1,5 +1,5 @@
-"""Figures: evaluated paths over the obstacles (like the paper's Figs. 7, 8, 10, 11) and training curves with
-confidence bands (Figs. 9, 12-16).
+"""Figures: evaluated paths over the obstacles (like the paper's Figs. 7, 8, 10, 11), training curves with
+confidence bands (Figs. 9, 12-16) and performance profiles (rliable's score distributions with their bands).
 
 Every episode is drawn by :func:`draw_episode`; figures are plain :class:`matplotlib.figure.Figure` objects
 (no pyplot, no backend switch), so importing this module leaves a notebook's backend alone.
@@ -19,7 +19,15 @@ from matplotlib.patches import Rectangle
 from rsac_rl.analysis.episodes import OUTCOME_COLORS, outcome_of
 from rsac_rl.planning.visgraph import shortest_path
 
-__all__ = ["OUTCOME_COLORS", "draw_episode", "draw_field", "plot_curve_bands", "plot_path_grid", "plot_paths"]
+__all__ = [
+    "OUTCOME_COLORS",
+    "draw_episode",
+    "draw_field",
+    "plot_curve_bands",
+    "plot_path_grid",
+    "plot_paths",
+    "plot_performance_profiles",
+]
 
 
 def draw_field(ax: Any, obstacles: Any, width: float, height: float, color: str = "0.45") -> None:
@@ -239,6 +247,52 @@ def plot_curve_bands(
         ax.set_title(title, fontsize=9)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        if series:
+            ax.legend(fontsize=7)
+    if suptitle:
+        fig.suptitle(textwrap.fill(suptitle, 55 * n), fontsize=10)
+    fig.savefig(path)
+    return path
+
+
+def plot_performance_profiles(
+    panels: list[dict[str, Any]],
+    path: str | Path,
+    suptitle: str | None = None,
+) -> Path:
+    """Performance profiles, one panel each, drawn like ``rliable.plot_utils.plot_performance_profiles``
+    (line per arm, shaded 95 % band) on a plain :class:`~matplotlib.figure.Figure`.
+
+    Args:
+        panels: ``{"title", "xlabel", "ylabel", "series": [{"label", "tau", "profile", "lo", "hi"}]}`` with
+            1-D arrays of one length per series (from :func:`rsac_rl.analysis.stats.performance_profile`);
+            an empty ``series`` draws a panel that says there is no data.
+        path: the PNG to write.
+        suptitle: the figure's title.
+
+    Returns the written PNG path.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    n = max(1, len(panels))
+    fig = Figure(figsize=(5.0 * n, 3.8), dpi=100, layout="constrained")
+    axes = fig.subplots(1, n, squeeze=False)[0]
+    for ax, panel in zip(axes, panels or [{"title": "", "series": []}], strict=False):
+        series = panel.get("series", [])
+        if not series:
+            ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes)
+        for i, s in enumerate(series):
+            color = f"C{i % 10}"
+            tau, prof = np.asarray(s["tau"], float), np.asarray(s["profile"], float)
+            ls = ("-", "--", "-.", ":")[i % 4]  # arms on the same profile (e.g. all at 0) stay visible
+            ax.plot(tau, prof, ls=ls, color=color, lw=1.8, label=s["label"], drawstyle="steps-post")
+            ax.fill_between(tau, s["lo"], s["hi"], color=color, alpha=0.15, lw=0, step="post")
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_yticks([0.0, 0.25, 0.5, 0.75, 1.0])
+        ax.set_title(panel.get("title", ""), fontsize=9)
+        ax.set_xlabel(panel.get("xlabel", r"$\tau$"))
+        ax.set_ylabel(panel.get("ylabel", r"fraction of runs with score $> \tau$"), fontsize=8)
         ax.grid(alpha=0.3)
         if series:
             ax.legend(fontsize=7)

@@ -6,16 +6,22 @@ by their ``experiment`` / ``arm`` tags and into sections by field mode (:mod:`rs
 
 :func:`build_report` writes into ``out``:
 
-- ``report.md``: the arms; per section a steps / path-length table (mean and 95 % bootstrap CI over seeds,
-  the paper's numbers and the exact optimum beside them) and an outcome / path-quality table (success,
-  collision, out-of-field and timeout rates, optimality ratio, SPL); the figures; the list of runs.
-- ``report.json``: the same numbers, machine-readable (``rows``: one per section x target x arm).
+- ``report.md``: the arms; per section a steps / path-length table (the mean over seeds, the IQM from
+  :data:`~rsac_rl.analysis.stats.IQM_MIN_RUNS` seeds on, with rliable's stratified-bootstrap 95 % CI; the
+  paper's numbers and the exact optimum beside them), an outcome / path-quality table (success, collision,
+  out-of-field and timeout rates, optimality ratio, SPL) and, where arms have several targets, the
+  aggregate over targets; the figures; the list of runs.
+- ``report.json``: the same numbers, machine-readable (``rows``: one per section x target x arm;
+  ``aggregates``: one per section x arm).
 - ``paths.png`` (``paths_static.png`` and ``paths_dynamic.png`` when both field modes are present): one
   row per arm, one panel per target, the first evaluation episode of the arm's first run (lowest seed)
   over the obstacles (dynamic: obstacles at the last step, start positions dashed), like Figs. 7/8/10/11.
-- ``reward_curves.png`` (``train/episode_reward``) and ``td_error_curves.png`` (``train/td_error``): per arm
-  the mean over seeds on a common step grid with a 95 % bootstrap band, one panel per field mode, like
-  Figs. 9/12/13/15 and 14/16.
+- ``profiles.png`` (``profiles_static.png`` / ``profiles_dynamic.png``): rliable performance profiles per
+  arm, the fraction of (run, target) evaluations with success rate > tau and with optimality ratio <= tau.
+- ``reward_curves.png`` (``train/episode_reward``), ``td_error_curves.png`` (``train/td_error``) and
+  ``td_error_per_step_curves.png`` (the TD error divided by each run's
+  :func:`~rsac_rl.analysis.report_figures.td_step_scale`): per arm the mean (IQM) over seeds on a common
+  step grid with rliable's per-point 95 % band, one panel per field mode, like Figs. 9/12/13/15 and 14/16.
 
 The console script is :mod:`rsac_rl.cli.report`.
 """
@@ -32,10 +38,11 @@ from typing import Any
 import numpy as np
 
 from rsac_rl.analysis.grouping import Section, differing_keys, fmt_value, group_runs
-from rsac_rl.analysis.report_figures import curve_figure, path_figure
+from rsac_rl.analysis.report_figures import curve_figure, path_figure, profile_figure, td_step_scale
 from rsac_rl.analysis.runs import REWARD_METRIC, TD_METRIC, Run, find_runs, load_run
-from rsac_rl.analysis.summary import summarize_section, target_order
-from rsac_rl.analysis.tables import MISSING, markdown_grid, quality_table, steps_table, target_title
+from rsac_rl.analysis.stats import IQM_MIN_RUNS
+from rsac_rl.analysis.summary import aggregate_section, summarize_section, target_order
+from rsac_rl.analysis.tables import MISSING, aggregate_table, markdown_grid, quality_table, steps_table, target_title
 
 log = logging.getLogger(__name__)
 
@@ -48,10 +55,19 @@ ARM_TABLE_KEYS = ("experiment", "arm", "algo.name", "algo.n_step", "model.residu
 
 _HOW_TO_READ = """How to read the tables:
 
-- **Steps** and **Path length**: each run's mean over its *successful* evaluation episodes; the cell is \
-the mean over seeds and, with two or more seeds, its 95 % percentile-bootstrap CI ({n_resamples} \
-resamples) as `mean [lo, hi]`; `(k/n)`: only k of the n seeds reached the target. Rates, optimality \
-ratio and SPL are aggregated over seeds the same way.
+- **Statistics** (rliable, Agarwal et al. 2021): a cell aggregates its seeds by the **mean** when it has \
+fewer than {iqm_min} values and by the **IQM** (interquartile mean: the mean of the middle 50 %, \
+`rliable.metrics.aggregate_iqm`) from {iqm_min} values on; **Stat** names the row's statistic, a cell \
+whose own count (`(k/n)`) gives the other one says so. With two or more values the cell shows \
+`point [lo, hi]`: the 95 % percentile interval of `rliable.library.get_interval_estimates` \
+({n_resamples} stratified-bootstrap resamples of the runs within each target, numpy seed {seed}).
+- **Steps** and **Path length**: each run's mean over its *successful* evaluation episodes; the cell \
+aggregates them over seeds; `(k/n)`: only k of the n seeds reached the target. Rates, optimality ratio \
+and SPL are aggregated over seeds the same way.
+- **Aggregate over targets** (sections whose arms have several targets): per arm all (run, target) \
+scores of success rate, optimality ratio (runs with a successful episode only) and SPL, the mean of the \
+per-target means or, from {iqm_min} pooled scores on, the IQM of the pooled scores; the CI resamples runs \
+within each target.
 - **Paper**: the paper's R-SAC numbers per target (Table 3 static, Table 5 dynamic), DQN / D3QN / R-SAC \
 at (500, 500) (Tables 4 / 6) and the ablation arms (Table 7, static, (500, 500)); `—` where the paper \
 has no number for that arm. The paper reports a single run.
@@ -143,35 +159,81 @@ def _paths_lines(sec: Section, name: str) -> list[str]:
 
 
 def _section_lines(
-    sec: Section, rows: list[dict[str, Any]], out_dir: Path, name: str, figures: dict[str, str]
+    sec: Section,
+    rows: tuple[list[dict[str, Any]], list[dict[str, Any]]],
+    out_dir: Path,
+    names: dict[str, str],
+    figures: dict[str, str],
+    **bs: int,
 ) -> list[str]:
-    lines = [f"## {sec.title}", "", "### Steps and path length (the paper's Tables 3-7)", "", steps_table(rows), ""]
-    lines += ["### Outcomes and path quality", "", quality_table(rows), ""]
+    cells, aggregates = rows
+    lines = [f"## {sec.title}", "", "### Steps and path length (the paper's Tables 3-7)", "", steps_table(cells), ""]
+    lines += ["### Outcomes and path quality", "", quality_table(cells), ""]
+    if any(len({t for r in a.runs for t in r.targets}) > 1 for a in sec.arms):
+        lines += ["### Aggregate over targets", "", aggregate_table(aggregates), ""]
     try:
-        path_figure(sec, out_dir / name)
+        profile_figure(sec, out_dir / names["profiles"], **bs)
+        figures[f"profiles_{sec.slug}"] = names["profiles"]
+        lines += _profile_lines(names["profiles"])
     except Exception as e:  # a figure must not cost the tables
+        log.exception("profile figure of %s failed", sec.slug)
+        lines += [f"Performance-profile figure failed: {e}", ""]
+    try:
+        path_figure(sec, out_dir / names["paths"])
+    except Exception as e:
         log.exception("path figure of %s failed", sec.slug)
         return [*lines, f"Path figure failed: {e}", ""]
-    figures[f"paths_{sec.slug}"] = name
-    return lines + _paths_lines(sec, name)
+    figures[f"paths_{sec.slug}"] = names["paths"]
+    return lines + _paths_lines(sec, names["paths"])
+
+
+def _profile_lines(name: str) -> list[str]:
+    return [
+        "### Performance profiles",
+        "",
+        f"![performance profiles]({name})",
+        "",
+        "rliable run-score profiles per arm over all (run, target) evaluations: left, the fraction with "
+        "success rate > τ; right, the fraction with optimality ratio (path length / optimum to the goal disk) "
+        "≤ τ, where a run with no successful episode has no ratio and counts as never ≤ τ. Bands: 95 % "
+        "stratified-bootstrap intervals (runs resampled within each target).",
+        "",
+    ]
+
+
+_TD_PER_STEP = (
+    "`train/td_error` divided by each run's n-step discount sum S_n = Σ_(k<n) γ^k = (1 − γ^n)/(1 − γ) "
+    "(`algo.n_step`, `algo.gamma`; S_1 = 1, S_5 = 4.90, S_10 = 9.56 at γ = 0.99), the scale of the n-step "
+    "return in the TD target, so that arms with different n compare per step of that return. `curves.json` "
+    "holds only the batch mean of the loss' per-sample |Q − (R_n + γ^k V)|, so this is an approximation: if "
+    "the n-step error were the discounted sum of n one-step errors of one sign, it would be their discounted "
+    "mean; with errors of mixed sign it understates the one-step error, and windows cut short by an episode "
+    "end (k < n) have a smaller S than S_n. The raw curves are above."
+)
 
 
 def _curve_lines(
     sections: Sequence[Section], out_dir: Path, smooth: int, n_resamples: int, seed: int, figures: dict[str, str]
 ) -> list[str]:
     lines = ["## Training curves", ""]
-    for metric, fname, ylabel, figs in (
-        (REWARD_METRIC, "reward_curves.png", "episode reward", "Figs. 9/12/13/15"),
-        (TD_METRIC, "td_error_curves.png", "TD error", "Figs. 14/16"),
+    for metric, fname, ylabel, figs, scale in (
+        (REWARD_METRIC, "reward_curves.png", "episode reward", "Figs. 9/12/13/15", None),
+        (TD_METRIC, "td_error_curves.png", "TD error", "Figs. 14/16", None),
+        (TD_METRIC, "td_error_per_step_curves.png", "TD error / S_n", "Figs. 14/16, per step", td_step_scale),
     ):
-        _, counts = curve_figure(sections, metric, out_dir / fname, ylabel, smooth, n_resamples, seed)
-        figures[metric] = fname
+        title = f"{metric} / S_n (per step of the n-step return)" if scale else None
+        _, counts = curve_figure(
+            sections, metric, out_dir / fname, ylabel, smooth, n_resamples, seed, scale=scale, title=title
+        )
+        figures[f"{metric}_per_step" if scale else metric] = fname
         missing = [k for k, v in counts.items() if v == 0]
         lines += [
             f"![{ylabel}]({fname})",
             "",
-            f"`{metric}` per arm (like the paper's {figs}): the mean over seeds on a common step grid (env frames "
-            "after pre-training; each seed's curve interpolated linearly) with a 95 % bootstrap band across seeds"
+            (_TD_PER_STEP + " " if scale else "")
+            + f"`{metric}` per arm (like the paper's {figs}): the mean over seeds (IQM from {IQM_MIN_RUNS} seeds "
+            "on) on a common step grid (env frames after pre-training; each seed's curve interpolated linearly) "
+            "with rliable's 95 % stratified-bootstrap band across seeds at each grid point"
             + (f"; each curve smoothed by a {smooth}-point moving average" if smooth > 1 else "")
             + "."
             + (f" No `{metric}` logged by: {', '.join(missing)}." if missing else ""),
@@ -240,15 +302,17 @@ def build_report(
         "",
         f"{len(runs)} run(s) in {n_arms} arm(s) from " + ", ".join(f"`{d}`" for d in dirs) + ".",
     ]
-    lines += ["", _HOW_TO_READ.format(n_resamples=n_resamples)]
+    lines += ["", _HOW_TO_READ.format(n_resamples=n_resamples, seed=seed, iqm_min=IQM_MIN_RUNS)]
     lines += _arms_lines(sections)
     all_rows: list[dict[str, Any]] = []
+    aggregates: list[dict[str, Any]] = []
     figures: dict[str, str] = {}
     for sec in sections:
-        rows = summarize_section(sec, n_resamples, seed)
+        rows, agg = summarize_section(sec, n_resamples, seed), aggregate_section(sec, n_resamples, seed)
         all_rows += rows
-        name = "paths.png" if len(sections) == 1 else f"paths_{sec.slug}.png"
-        lines += _section_lines(sec, rows, out_dir, name, figures)
+        aggregates += agg
+        names = {k: f"{k}.png" if len(sections) == 1 else f"{k}_{sec.slug}.png" for k in ("paths", "profiles")}
+        lines += _section_lines(sec, (rows, agg), out_dir, names, figures, n_resamples=n_resamples, seed=seed)
     lines += _curve_lines(sections, out_dir, smooth, n_resamples, seed, figures)
     lines += _runs_lines(runs, sections, out_dir)
     report = out_dir / "report.md"
@@ -256,8 +320,11 @@ def build_report(
     data = {
         "dirs": [str(d) for d in dirs],
         "n_resamples": n_resamples,
+        "seed": seed,
+        "iqm_min_runs": IQM_MIN_RUNS,
         "arms": _arm_records(sections),
         "rows": all_rows,
+        "aggregates": aggregates,
         "figures": figures,
     }
     (out_dir / "report.json").write_text(json.dumps(_json_safe(data), indent=1))

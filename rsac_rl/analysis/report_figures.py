@@ -1,24 +1,33 @@
 """The report's figures of sections of arms: the path grid (first evaluation episode per arm and target, like
-the paper's Figs. 7/8/10/11) and mean training curves with bootstrap bands (Figs. 9/12-16). Drawing is
-:mod:`rsac_rl.analysis.figures`; this module picks the data."""
+the paper's Figs. 7/8/10/11), training curves with rliable's per-point 95 % bands (Figs. 9/12-16; the TD
+error also per step of the n-step return, :func:`td_step_scale`) and performance profiles of success rate
+and optimality ratio. Drawing is :mod:`rsac_rl.analysis.figures`; this module picks the data."""
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from rsac_rl import paper
 from rsac_rl.analysis.grouping import Arm, Section
 from rsac_rl.analysis.runs import Run, load_rollouts
-from rsac_rl.analysis.stats import curve_band
-from rsac_rl.analysis.summary import target_order
+from rsac_rl.analysis.stats import IQM_MIN_RUNS, curve_band, performance_profile
+from rsac_rl.analysis.summary import METRIC_KEYS, target_order
 from rsac_rl.analysis.tables import target_title
 
 log = logging.getLogger(__name__)
 
-__all__ = ["curve_figure", "first_episodes", "path_figure"]
+__all__ = ["curve_figure", "first_episodes", "path_figure", "profile_figure", "td_step_scale"]
+
+#: Thresholds of the success-rate profile; the optimality-ratio profile spans 1 to the largest ratio (at most
+#: :data:`MAX_PROFILE_RATIO`) in :data:`PROFILE_POINTS` steps.
+SUCCESS_TAUS = np.linspace(0.0, 1.0, 101)
+MAX_PROFILE_RATIO = 3.0
+PROFILE_POINTS = 201
 
 
 def _field(run: Run | None) -> tuple[float, float, float]:
@@ -103,6 +112,17 @@ def path_figure(section: Section, path: Path) -> Path:
     )
 
 
+def td_step_scale(run: Run) -> float:
+    """``sum_{k<n} gamma**k = (1 - gamma**n) / (1 - gamma)`` of a run's ``algo.n_step`` (default 1) and
+    ``algo.gamma`` (default 0.99): the discounted step count of the n-step return in its TD target
+    (1 for 1-step TD). The windows that an episode end cuts short (k < n steps) have a smaller scale, which
+    ``curves.json`` does not record."""
+    algo = run.config.get("algo") if run.has_config else None
+    n = int((algo.get("n_step") if algo is not None else None) or 1)
+    gamma = float((algo.get("gamma") if algo is not None else None) or 0.99)
+    return float(n) if gamma == 1.0 else (1.0 - gamma**n) / (1.0 - gamma)
+
+
 def curve_figure(
     sections: Sequence[Section],
     metric: str,
@@ -112,9 +132,13 @@ def curve_figure(
     n_resamples: int = 2000,
     seed: int = 0,
     logy: bool = False,
+    scale: Callable[[Run], float] | None = None,
+    title: str | None = None,
 ) -> tuple[Path, dict[str, int]]:
-    """Write mean curves with 95 % bootstrap bands of ``metric`` (a ``curves.json`` key) per arm, one panel
-    per section, to ``path``. Returns the path and ``{"<section>/<arm label>": seeds with the metric}``."""
+    """Write per-arm curves of ``metric`` (a ``curves.json`` key) with rliable's per-point 95 % bands
+    (:func:`~rsac_rl.analysis.stats.curve_band`: the mean over seeds, the IQM from ``IQM_MIN_RUNS`` seeds
+    on), one panel per section, to ``path``; ``scale``: each run's values are divided by ``scale(run)``
+    first. Returns the path and ``{"<section>/<arm label>": seeds with the metric}``."""
     from rsac_rl.analysis.figures import plot_curve_bands
 
     groups: dict[str, list[dict[str, Any]]] = {}
@@ -122,13 +146,57 @@ def curve_figure(
     for sec in sections:
         series = []
         for a in sec.arms:
-            curves = [r.curves[metric] for r in a.runs if metric in r.curves and len(r.curves[metric])]
+            runs = [r for r in a.runs if metric in r.curves and len(r.curves[metric])]
+            curves = [r.curves[metric] / np.array([1.0, scale(r) if scale else 1.0]) for r in runs]
             band = curve_band(curves, smooth=smooth, n_resamples=n_resamples, seed=seed)
             counts[f"{sec.slug}/{a.label}"] = len(curves)
             if band["x"].size:
-                series.append({"label": f"{a.label} ({len(curves)} seed{'s' if len(curves) > 1 else ''})", **band})
+                stat = "IQM" if band["iqm"].any() else "mean"
+                label = f"{a.label} ({stat} of {len(curves)} seed{'s' if len(curves) > 1 else ''})"
+                series.append({"label": label, **band})
         groups[sec.title] = series
-    title = f"{metric}: mean over seeds, 95 % bootstrap band" + (
-        f", {smooth}-point moving average" if smooth > 1 else ""
+    title = (
+        (title or metric)
+        + f": mean (IQM from {IQM_MIN_RUNS} seeds on) over seeds, rliable 95 % band"
+        + (f", {smooth}-point moving average" if smooth > 1 else "")
     )
     return plot_curve_bands(groups, path, ylabel, suptitle=title, logy=logy), counts
+
+
+def _ratio_taus(values: Sequence[float | None]) -> np.ndarray:
+    finite = [float(v) for v in values if v is not None and np.isfinite(float(v))]
+    lo = min([1.0, *finite])
+    hi = min(max([1.05, *finite]), MAX_PROFILE_RATIO)
+    return np.linspace(lo, max(hi, lo + 0.05), PROFILE_POINTS)
+
+
+def profile_data(section: Section, n_resamples: int = 2000, seed: int = 0) -> list[dict[str, Any]]:
+    """The two profile panels of a section (see :func:`profile_figure`): ``[{"title", "xlabel", "ylabel",
+    "series": [{"label", "tau", "profile", "lo", "hi", "n"}]}]``, success rate then optimality ratio."""
+    panels = []
+    ratios = [r.targets[t].get("optimality_ratio") for a in section.arms for r in a.runs for t in r.targets]
+    for metric, taus, lower, ylabel in (
+        ("success_rate", SUCCESS_TAUS, False, r"fraction of runs with success rate $> \tau$"),
+        ("optimality_ratio", _ratio_taus(ratios), True, r"fraction of runs with path ratio $\leq \tau$"),
+    ):
+        series = []
+        for a in section.arms:
+            targets = target_order({t for r in a.runs for t in r.targets})
+            tasks = [[r.targets[t].get(METRIC_KEYS[metric]) for r in a.runs if t in r.targets] for t in targets]
+            prof = performance_profile(tasks, taus, lower, n_resamples=n_resamples, seed=seed)
+            if int(prof["n"]):
+                series.append({"label": f"{a.label} ({int(prof['n'])} run x target evaluations)", **prof})
+        title = f"{section.title}: {'success rate' if not lower else 'optimality ratio (path / optimum)'}"
+        panels.append({"title": title, "xlabel": r"$\tau$", "ylabel": ylabel, "series": series})
+    return panels
+
+
+def profile_figure(section: Section, path: Path, n_resamples: int = 2000, seed: int = 0) -> Path:
+    """Write the performance profiles of a section to ``path`` (two panels: the fraction of (run, target)
+    evaluations with success rate ``> tau``, and with optimality ratio ``<= tau``; a run with no successful
+    episode has no ratio and counts as never ``<= tau``), with rliable's stratified-bootstrap 95 % bands
+    (:func:`~rsac_rl.analysis.stats.performance_profile`). Returns ``path``."""
+    from rsac_rl.analysis.figures import plot_performance_profiles
+
+    title = f"{section.title}: performance profiles over runs x targets, rliable 95 % bands"
+    return plot_performance_profiles(profile_data(section, n_resamples, seed), path, suptitle=title)

@@ -1,5 +1,7 @@
 """Sweep exploration (for ``notebooks/sweep_results.ipynb``): per-run and end-of-training tables with
-bootstrap CIs over seeds, and a final-metric figure. Loading is :mod:`rsac_rl.analysis.runs`, grouping
+rliable's stratified-bootstrap 95 % CIs over seeds (the mean, the IQM from
+:data:`~rsac_rl.analysis.stats.IQM_MIN_RUNS` seeds on; :mod:`rsac_rl.analysis.stats`), and a final-metric
+figure. Loading is :mod:`rsac_rl.analysis.runs`, grouping
 :func:`rsac_rl.analysis.grouping.group_runs`, curve bands :func:`rsac_rl.analysis.report_figures.curve_figure`.
 
 Example (``benchmarks/results/demo_sweep`` is a small real ``+experiment=ablation`` multirun)::
@@ -24,7 +26,7 @@ from matplotlib.figure import Figure
 
 from rsac_rl.analysis.grouping import Section
 from rsac_rl.analysis.runs import REWARD_METRIC, find_runs
-from rsac_rl.analysis.stats import bootstrap_ci
+from rsac_rl.analysis.stats import IQM_MIN_RUNS, bootstrap_ci, statistic_for
 from rsac_rl.analysis.summary import METRIC_KEYS, summarize_section
 from rsac_rl.analysis.tables import format_ci
 
@@ -88,9 +90,10 @@ def final_metrics(
     n_resamples: int = 2000,
     seed: int = 0,
 ) -> list[dict[str, Any]]:
-    """End-of-training evaluation metrics per section x target x arm with 95 % bootstrap CIs over seeds
+    """End-of-training evaluation metrics per section x target x arm with rliable 95 % CIs over seeds
     (:func:`rsac_rl.analysis.summary.summarize_section`): rows ``{"section", "target", "arm", "seeds",
-    "metric", "mean", "lo", "hi", "n", "ci", "values"}`` (``ci``: ``"mean [lo, hi]"``; ``values``: the
+    "metric", "mean", "lo", "hi", "n", "stat", "ci", "values"}`` (``mean``: the point estimate, the IQM when
+    ``stat`` is ``"iqm"``; ``ci``: ``"mean [lo, hi]"``; ``values``: the
     per-seed numbers, None where a seed had none, e.g. no successful episode for ``steps``)."""
     out = []
     for sec in sections:
@@ -107,7 +110,7 @@ def final_metrics(
                         "arm": row["arm"],
                         "seeds": row["seeds"],
                         "metric": m,
-                        **{k: stat[k] for k in ("mean", "lo", "hi", "n")},
+                        **{k: stat[k] for k in ("mean", "lo", "hi", "n", "stat")},
                         "ci": format_ci(stat["mean"], stat["lo"], stat["hi"]),
                         "values": values,
                     }
@@ -134,8 +137,9 @@ def curve_endpoints(
     seed: int = 0,
 ) -> list[dict[str, Any]]:
     """Where each arm's training curve ended: per run the mean of ``metric`` over the last ``tail`` share of
-    its logged steps, then mean and 95 % bootstrap CI over seeds. Rows ``{"section", "arm", "metric",
-    "seeds", "mean", "lo", "hi", "ci", "values"}`` (``seeds``: runs that logged the metric).
+    its logged steps, then the mean (IQM from ``IQM_MIN_RUNS`` seeds on) and rliable's 95 % CI over seeds
+    (:func:`~rsac_rl.analysis.stats.bootstrap_ci`). Rows ``{"section", "arm", "metric", "seeds", "mean", "lo",
+    "hi", "stat", "ci", "values"}`` (``seeds``: runs that logged the metric).
 
     Raises:
         ValueError: ``tail`` is not in (0, 1].
@@ -156,6 +160,7 @@ def curve_endpoints(
                     "mean": m,
                     "lo": lo,
                     "hi": hi,
+                    "stat": statistic_for(len(values)),
                     "ci": format_ci(m, lo, hi),
                     "values": [round(v, 4) for v in values],
                 }
@@ -169,7 +174,8 @@ def plot_final_metrics(
     title: str | None = None,
 ) -> Figure:
     """One panel per metric (rows from :func:`final_metrics` or :func:`curve_endpoints`): per arm (and
-    target, section) the mean with its 95 % CI as an error bar and the per-seed values as dots."""
+    target, section) the point estimate (mean, IQM from ``IQM_MIN_RUNS`` seeds on) with its rliable 95 % CI
+    as an error bar and the per-seed values as dots."""
     names = list(metrics) if metrics is not None else list(dict.fromkeys(r["metric"] for r in rows))
     n = max(1, len(names))
     fig = Figure(figsize=(min(4.2 * n, 16.0), 3.6), dpi=100, layout="constrained")
@@ -192,5 +198,6 @@ def plot_final_metrics(
         ax.grid(alpha=0.3, axis="y")
         if not sel:
             ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes)
-    fig.suptitle(title or "mean over seeds, 95 % bootstrap CI (dots: seeds)", fontsize=9)
+    default = f"mean over seeds (IQM from {IQM_MIN_RUNS} on), rliable 95 % CI (dots: seeds)"
+    fig.suptitle(title or default, fontsize=9)
     return fig

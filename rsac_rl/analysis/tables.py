@@ -1,6 +1,7 @@
 """Markdown tables: the one table writer of the package (:func:`markdown_grid`), rows of dicts on top of it
-(:func:`markdown_table`, for notebooks and trajectory tables), and the report's two tables of
-:func:`~rsac_rl.analysis.summary.summarize_section` rows (:func:`steps_table`, :func:`quality_table`)."""
+(:func:`markdown_table`, for notebooks and trajectory tables), the report's two tables of
+:func:`~rsac_rl.analysis.summary.summarize_section` rows (:func:`steps_table`, :func:`quality_table`) and
+its table of :func:`~rsac_rl.analysis.summary.aggregate_section` rows (:func:`aggregate_table`)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,12 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from rsac_rl.analysis.stats import statistic_for
+
 __all__ = [
     "MISSING",
+    "STAT_NAMES",
+    "aggregate_table",
     "format_ci",
     "format_cell",
     "markdown_grid",
@@ -21,6 +26,8 @@ __all__ = [
 
 #: The cell of a missing value.
 MISSING = "—"
+#: How a statistic (:func:`rsac_rl.analysis.stats.statistic_for`) is named in the tables.
+STAT_NAMES = {"mean": "mean", "iqm": "IQM"}
 
 
 def markdown_grid(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
@@ -67,10 +74,11 @@ def format_ci(mean: float | None, lo: float | None, hi: float | None, spec: str 
     return f"{mean:{spec}} [{lo:{spec}}, {hi:{spec}}]"
 
 
-def format_cell(stat: Mapping[str, Any], nd: int, seeds: int | None = None) -> str:
-    """A summary metric ``{"mean", "lo", "hi", "n"}`` as ``mean [lo, hi]`` (95 % bootstrap CI over seeds) with
-    ``nd`` decimals, a plain ``mean`` for one seed, ``—`` for none; ``(k/n)`` appended when only ``k`` of
-    ``seeds`` seeds had a value."""
+def format_cell(stat: Mapping[str, Any], nd: int, seeds: int | None = None, row_stat: str | None = None) -> str:
+    """A summary metric ``{"mean", "lo", "hi", "n"[, "stat"]}`` as ``mean [lo, hi]`` (the point estimate and
+    its 95 % CI over seeds) with ``nd`` decimals, a plain ``mean`` for one seed, ``—`` for none; ``(k/n)``
+    appended when only ``k`` of ``seeds`` seeds had a value, and ``(mean)`` / ``(IQM)`` when the cell's
+    ``stat`` differs from its row's ``row_stat``."""
     n = stat["n"]
     if n == 0:
         return MISSING
@@ -81,54 +89,78 @@ def format_cell(stat: Mapping[str, Any], nd: int, seeds: int | None = None) -> s
     )
     if seeds is not None and n < seeds:
         s += f" ({n}/{seeds})"
+    if row_stat is not None and stat.get("stat", row_stat) != row_stat:
+        s += f" ({STAT_NAMES[stat['stat']]})"
     return s
 
 
+def _row_stat(r: Mapping[str, Any]) -> str:
+    return statistic_for(int(r["seeds"]))
+
+
 def steps_table(rows: Sequence[Mapping[str, Any]]) -> str:
-    """Markdown: Target | Arm | Seeds | Steps | Path length | Paper steps | Paper path length | Paper source |
-    Optimum (the paper's format, Tables 3-7, with our CI and the exact optimum)."""
+    """Markdown: Target | Arm | Seeds | Stat | Steps | Path length | Paper steps | Paper path length | Paper
+    source | Optimum (the paper's format, Tables 3-7, with our CI and the exact optimum; Stat: the row's
+    statistic over its seeds, mean or IQM)."""
     body = []
     for r in rows:
-        m, p = r["metrics"], r["paper"]
+        m, p, st = r["metrics"], r["paper"], _row_stat(r)
         body.append(
             [
                 target_title(r["target"]),
                 r["arm"],
                 r["seeds"],
-                format_cell(m["steps"], 1, r["seeds"]),
-                format_cell(m["path_length"], 2, r["seeds"]),
+                STAT_NAMES[st],
+                format_cell(m["steps"], 1, r["seeds"], st),
+                format_cell(m["path_length"], 2, r["seeds"], st),
                 MISSING if p is None else f"{p['steps']:g}",
                 MISSING if p is None else f"{p['path_length']:.2f}",
                 MISSING if p is None else p["source"],
                 _num(r["optimum"], 2),
             ]
         )
-    header = ["Target", "Arm", "Seeds", "Steps", "Path length", "Paper steps", "Paper path length", "Paper source"]
+    header = ["Target", "Arm", "Seeds", "Stat", "Steps", "Path length", "Paper steps", "Paper path length"]
+    header.append("Paper source")
     return markdown_grid([*header, "Optimum"], body)
 
 
 def quality_table(rows: Sequence[Mapping[str, Any]]) -> str:
-    """Markdown: Target | Arm | Seeds | Episodes | Success | Collision | Out of field | Timeout |
+    """Markdown: Target | Arm | Seeds | Stat | Episodes | Success | Collision | Out of field | Timeout |
     Optimality ratio | SPL | Optimum to goal disk | Paper ratio."""
     body = []
     for r in rows:
-        m, p = r["metrics"], r["paper"]
+        m, p, st = r["metrics"], r["paper"], _row_stat(r)
         ratio = f"{p['path_length'] / r['optimum']:.3f}" if p is not None and r["optimum"] else MISSING
         body.append(
             [
                 target_title(r["target"]),
                 r["arm"],
                 r["seeds"],
+                STAT_NAMES[st],
                 r["episodes"],
                 *(
-                    format_cell(m[k], 2)
+                    format_cell(m[k], 2, row_stat=st)
                     for k in ("success_rate", "collision_rate", "out_of_field_rate", "timeout_rate")
                 ),
-                format_cell(m["optimality_ratio"], 3, r["seeds"]),
-                format_cell(m["spl"], 3),
-                format_cell(m["optimal_path_length"], 2),
+                format_cell(m["optimality_ratio"], 3, r["seeds"], st),
+                format_cell(m["spl"], 3, row_stat=st),
+                format_cell(m["optimal_path_length"], 2, row_stat=st),
                 ratio,
             ]
         )
-    header = ["Target", "Arm", "Seeds", "Episodes", "Success", "Collision", "Out of field", "Timeout"]
+    header = ["Target", "Arm", "Seeds", "Stat", "Episodes", "Success", "Collision", "Out of field", "Timeout"]
     return markdown_grid([*header, "Optimality ratio", "SPL", "Optimum to goal disk (ours)", "Paper ratio"], body)
+
+
+def aggregate_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Markdown of :func:`~rsac_rl.analysis.summary.aggregate_section` rows: Arm | Targets | Runs x targets |
+    Success | Optimality ratio | SPL, each cell ``stat mean [lo, hi]`` (``stat``: mean or IQM) with ``(k/n)``
+    when only ``k`` of the ``n`` (run, target) pairs had a value."""
+    body = []
+    for r in rows:
+        cells = []
+        for k, nd in (("success_rate", 2), ("optimality_ratio", 3), ("spl", 3)):
+            c = r["metrics"][k]
+            cells.append(MISSING if c["n"] == 0 else f"{STAT_NAMES[c['stat']]} {format_cell(c, nd, r['runs'])}")
+        body.append([r["arm"], r["targets"], r["runs"], *cells])
+    return markdown_grid(["Arm", "Targets", "Runs x targets", "Success", "Optimality ratio", "SPL"], body)

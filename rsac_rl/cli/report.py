@@ -16,13 +16,15 @@ __all__ = ["main"]
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="rsac-report",
-        description="Tables (like the paper's Tables 3-7) and figures (paths, reward and TD-error curves) "
-        "from rsac-train run dirs and multirun sweeps; runs are grouped by their experiment/arm tags.",
+        description="Tables (like the paper's Tables 3-7) and figures (paths, performance profiles, reward and "
+        "TD-error curves, raw and per step of the n-step return) from rsac-train run dirs and multirun sweeps; "
+        "runs are grouped by their experiment/arm tags. 95 % CIs are rliable's stratified bootstrap of the mean "
+        "(the IQM from 5 runs on).",
     )
     ap.add_argument("dirs", nargs="+", help="run dirs or multirun sweep dirs (searched for eval.json)")
     ap.add_argument("--out", default=None, help="output dir for report.md and the PNGs (default: the first DIR)")
-    ap.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples (default 2000)")
-    ap.add_argument("--seed", type=int, default=0, help="bootstrap RNG seed (default 0)")
+    ap.add_argument("--resamples", type=int, default=2000, help="rliable bootstrap resamples (default 2000)")
+    ap.add_argument("--seed", type=int, default=0, help="numpy seed of rliable's bootstrap (default 0)")
     ap.add_argument("--smooth", type=int, default=1, help="moving-average window of the curves (default 1: raw)")
     ap.add_argument(
         "--ignore",
