@@ -22,6 +22,9 @@ collector:
   init_random_frames: 0  # random-action frames before the policy acts (0: expert pre-training warms up)
 
 expert:
+  kind: exact            # exact (the planner) | noisy (heading error in the labels too) | headings | bug (reactive)
+  kind_noise: 0.5        # kind=noisy: std (radians) of the teacher's heading error, executed and labelled (~1.15x)
+  headings: 8            # kind=headings: the planner's action snapped to this many headings, full steps (~1.06x)
   clearance: 5.0         # the demonstrations keep this distance from obstacles (optimal paths touch corners)
   noise: 0.3             # DART: std of the heading noise (radians) injected while the expert labels clean actions
   num_envs: 256          # robots rolled out at once to collect the demonstrations (was expert.episodes)
@@ -41,6 +44,7 @@ eval:
   plots: true            # write plots/path_*.png
   use_best: false        # rsac-train: evaluate checkpoints/best.pt (best quick eval) instead of the final policy
   shield: false          # the policy wears the safety shield (rsac_rl/safety): unsafe moves replaced before a step
+  pretrained: false      # rsac-train: also evaluate checkpoints/pretrained.pt (the policy before RL) -> eval_pretrained.json
   env: {}                # env overrides for the final evaluation only, e.g. held-out fields:
                          # +eval.env.layout_seeds=[100000,110000] (+eval.env.layout=paper, +eval.env.dynamic=true)
 

@@ -80,6 +80,8 @@ class RandomLayoutConfig:
     num_obstacles: int = num(lo=0)
     min_size: float = num(lo=0)
     max_size: float = num(lo=0)
+    #: ``envs.generators.GENERATORS`` (kept literal so the schema imports no torch; a test checks they agree)
+    generator: str = choice("rects", "rects", "touching", "overlapping", "compound")
 
 
 @dataclass
@@ -138,6 +140,7 @@ class AlgoConfig:
     fused: bool = MISSING
     compile: bool = MISSING
     prefetch: int | None = num(lo=0)
+    shield: bool = False  # collection policy (random warm-up frames too) wears the safety shield
 
 
 @dataclass
@@ -179,8 +182,12 @@ class CollectorConfig:
 
 @dataclass
 class ExpertConfig:
-    """``expert``: the offline expert experience (demonstrations of the exact planner)."""
+    """``expert``: the offline expert experience (demonstrations of the expert of ``kind``, see
+    :func:`rsac_rl.planning.expert.make_expert`)."""
 
+    kind: str = choice(MISSING, "exact", "noisy", "headings", "bug")
+    kind_noise: float = num(lo=0, lo_incl=True)
+    headings: int = num(lo=1)
     clearance: float = num(lo=0, lo_incl=True)
     noise: float = num(lo=0, lo_incl=True)
     num_envs: int = num(lo=0)
@@ -204,6 +211,7 @@ class EvalConfig:
     plots: bool = MISSING
     use_best: bool = MISSING
     shield: bool = MISSING
+    pretrained: bool = MISSING
     env: dict[str, Any] = field(default_factory=dict)
 
 

@@ -4,15 +4,26 @@ nothing is safe; with the shield a random policy never collides among moving obs
 from __future__ import annotations
 
 import json
+import math
 
+import pytest
 import torch
+from fixtures.budgets import tiny_overrides
+from hydra import compose, initialize_config_dir
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from smoke import run_cli
 from tensordict import TensorDict
+from tensordict.nn import TensorDictModuleBase
 
+from rsac_rl.configs import conf_dir, register_configs, validate
 from rsac_rl.envs import FieldEnv, Layout
 from rsac_rl.evaluation.evaluate import evaluate
 from rsac_rl.evaluation.policies import UniformRandomPolicy
 from rsac_rl.safety import SafetyShield
+from rsac_rl.training.trainer import Trainer
+
+register_configs()
 
 BOX = Layout(width=200.0, height=200.0, obstacles=((100.0, 50.0, 20.0, 100.0),))
 
@@ -78,3 +89,228 @@ def test_rsac_eval_with_the_shield_writes_its_counts(tmp_path):
     row = ev["targets"]["500,500"]
     assert ev["shield"] is True and ev["policy"] == "random"
     assert row["collision_rate"] == 0.0 and row["shield_decisions"] > 0
+
+
+# ---------------------------------------------------------------------------------- the wall-slide case
+def test_a_move_clipped_by_the_wall_is_tested_as_the_env_makes_it():
+    """A robot pushing diagonally against a wall slides along it; the slide, not the proposal, must miss an
+    obstacle that touches the wall (the proposal itself only grazes the obstacle's face at x = 200)."""
+    field = Layout(width=200.0, height=200.0, obstacles=((190.0, 102.0, 10.0, 20.0),))
+    env = FieldEnv(num_envs=1, layout=field, start=[198, 100], target=[20, 20])
+    shield = SafetyShield(_Fixed([0.8315, 0.5556]), headings=32, fractions=(1.0,))  # a fan direction
+    shield.bind_env(env)
+    td = shield(env.reset())
+    # the unclipped move (4.16, 2.78) passes x = 200 at y = 101.33 (below the box); clipped to x <= 200 the
+    # robot reaches y = 102 at x = 199.44, inside the box: the shield must see that and replace the move
+    assert bool(td["shield_intervention"])
+    out = env.step(td)["next"]
+    assert not bool(out["collision"])
+    x, y = out["position"][0].tolist()
+    assert x <= 200.0 and (y <= 102.0 or x <= 190.0)
+
+
+# ------------------------------------------------------------------- property: never a collision
+class _Heading(TensorDictModuleBase):
+    """Always proposes one heading: ``angle`` (continuous) or the closest discrete heading."""
+
+    in_keys, out_keys = ["observation"], ["action"]
+
+    def __init__(self, angle: float) -> None:
+        super().__init__()
+        self.u = torch.tensor([math.cos(angle), math.sin(angle)])
+
+    def bind_env(self, env: FieldEnv) -> None:
+        self.env = env
+
+    def forward(self, td):
+        n = td.batch_size[0]
+        if self.env.action_mode == "discrete":
+            td.set("action", (self.env.heading_vectors() @ self.u).argmax().expand(n).clone())
+        else:
+            td.set("action", self.u.expand(n, 2).clone())
+        return td
+
+
+class _Ram(TensorDictModuleBase):
+    """Adversarial: heads straight for the centre of the nearest obstacle (by distance to its box)."""
+
+    in_keys, out_keys = ["position", "obstacles"], ["action"]
+
+    def bind_env(self, env: FieldEnv) -> None:
+        self.env = env
+
+    def forward(self, td):
+        p, b = td["position"], td["obstacles"]
+        lo, hi = b[..., :2], b[..., :2] + b[..., 2:]
+        gap = (torch.minimum(torch.maximum(p[:, None], lo), hi) - p[:, None]).norm(dim=-1)  # [N, K]
+        k = gap.argmin(-1)
+        u = (lo + hi)[torch.arange(len(p)), k] / 2 - p
+        u = u / u.norm(dim=-1, keepdim=True).clamp(min=1e-9)
+        if self.env.action_mode == "discrete":
+            td.set("action", (u @ self.env.heading_vectors().T).argmax(-1))
+        else:
+            td.set("action", u)
+        return td
+
+
+def _wall_field(seed: int) -> Layout:
+    """A 300 x 300 field of 6 boxes, most of them flush with a wall or a corner (where moves get clipped)."""
+    g = torch.Generator().manual_seed(seed)
+    boxes = []
+    for _ in range(6):
+        w, h = (10 + 70 * torch.rand(2, generator=g)).tolist()
+        x, y = (torch.rand(2, generator=g) * torch.tensor([300 - w, 300 - h])).tolist()
+        side = int(torch.randint(0, 4, (1,), generator=g))
+        x = [x, 0.0, 300.0 - w, x][side]
+        y = [0.0, y, y, 300.0 - h][side] if torch.rand(1, generator=g) < 0.7 else y
+        boxes.append((x, y, w, h))
+    return Layout(300.0, 300.0, tuple(boxes), name=f"walls:{seed}")
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 100_000),
+    field=st.sampled_from(["random", "walls"]),
+    dynamic=st.booleans(),
+    speed=st.floats(0.0, 10.0),
+    radius=st.floats(0.0, 6.0),
+    step=st.floats(1.0, 15.0),
+    action=st.sampled_from(["continuous", "discrete"]),
+    headings=st.sampled_from([4, 8, 16]),
+    policy=st.sampled_from(["random", "heading", "ram"]),
+    angle=st.floats(0.0, 2 * math.pi),
+)
+def test_property_a_shielded_robot_never_collides(
+    seed, field, dynamic, speed, radius, step, action, headings, policy, angle
+):
+    """Over random fields, obstacle speeds, radii, step lengths and policies no shielded robot collides in
+    ``T`` steps (episodes restart on collision, goal or the step limit). Discrete actions have no "stay":
+    a collision is allowed only at a step the shield reported as unresolved (no heading passed its test)."""
+    layout = "random" if field == "random" else _wall_field(seed)
+    env = FieldEnv(num_envs=16, layout=layout, layout_seeds=(seed, seed + 16), start="random", target="random",
+                   dynamic=dynamic, obstacle_speed=speed, robot_radius=radius, step_length=step, action=action,
+                   num_headings=headings, goal_radius=2.0, max_steps=40, lidar_rays=0, seed=seed)  # fmt: skip
+    proposer = {"random": UniformRandomPolicy(seed), "heading": _Heading(angle), "ram": _Ram()}[policy]
+    shield = SafetyShield(proposer)
+    shield.bind_env(env)
+    td = env.reset()
+    for _ in range(60):
+        out, td = env.step_and_maybe_reset(shield(td))
+        collided = out["next", "collision"].reshape(-1)
+        unresolved = out["shield_unresolved"].reshape(-1)
+        assert not (collided & ~unresolved).any(), f"collision after a safe decision at {out['position'][collided]}"
+        if action == "continuous":
+            assert not unresolved.any()
+
+
+# --------------------------------------------------------------- algo.shield: shielded exploration
+#: fast obstacles, a large robot and random warm-up actions: unshielded, these episodes collide often
+SHIELD_RUN = dict(
+    env__obstacle_speed=8,
+    env__start="random",
+    env__target="random",
+    env__robot_radius=8,
+    env__max_steps=16,
+    collector__num_envs=32,
+    collector__frames_per_batch=256,
+    collector__total_frames=1024,
+    collector__init_random_frames=512,
+    algo__expert_pretrain="false",
+    algo__expert_ratio=0,
+    checkpoint_interval=100,
+    eval__episodes=2,
+    eval__plots="false",
+)
+
+
+def _shield_overrides(*groups: str, **changes: object) -> list[str]:
+    return ["env=dynamic", *groups, *tiny_overrides(**{**SHIELD_RUN, **changes})]
+
+
+def _cfg(*groups: str, **changes: object):
+    """The composed, validated config of ``rsac-train`` with :data:`SHIELD_RUN` (in-process runs)."""
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        cfg = compose("config", overrides=_shield_overrides(*groups, logger__backend="''", **changes))
+    validate(cfg)
+    return cfg
+
+
+def _learn(cfg, run_dir) -> Trainer:
+    trainer = Trainer(cfg, run_dir)
+    trainer.expert_data()
+    trainer.pretrain()
+    trainer.learn()
+    return trainer
+
+
+def _counts_from_rates(history: dict, frames_per_batch: int) -> list[float]:
+    """The cumulative intervention counts implied by the logged per-batch rates (``log_interval`` 1)."""
+    rates = [r for _, r in history["train/shield_intervention_rate"]]
+    return [round(sum(rates[: i + 1]) * frames_per_batch) for i in range(len(rates))]
+
+
+def test_rsac_train_with_the_shield_never_collides(tmp_path):
+    p = run_cli("rsac-train", tmp_path / "run", *_shield_overrides("algo.shield=true"))
+    assert p.returncode == 0, p.stderr[-3000:]
+    curves = json.loads((tmp_path / "run" / "curves.json").read_text())
+    collisions = curves["train/collision_rate"]
+    assert len(collisions) >= 2 and all(v == 0.0 for _, v in collisions)  # episodes did end, none in a collision
+    rates = curves["train/shield_intervention_rate"]
+    assert [s for s, _ in rates] == [256, 512, 768, 1024] and all(0 < r < 1 for _, r in rates)
+    assert [v for _, v in curves["train/shield_interventions"]] == _counts_from_rates(curves, 256)
+    ev = json.loads((tmp_path / "run" / "eval.json").read_text())
+    assert ev["shield"] is False and "shield_decisions" not in ev["targets"]["random"]  # eval.shield is its own key
+
+
+def test_the_same_run_without_the_shield_collides(tmp_path):
+    history = _learn(_cfg(), tmp_path).logger.history
+    assert max(v for _, v in history["train/collision_rate"]) > 0.1
+    assert not any(k.startswith("train/shield") for k in history)
+
+
+def _executed_moves_match(data, env: FieldEnv) -> None:
+    """Every stored step moved the robot by its stored action (clipped to the field), unless it ended
+    in a collision (the robot stays) or at the goal (it stops on the goal disk)."""
+    from rsac_rl.envs.physics import displacement
+
+    heads = env.heading_vectors() if env.action_mode == "discrete" else None
+    flat = data.reshape(-1)
+    d = displacement(flat["action"], flat.numel(), env.step_length, heads)
+    end = torch.minimum((flat["position"] + d).clamp(min=0.0), torch.tensor([env.width, env.height]))
+    free = ~(flat["next", "collision"] | flat["next", "success"]).reshape(-1)
+    torch.testing.assert_close(flat["next", "position"][free], end[free], atol=1e-4, rtol=0)
+
+
+@pytest.mark.parametrize("groups", [[], ["env.action=discrete"], ["algo=dqn"]], ids=["sac", "discrete_sac", "dqn"])
+def test_shielded_collection_stores_the_executed_action(tmp_path, groups):
+    trainer = Trainer(_cfg(*groups, "algo.shield=true"), tmp_path)
+    seen = []
+    count = trainer._shield_metrics
+    trainer._shield_metrics = lambda data: (seen.append(data.clone()), count(data))[1]
+    trainer.expert_data()
+    trainer.pretrain()
+    trainer.learn()
+    assert len(seen) == 4  # two random warm-up batches, then two of the behaviour policy
+    hit = [int(d["shield_intervention"].sum()) for d in seen]
+    assert hit[0] > 0 and sum(hit[2:]) > 0 and trainer.state.shield_interventions == sum(hit)
+    for data in seen:
+        _executed_moves_match(data, trainer.base)  # the replay got the shielded action, the one executed
+        collided = data["next", "collision"]
+        assert not (collided & ~data["shield_unresolved"]).any()  # only where no heading was safe (discrete)
+    if not trainer.base.action_mode == "discrete":
+        assert not any(d["next", "collision"].any() for d in seen)
+    stored = trainer.replay.sample(8)
+    assert "shield_intervention" not in stored.keys()  # the replay's layout does not depend on algo.shield
+
+
+def test_the_intervention_count_survives_a_resume(tmp_path):
+    first = _learn(_cfg("algo.shield=true", collector__total_frames=512), tmp_path)
+    n0 = first.state.shield_interventions
+    saved = torch.load(tmp_path / "checkpoints" / "state.pt", weights_only=False)
+    assert n0 > 0 and saved["shield_interventions"] == n0
+    second = _learn(_cfg("algo.shield=true"), tmp_path)  # same run dir, larger budget: resumes at 512
+    assert second.resumed is not None and second.state.frames == 1024
+    history = second.logger.history
+    counts = [v for _, v in history["train/shield_interventions"]]
+    assert counts[1] == n0 and counts[-1] == second.state.shield_interventions > n0
+    assert counts == _counts_from_rates(history, 256)  # no batch counted twice or lost across the resume

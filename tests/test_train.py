@@ -7,7 +7,12 @@ import subprocess
 from pathlib import Path
 
 import torch
+from omegaconf import OmegaConf
 from smoke import BIN, ENV, run_cli, score_checkpoint, tiny
+
+from rsac_rl.configs import env_kwargs
+from rsac_rl.evaluation.checkpoint import load_policy
+from rsac_rl.evaluation.evaluate import evaluate
 
 TINY = tiny(checkpoint_interval=2)
 
@@ -19,7 +24,7 @@ def run_train(tmp_path: Path, *overrides: str) -> subprocess.CompletedProcess:
 
 def test_cli_smoke_writes_all_outputs(tmp_path):
     run = tmp_path / "run"
-    p = run_train(run)
+    p = run_train(run, "eval.pretrained=true")
     assert p.returncode == 0, p.stderr[-3000:]
     ev = json.loads((run / "eval.json").read_text())
     row = ev["targets"]["500,500"]
@@ -42,6 +47,12 @@ def test_cli_smoke_writes_all_outputs(tmp_path):
     ev = score_checkpoint(run / "checkpoints" / "last.pt", tmp_path / "eval", *overrides)
     row = ev["targets"]["300,500"]
     assert row["episodes"] == 4 and row["optimal_path_length"] > 0
+    # eval.pretrained: the policy before RL, scored like the final one (same env, targets and seed)
+    before = json.loads((run / "eval_pretrained.json").read_text())
+    cfg = OmegaConf.load(run / ".hydra" / "config.yaml")
+    policy, _ = load_policy(run / "checkpoints" / "pretrained.pt")
+    again = evaluate(policy, env_kwargs(cfg.env), targets=None, episodes=1, seed=cfg.seed + 7)
+    assert before["env_frames"] == 0 and before["targets"] == again["targets"]
 
 
 def test_tensorboard_backend(tmp_path):

@@ -30,6 +30,8 @@ algo:
   fused: true              # fused Adam kernel (~3x faster than multi-tensor on CPU); false = multi-tensor Adam
   compile: false           # torch.compile the loss (forward + backward; ~50 s compile, then ~10 % faster)
   prefetch: null           # replay batches sampled ahead in background threads (null = off)
+  shield: false            # collect with the safety shield (rsac_rl/safety; random warm-up frames too): the
+                           # buffer holds the executed (shielded) action; eval.shield is its own key
   loss_function: l2        # l2 | smooth_l1 (Huber) | l1 on the TD error
   eps_init: 1.0            # epsilon-greedy exploration: epsilon at the first frame ...
   eps_end: 0.05            # ... annealed linearly to this ...

@@ -28,3 +28,5 @@ grad_clip: 10.0          # max gradient norm (null = off)
 fused: true              # fused Adam kernel (~3x faster than multi-tensor on CPU); false = multi-tensor Adam
 compile: false           # torch.compile the loss (forward + backward; ~50 s compile, then ~10 % faster)
 prefetch: null           # replay batches sampled ahead in background threads (null = off)
+shield: false            # collect with the safety shield (rsac_rl/safety; random warm-up frames too): the
+                         # buffer holds the executed (shielded) action; eval.shield is its own key

@@ -24,6 +24,7 @@ random_layout:           # how layout=random draws a field
   num_obstacles: 8
   min_size: 30.0
   max_size: 120.0
+  generator: rects       # rects (training: independent, may overlap) | touching | overlapping | compound (L/U)
 reward:                  # Section 3.3 magnitudes (see rsac_rl/envs/field_env.py)
   progress: 1.0          # x (previous distance - distance) / step_length
   closer: 0.0            # added when the robot got closer than at the previous step

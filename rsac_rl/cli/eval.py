@@ -48,7 +48,11 @@ def _policy(cfg: DictConfig, probe: FieldEnv) -> tuple[Any, str, Any]:
     if cfg.policy == "expert":
         from rsac_rl.planning.expert import EnvBoundExpert
 
-        return EnvBoundExpert(clearance=cfg.expert.clearance), "expert", None
+        e = cfg.expert
+        expert = EnvBoundExpert(
+            e.kind, clearance=e.clearance, seed=cfg.seed, kind_noise=e.kind_noise, headings=e.headings
+        )
+        return expert, "expert" if e.kind == "exact" else f"expert:{e.kind}", None
     if cfg.policy == "random":
         from rsac_rl.evaluation.policies import UniformRandomPolicy
 

@@ -47,8 +47,14 @@ def _collect(cfg: DictConfig) -> None:
         cfg.expert.noise,
         cfg.expert.random_starts,
         cfg.seed,
+        kind=cfg.expert.kind,
+        kind_noise=cfg.expert.kind_noise,
+        headings=cfg.expert.headings,
     )
-    meta = dataset_meta(data, kw, clearance=cfg.expert.clearance, noise=cfg.expert.noise, seed=cfg.seed)
+    e = cfg.expert
+    meta = dataset_meta(
+        data, kw, clearance=e.clearance, noise=e.noise, kind=e.kind, kind_noise=e.kind_noise, seed=cfg.seed
+    )
     save_dataset(data, out, meta)
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     mb, frames = size / 1e6, meta["frames"]

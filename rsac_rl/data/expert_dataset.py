@@ -1,7 +1,8 @@
 """Offline expert experience (the paper's §3.2): roll the expert out in FieldEnv, save, load.
 
-"One exploration, many uses": :func:`collect_expert_data` rolls :class:`ExpertPolicy` out for many robots
-at once (DART noise: the executed action is perturbed, the clean action is the label), and
+"One exploration, many uses": :func:`collect_expert_data` rolls the expert of ``expert.kind``
+(:func:`~rsac_rl.planning.expert.make_expert`: the exact planner by default) out for many robots at once
+(DART noise: the executed action is perturbed, the clean action is the label), and
 :func:`save_dataset` writes the ``[robots, time]`` TensorDict as a TensorDict memmap directory plus a
 ``dataset.json`` describing the env it came from; :func:`load_dataset` reads it back (memory-mapped) and checks
 it fits the env it will train.
@@ -28,7 +29,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
 from rsac_rl.envs import FieldEnv
-from rsac_rl.planning.expert import ExpertPolicy
+from rsac_rl.planning.expert import make_expert
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +48,9 @@ def collect_expert_data(
     seed: int = 0,
     progress: bool = True,
     behaviour: Any | None = None,
+    kind: str = "exact",
+    kind_noise: float = 0.0,
+    headings: int = 8,
 ) -> TensorDict:
     """Roll the expert out for ``ceil(frames / num_envs)`` steps of ``num_envs`` robots.
 
@@ -58,6 +62,8 @@ def collect_expert_data(
         behaviour: DAgger (Ross et al. 2011): when given, this policy (e.g. the pre-trained actor, run in
             deterministic mode) chooses the executed ``action`` and the expert only labels the states it
             visits (``expert_action``), so the labels cover the learner's own mistakes.
+        kind, kind_noise, headings: which expert (``expert.kind``; see
+            :func:`~rsac_rl.planning.expert.make_expert`); ``exact`` is the planner.
 
     Returns:
         TensorDict ``[num_envs, T]`` (keys in the module docstring).
@@ -68,7 +74,7 @@ def collect_expert_data(
     if random_starts:
         kw["start"] = "random"
     env = FieldEnv(**kw)
-    expert = ExpertPolicy.for_env(env, clearance=clearance, noise=noise, seed=seed)
+    expert = make_expert(kind, env, clearance, noise, seed, kind_noise=kind_noise, headings=headings)
     T = -(-frames // num_envs)
     td = env.reset()
     steps = []

@@ -1,6 +1,7 @@
 """Field environment, layouts and geometry."""
 
 from rsac_rl.envs.field_env import FieldEnv
+from rsac_rl.envs.generators import GENERATORS
 from rsac_rl.envs.layouts import (
     Layout,
     RandomLayoutSpec,
@@ -12,6 +13,7 @@ from rsac_rl.envs.layouts import (
 from rsac_rl.envs.reward import RewardConfig
 
 __all__ = [
+    "GENERATORS",
     "FieldEnv",
     "Layout",
     "RandomLayoutSpec",

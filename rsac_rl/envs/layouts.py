@@ -1,4 +1,5 @@
-"""Field layouts: the paper's map, YAML files and seeded random fields.
+"""Field layouts: the paper's map, YAML files and seeded random fields (generators:
+:mod:`rsac_rl.envs.generators`).
 
 A layout is static geometry: the field size and a set of axis-aligned rectangular obstacles, each given
 by its lower-left corner, width and height ``(x, y, w, h)`` in field units. Per-episode state (robot and
@@ -17,6 +18,7 @@ import torch
 import yaml
 
 from rsac_rl import paper
+from rsac_rl.envs.generators import GENERATORS, generate
 
 
 @dataclass(frozen=True)
@@ -110,6 +112,9 @@ class RandomLayoutSpec:
         num_obstacles: rectangles per field.
         min_size, max_size: side lengths are drawn uniformly in ``[min_size, max_size]``.
         keep_free: points (e.g. a fixed start or target) no obstacle may cover, with ``free_margin`` around.
+        generator: how the rectangles are placed, one of :data:`~rsac_rl.envs.generators.GENERATORS`:
+            ``rects`` (the training generator: independent, may overlap), ``touching``, ``overlapping``,
+            ``compound`` (see :mod:`rsac_rl.envs.generators`).
     """
 
     width: float = 600.0
@@ -119,8 +124,13 @@ class RandomLayoutSpec:
     max_size: float = 120.0
     keep_free: tuple[tuple[float, float], ...] = field(default_factory=tuple)
     free_margin: float = 10.0
+    generator: str = "rects"
 
     def __post_init__(self) -> None:
+        if self.generator not in GENERATORS:
+            raise ValueError(
+                f"env.random_layout.generator must be one of {', '.join(GENERATORS)}, got {self.generator!r}"
+            )
         if self.num_obstacles < 0:
             raise ValueError(f"env.random_layout.num_obstacles must be >= 0, got {self.num_obstacles}")
         if not 0 < self.min_size <= self.max_size:
@@ -135,9 +145,13 @@ class RandomLayoutSpec:
 def random_layout(seed: int, spec: RandomLayoutSpec = RandomLayoutSpec()) -> Layout:
     """The field numbered ``seed``: the same seed always gives the same obstacles (cached).
 
-    Obstacles may overlap one another; none covers a ``spec.keep_free`` point. Training and held-out
-    fields are told apart only by their seed ranges (see ``env.layout_seeds``).
+    ``spec.generator`` places the rectangles (``rects``: here, independent rectangles that may overlap; the
+    others: :func:`rsac_rl.envs.generators.generate`, each from its own seed stream). No obstacle covers a
+    ``spec.keep_free`` point. Training and held-out fields are told apart only by their seed ranges (see
+    ``env.layout_seeds``).
     """
+    if spec.generator != "rects":
+        return Layout(spec.width, spec.height, generate(spec.generator, seed, spec), name=f"{spec.generator}:{seed}")
     g = torch.Generator().manual_seed(int(seed))
     obs: list[tuple[float, float, float, float]] = []
     free = torch.tensor(spec.keep_free, dtype=torch.float64).reshape(-1, 2)

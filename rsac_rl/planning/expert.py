@@ -3,6 +3,11 @@
 The expert is no learner. It reads the same TensorDict a learned policy reads (``position``, ``target``,
 ``obstacles``) and writes ``action`` in the env's action format, re-planning from the current position
 at every step (so moving obstacles are handled).
+
+Expert quality is a config axis (``expert.kind``, :func:`make_expert`): ``exact`` (this planner),
+``noisy`` (its heading perturbed in the labels too: an imperfect teacher), ``headings`` (its action snapped
+to ``expert.headings`` directions, full steps) and ``bug`` (a reactive bug-style expert,
+:mod:`rsac_rl.planning.reactive`).
 """
 
 from __future__ import annotations
@@ -19,6 +24,46 @@ from rsac_rl.planning.visgraph import plan_batch
 
 if TYPE_CHECKING:
     from rsac_rl.envs.field_env import FieldEnv
+
+#: Every ``expert.kind`` (:func:`make_expert`).
+EXPERT_KINDS = ("exact", "noisy", "headings", "bug")
+
+
+def unit_headings(n: int) -> torch.Tensor:
+    """``[n, 2]`` float32 unit vectors at ``2*pi*k/n`` (round-off below 1e-12 set to exactly 0)."""
+    ang = torch.arange(n, dtype=torch.float64) * (2 * math.pi / n)
+    u = torch.stack([ang.cos(), ang.sin()], -1)
+    return torch.where(u.abs() < 1e-12, torch.zeros_like(u), u).float()
+
+
+def rotate(v: torch.Tensor, theta: torch.Tensor) -> torch.Tensor:
+    """Rotate ``v`` ``[B, 2]`` counter-clockwise by ``theta`` ``[B]`` radians."""
+    c, s = theta.cos().unsqueeze(-1), theta.sin().unsqueeze(-1)
+    return torch.cat([c * v[:, :1] - s * v[:, 1:], s * v[:, :1] + c * v[:, 1:]], -1)
+
+
+def dart(clean: torch.Tensor, noise: float, rng: torch.Generator, num_headings: int | None) -> torch.Tensor:
+    """DART's executed action from the clean one (no draw at all when ``noise`` is 0).
+
+    Continuous (``clean`` ``[B, 2]``, ``num_headings`` None): rotated by N(0, ``noise``) radians; discrete
+    (``clean`` ``[B]`` heading indices): a uniformly random heading with probability ``noise``.
+    """
+    if noise <= 0:
+        return clean
+    B = clean.shape[0]
+    if num_headings is None:
+        return rotate(clean, torch.randn(B, generator=rng) * noise)
+    flip = torch.rand(B, generator=rng) < noise
+    rand = torch.randint(0, num_headings, (B,), generator=rng)
+    return torch.where(flip, rand, clean)
+
+
+def step_blocked(pos: torch.Tensor, step: torch.Tensor, boxes: torch.Tensor, size: torch.Tensor) -> torch.Tensor:
+    """``[B]`` bool: the step ``[B, 2]`` from ``pos`` ``[B, 2]`` enters a box ``[B, K, 4]`` or ends outside
+    the field ``[0, size]``."""
+    hit = entry_time(pos.unsqueeze(1), step.unsqueeze(1), boxes).isfinite().any(-1)
+    end = pos + step
+    return hit | ((end < 0) | (end > size)).any(-1)
 
 
 class ExpertPolicy(TensorDictModuleBase):
@@ -38,6 +83,11 @@ class ExpertPolicy(TensorDictModuleBase):
         seed: seed of the noise generator.
         obstacle_speed: in a dynamic field obstacles move this far per step; the expert keeps that much
             more distance (falling back to less when it is already closer).
+        label_noise: ``expert.kind=noisy``: the planned heading is rotated by N(0, label_noise) radians in
+            the label *and* the executed action (an imperfect teacher; DART noise comes on top). A rotated
+            step that would enter an obstacle or leave the field keeps the planned heading.
+        snap_headings: ``expert.kind=headings`` (continuous only): the action is a full step along the
+            collision-free one of ``snap_headings`` headings (``2*pi*k/n``) closest to the planned direction.
 
     TensorDict contract: reads ``position`` ``[B, 2]``, ``target`` ``[B, 2]``, ``obstacles`` ``[B, K, 4]``;
     writes ``action`` (``[B, 2]`` float or ``[B]`` int64), ``expert_action`` (same, noise-free) and
@@ -57,12 +107,16 @@ class ExpertPolicy(TensorDictModuleBase):
         noise: float = 0.0,
         seed: int = 0,
         obstacle_speed: float = 0.0,
+        label_noise: float = 0.0,
+        snap_headings: int | None = None,
     ) -> None:
         super().__init__()
         if action not in ("continuous", "discrete"):
             raise ValueError(f"action must be 'continuous' or 'discrete', got {action!r}")
-        if clearance < 0 or noise < 0:
-            raise ValueError(f"clearance and noise must be >= 0, got {clearance}, {noise}")
+        if clearance < 0 or noise < 0 or label_noise < 0:
+            raise ValueError(f"clearance, noise and label_noise must be >= 0, got {clearance}, {noise}, {label_noise}")
+        if snap_headings is not None and (action != "continuous" or snap_headings < 2):
+            raise ValueError(f"snap_headings needs a continuous expert and >= 2 headings, got {snap_headings}")
         self.width, self.height = float(width), float(height)
         self.step_length = float(step_length)
         self.goal_radius = float(goal_radius)
@@ -71,16 +125,18 @@ class ExpertPolicy(TensorDictModuleBase):
         self.clearance = float(clearance)
         self.noise = float(noise)
         self.obstacle_speed = float(obstacle_speed)
-        ang = torch.arange(num_headings, dtype=torch.float64) * (2 * math.pi / num_headings)
-        u = torch.stack([ang.cos(), ang.sin()], -1)
-        self.headings = torch.where(u.abs() < 1e-12, torch.zeros_like(u), u).float()
+        self.label_noise = float(label_noise)
+        self.headings = unit_headings(num_headings)
+        self.snap = None if snap_headings is None else unit_headings(int(snap_headings))
+        self.size = torch.tensor([self.width, self.height])
         self.rng = torch.Generator().manual_seed(int(seed))
         self.in_keys = ["position", "target", "obstacles"]
         self.out_keys = ["action", "expert_action", "expert_cost_to_go"]
 
     @classmethod
     def for_env(cls, env: FieldEnv, **kwargs: Any) -> ExpertPolicy:
-        """An expert matching ``env``'s geometry and action mode (``kwargs``: clearance, noise, seed)."""
+        """An expert matching ``env``'s geometry and action mode (``kwargs``: clearance, noise, seed,
+        label_noise, snap_headings)."""
         return cls(
             env.width,
             env.height,
@@ -125,30 +181,34 @@ class ExpertPolicy(TensorDictModuleBase):
         obs = obs.reshape(pos.shape[0], -1, 4)
         wp, cost = self.plan(pos, tgt, obs)
         offset = wp - pos
+        if self.label_noise > 0:
+            offset = self._perturb(pos, offset, obs)
         # the last leg: stop once inside the goal disk (its near edge is goal_radius before the target)
         clean = offset / self.step_length
         clean = clean / clean.norm(dim=-1, keepdim=True).clamp(min=1.0)
+        if self.snap is not None:
+            clean = self.snap[self._best_heading(pos, offset, obs, self.snap)]  # a full step along a heading
         if self.obstacle_speed > 0:
             clean = self._hold_if_unsafe(pos, clean * self.step_length, obs) / self.step_length
         if self.action_mode == "continuous":
-            act = clean
-            if self.noise > 0:
-                th = torch.randn(pos.shape[0], generator=self.rng) * self.noise
-                c, s = th.cos().unsqueeze(-1), th.sin().unsqueeze(-1)
-                act = torch.cat([c * clean[:, :1] - s * clean[:, 1:], s * clean[:, :1] + c * clean[:, 1:]], -1)
+            act = dart(clean, self.noise, self.rng, None)
             td.set("action", act.reshape(*lead, 2))
             td.set("expert_action", clean.reshape(*lead, 2))
         else:
-            k = self._best_heading(pos, offset, obs)
-            act = k
-            if self.noise > 0:
-                flip = torch.rand(pos.shape[0], generator=self.rng) < self.noise
-                rand = torch.randint(0, self.headings.shape[0], (pos.shape[0],), generator=self.rng)
-                act = torch.where(flip, rand, k)
+            k = self._best_heading(pos, offset, obs, self.headings)
+            act = dart(k, self.noise, self.rng, self.headings.shape[0])
             td.set("action", act.reshape(lead))
             td.set("expert_action", k.reshape(lead))
         td.set("expert_cost_to_go", cost.reshape(lead))
         return td
+
+    def _perturb(self, pos: torch.Tensor, offset: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        """``expert.kind=noisy``: ``offset`` ``[B, 2]`` rotated by N(0, label_noise), except where the rotated
+        step would enter an obstacle or leave the field (those keep the planned offset)."""
+        turned = rotate(offset, torch.randn(pos.shape[0], generator=self.rng) * self.label_noise)
+        step = turned / (turned.norm(dim=-1, keepdim=True) / self.step_length).clamp(min=1.0)
+        bad = step_blocked(pos, step, inflate(obs, self.robot_radius), self.size)
+        return torch.where(bad.unsqueeze(-1), offset, turned)
 
     def _hold_if_unsafe(self, pos: torch.Tensor, step: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
         """Moving obstacles: make the step safe against where obstacles could be by its end.
@@ -173,32 +233,80 @@ class ExpertPolicy(TensorDictModuleBase):
         step = torch.where((unsafe & near).unsqueeze(-1), escape, step)
         return torch.where((unsafe & ~near).unsqueeze(-1), torch.zeros_like(step), step)
 
-    def _best_heading(self, pos: torch.Tensor, offset: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
-        """The collision-free heading best aligned with ``offset`` ``[B, 2]``; returns ``[B]`` int64."""
-        steps = self.headings * self.step_length  # [H, 2]
+    def _best_heading(
+        self, pos: torch.Tensor, offset: torch.Tensor, obs: torch.Tensor, headings: torch.Tensor
+    ) -> torch.Tensor:
+        """The collision-free one of ``headings`` ``[H, 2]`` best aligned with ``offset`` ``[B, 2]``; ``[B]`` int64."""
+        steps = headings * self.step_length  # [H, 2]
         boxes = inflate(obs, self.robot_radius).unsqueeze(1)  # [B, 1, K, 4]
         p = pos[:, None, None, :]
         hit = entry_time(p, steps[None, :, None, :], boxes).isfinite().any(-1)  # [B, H]
         end = pos.unsqueeze(1) + steps
         outside = ((end < 0) | (end > torch.tensor([self.width, self.height]))).any(-1)
-        score = (self.headings.unsqueeze(0) * offset.unsqueeze(1)).sum(-1) / offset.norm(dim=-1, keepdim=True).clamp(
+        score = (headings.unsqueeze(0) * offset.unsqueeze(1)).sum(-1) / offset.norm(dim=-1, keepdim=True).clamp(
             min=1e-9
         )
         score = torch.where(hit | outside, torch.full_like(score, -10.0), score)
         return score.argmax(-1)
 
 
-class EnvBoundExpert:
-    """An :class:`ExpertPolicy` re-made for whatever env it is bound to (``bind_env``), for evaluators
-    that build one env per target. Keyword arguments are :class:`ExpertPolicy`'s (clearance, noise, seed)."""
+def make_expert(
+    kind: str,
+    env: FieldEnv,
+    clearance: float = 0.0,
+    noise: float = 0.0,
+    seed: int = 0,
+    kind_noise: float = 0.0,
+    headings: int = 8,
+) -> TensorDictModuleBase:
+    """The expert of ``expert.kind`` for ``env`` (the one factory of the evaluator and the demonstrations).
 
-    def __init__(self, **kwargs: Any) -> None:
+    Args:
+        kind: ``exact`` (the planner), ``noisy`` (planner heading + N(0, ``kind_noise``) in labels and
+            actions), ``headings`` (planner snapped to ``headings`` directions, continuous envs) or ``bug``
+            (:class:`~rsac_rl.planning.reactive.BugExpert`).
+        env: the env it acts in (geometry, action mode, moving obstacles).
+        clearance: the planner's extra distance from obstacles (``bug``: the distance it follows edges at).
+        noise: DART noise on the executed action (labels stay the kind's own clean action).
+        seed: seed of the expert's noise generator.
+
+    Raises:
+        ValueError: an unknown ``kind``, or ``headings`` on a discrete env (whose expert already acts on
+            ``env.num_headings`` headings).
+    """
+    if kind == "exact":
+        return ExpertPolicy.for_env(env, clearance=clearance, noise=noise, seed=seed)
+    if kind == "noisy":
+        return ExpertPolicy.for_env(env, clearance=clearance, noise=noise, seed=seed, label_noise=kind_noise)
+    if kind == "headings":
+        if env.action_mode != "continuous":
+            raise ValueError(
+                "expert.kind=headings snaps a continuous expert; a discrete env's exact expert already acts on "
+                f"env.num_headings={env.num_headings} headings"
+            )
+        return ExpertPolicy.for_env(env, clearance=clearance, noise=noise, seed=seed, snap_headings=headings)
+    if kind == "bug":
+        from rsac_rl.planning.reactive import BugExpert
+
+        return BugExpert.for_env(env, clearance=clearance, noise=noise, seed=seed)
+    raise ValueError(f"expert.kind={kind!r} is invalid: one of {', '.join(EXPERT_KINDS)}")
+
+
+class EnvBoundExpert:
+    """The expert of ``kind`` (:func:`make_expert`) re-made for whatever env it is bound to (``bind_env``),
+    for evaluators that build one env per target. Keyword arguments are :func:`make_expert`'s (clearance,
+    noise, seed, kind_noise, headings)."""
+
+    def __init__(self, kind: str = "exact", **kwargs: Any) -> None:
+        if kind not in EXPERT_KINDS:
+            raise ValueError(f"expert.kind={kind!r} is invalid: one of {', '.join(EXPERT_KINDS)}")
+        self.kind = kind
         self.kwargs = kwargs
-        self.expert: ExpertPolicy | None = None
+        self.expert: TensorDictModuleBase | None = None
 
     def bind_env(self, env: FieldEnv) -> None:
         """Make the expert for ``env``'s geometry and action mode."""
-        self.expert = ExpertPolicy.for_env(env, **self.kwargs)
+        self.expert = make_expert(self.kind, env, **self.kwargs)
 
     def __call__(self, td: TensorDictBase) -> TensorDictBase:
         if self.expert is None:

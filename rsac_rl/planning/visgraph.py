@@ -104,6 +104,7 @@ def _solve_chunk(
     b = start.shape[0]
     ee = end_edges(start, target, bx, cg, width, height, goal_radius, tol)
     m = cg.corners.shape[1]
+    direct = ee.direct  # the start's view of the target, as far as the next waypoint goes
     if m:
         h = ee.h0  # h[b, i]: shortest distance from corner i to the goal, relaxed until it settles
         rounds = 0
@@ -115,7 +116,13 @@ def _solve_chunk(
         log.debug("plan_batch: %d robots, %d corners, Bellman-Ford settled after %d rounds", b, m, rounds)
         # a corner the robot already stands on (within round-off of float32 positions) is no first hop:
         # it would be the next waypoint for ever; the start sees what that corner sees
-        first = torch.where(ee.w_sc > _SAME_POINT, ee.w_sc, torch.full_like(ee.w_sc, math.inf))
+        inf = torch.full_like(ee.w_sc, math.inf)
+        stand = ee.w_sc <= _SAME_POINT
+        first = torch.where(stand, inf, ee.w_sc)
+        if bool(stand.any()):
+            on = torch.where(stand, ee.w_sc, inf)  # [b, M]: the corners stood on
+            first = torch.minimum(first, (on.unsqueeze(-1) + cg.w).amin(-2))  # their neighbours
+            direct = torch.minimum(direct, (on + ee.h0).amin(-1))  # their view of the target
         via, arg = (first + h).min(-1)
         via = torch.minimum(via, (ee.w_sc + h).amin(-1))
         nxt = cg.corners.expand(b, -1, -1).gather(1, arg.view(b, 1, 1).expand(b, 1, 2)).squeeze(1)
@@ -125,7 +132,7 @@ def _solve_chunk(
     length = torch.minimum(ee.direct, via)
     ok = torch.isfinite(length) & ee.valid
     length = torch.where(ok, length, torch.full_like(length, math.inf))
-    nxt = torch.where((ee.direct <= via).unsqueeze(-1), target, nxt)
+    nxt = torch.where((direct <= via).unsqueeze(-1), target, nxt)
     nxt = torch.where(ok.unsqueeze(-1), nxt, start)
     return length, nxt, ok
 

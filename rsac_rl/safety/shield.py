@@ -4,19 +4,28 @@ replaced by the safe candidate closest to it (action replacement, Krasowski et a
 
 Why it is safe: an obstacle moves at most ``obstacle_speed`` per step (any direction), so in its frame the
 robot's segment ``p + t (d - v)`` enters the box ``B`` only if ``p + t d`` enters ``B`` grown by
-``obstacle_speed`` on every side — the test here, also grown by ``robot_radius``. Candidates are a fan of
-``headings`` directions at ``fractions`` of the step length and, for continuous actions, staying put, which
-is always safe (obstacles never move onto a robot). Discrete actions have no "stay": when no heading is
-safe the proposal is kept (counted in ``unresolved``).
+``obstacle_speed`` on every side — the test here, also grown by ``robot_radius``. ``d`` is the move the env
+really makes: the proposal clipped to the field (a robot pushing against a wall slides along it, and that
+slide, not the proposal, is what must miss the obstacles). Candidates are a fan of ``headings`` directions
+at ``fractions`` of the step length and, for continuous actions, staying put, which is always safe
+(the env cancels any obstacle move that would sweep over the robot).
+
+Discrete actions have no "stay": when no heading passes the test (a robot already within
+``obstacle_speed`` of an obstacle) the shield falls back to the closest heading that passes the test with
+the obstacles grown by half their speed, then by none (as if they stood still: the env cancels their moves
+onto the robot, so this often is safe); such a decision is counted in ``unresolved`` (it may collide), and
+when even that fails the proposal is kept.
 
 Shape contract: the wrapped policy reads the env's TensorDict ``[N]`` and writes ``action`` (``[N, 2]`` in
 ``[-1, 1]`` or ``[N]`` heading indices); the shield also reads ``position`` ``[N, 2]`` and ``obstacles``
-``[N, K, 4]``, rewrites ``action`` and writes ``shield_intervention`` ``[N, 1]`` bool.
+``[N, K, 4]``, rewrites ``action`` and writes ``shield_intervention`` ``[N, 1]`` bool (the proposal was
+replaced) and ``shield_unresolved`` ``[N, 1]`` bool (no candidate passed the test; discrete only).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -26,30 +35,38 @@ from tensordict.nn import TensorDictModuleBase
 from rsac_rl.envs.geometry import entry_time, inflate
 from rsac_rl.envs.physics import displacement
 
-__all__ = ["SafetyShield"]
+__all__ = ["RandomWarmup", "SafetyShield"]
+
+_MARGIN = 1e-3  # extra growth of every box: float32 round-off never decides a collision
 
 
 class SafetyShield(TensorDictModuleBase):
-    """Wraps ``policy``; :meth:`bind_env` (called by the evaluator per env) sets the env's step length, robot
-    radius, obstacle speed and action mode and resets the counters (``decisions``, ``interventions``,
-    ``unresolved``, over robots still in their first episode)."""
+    """Wraps ``policy``; :meth:`bind_env` (called by the evaluator per env, by the Trainer once for
+    ``algo.shield``) sets the env's field, step length, robot radius, obstacle speed and action mode and
+    resets the counters (``decisions``, ``interventions``, ``unresolved``, over robots still in their first
+    episode)."""
 
     def __init__(self, policy: Any, headings: int = 32, fractions: tuple[float, ...] = (1.0, 0.6, 0.3)) -> None:
         super().__init__()
         self.policy = policy
         self.in_keys = [*getattr(policy, "in_keys", ["observation"]), "position", "obstacles"]
-        self.out_keys = ["action", "shield_intervention"]
+        self.out_keys = ["action", "shield_intervention", "shield_unresolved"]
         ang = torch.arange(headings, dtype=torch.float64) * (2 * math.pi / headings)
         fan = torch.stack([ang.cos(), ang.sin()], -1).float()
-        self._fan = torch.cat([fan * f for f in fractions])  # [C, 2] in units of the step length
+        self.register_buffer("_fan", torch.cat([fan * f for f in fractions]), persistent=False)  # [C, 2] / step
         self.env: Any = None
 
     def bind_env(self, env: Any) -> None:
         """Take the env's geometry and action mode; reset the counters."""
         self.env = env
-        self.grow = env.robot_radius + (env.obstacle_speed if env.dynamic else 0.0) + 1e-3
+        speed = env.obstacle_speed if env.dynamic else 0.0
+        self.grow = env.robot_radius + speed + _MARGIN
         self.discrete = env.action_mode == "discrete"
         self.headings = env.heading_vectors() if self.discrete else None
+        # discrete fallbacks when no heading is safe (best effort: obstacles grown by half, then none of their speed)
+        self._fallback = [env.robot_radius + f * speed + _MARGIN for f in (0.5, 0.0)] if self.discrete and speed else []
+        self._field = torch.tensor([float(env.width), float(env.height)], device=env.device)
+        self._fan = self._fan.to(env.device)
         self.decisions = self.interventions = self.unresolved = 0
         if hasattr(self.policy, "bind_env"):
             self.policy.bind_env(env)
@@ -59,9 +76,15 @@ class SafetyShield(TensorDictModuleBase):
         return {"shield_decisions": self.decisions, "shield_interventions": self.interventions,
                 "shield_unresolved": self.unresolved}  # fmt: skip
 
-    def _moves(self, action: torch.Tensor) -> torch.Tensor:
-        """The displacements ``[N, 2]`` the env would apply (continuous: scaled and clipped; discrete: headings)."""
-        return displacement(action, action.shape[0], self.env.step_length, self.headings)
+    def _clip(self, pos: torch.Tensor, moves: torch.Tensor) -> torch.Tensor:
+        """The moves ``[N, M, 2]`` from ``pos`` ``[N, 2]`` as the env makes them: end points clipped to the field."""
+        start = pos.unsqueeze(-2)
+        return torch.minimum((start + moves).clamp(min=0.0), self._field) - start
+
+    def _moves(self, action: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
+        """The displacements ``[N, 2]`` the env would apply (scaled and clipped, or headings; then the field)."""
+        d = displacement(action, action.shape[0], self.env.step_length, self.headings)
+        return self._clip(pos, d.unsqueeze(-2)).squeeze(-2)
 
     def _unsafe(self, pos: torch.Tensor, moves: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
         """``[N, M]`` whether each of ``M`` moves ``[N, M, 2]`` from ``pos`` ``[N, 2]`` can hit a grown box."""
@@ -70,39 +93,60 @@ class SafetyShield(TensorDictModuleBase):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensordict = self.policy(tensordict)
-        action, pos = tensordict.get("action"), tensordict.get("position")
-        boxes = inflate(tensordict.get("obstacles"), self.grow)
-        proposed = self._moves(action)
-        unsafe = self._unsafe(pos, proposed[:, None], boxes)[:, 0]
+        action, pos, obstacles = tensordict.get("action"), tensordict.get("position"), tensordict.get("obstacles")
+        proposed = self._moves(action, pos)
+        unsafe = self._unsafe(pos, proposed[:, None], inflate(obstacles, self.grow))[:, 0]
+        unresolved = torch.zeros_like(unsafe)
         if unsafe.any():
-            action = self._replace(action.clone(), proposed, pos, boxes, unsafe)
+            action = self._replace(action.clone(), proposed, pos, obstacles, unsafe, unresolved)
             tensordict.set("action", action)
         tensordict.set("shield_intervention", unsafe.unsqueeze(-1))
-        self._count(tensordict, unsafe)
+        tensordict.set("shield_unresolved", unresolved.unsqueeze(-1))
+        self._count(tensordict, unsafe, unresolved)
         return tensordict
 
-    def _replace(
-        self, action: torch.Tensor, proposed: torch.Tensor, pos: torch.Tensor, boxes: torch.Tensor, rows: torch.Tensor
+    def _closest_safe(
+        self, pos: torch.Tensor, cand: torch.Tensor, want: torch.Tensor, obstacles: torch.Tensor, grow: float
     ) -> torch.Tensor:
-        """The unsafe rows' actions replaced by the safe candidate closest to the proposal."""
-        idx = rows.nonzero().squeeze(-1)
-        s = self.env.step_length
-        cand = (self.headings if self.discrete else self._fan) * s  # [C, 2]
-        cand = cand.expand(len(idx), -1, -1)
-        bad = self._unsafe(pos[idx], cand, boxes[idx])  # [n, C]
-        dist = (cand - proposed[idx, None]).norm(dim=-1).masked_fill(bad, float("inf"))
+        """Index ``[n]`` of the candidate move ``cand`` ``[n, C, 2]`` closest to ``want`` ``[n, 2]`` that misses
+        ``obstacles`` ``[n, K, 4]`` grown by ``grow``; ``-1`` where none does."""
+        bad = self._unsafe(pos, cand, inflate(obstacles, grow))
+        dist = (cand - want[:, None]).norm(dim=-1).masked_fill(bad, float("inf"))
         best = dist.argmin(-1)
-        ok = torch.isfinite(dist.gather(-1, best[:, None])).squeeze(-1)
-        if self.discrete:
-            action[idx[ok]] = best[ok].to(action.dtype)
-            self.unresolved += int((~ok).sum())
-        else:  # no safe fan move: stay put (always safe)
-            chosen = torch.where(ok[:, None], cand[torch.arange(len(idx)), best], torch.zeros(len(idx), 2))
-            action[idx] = (chosen / s).to(action.dtype)
+        return torch.where(bad.all(-1), -1, best)
+
+    def _replace(
+        self,
+        action: torch.Tensor,
+        proposed: torch.Tensor,
+        pos: torch.Tensor,
+        obstacles: torch.Tensor,
+        rows: torch.Tensor,
+        unresolved: torch.Tensor,
+    ) -> torch.Tensor:
+        """The unsafe rows' actions replaced by the safe candidate closest to the proposal (compared as the
+        moves the env would make); sets ``unresolved`` ``[N]`` where no heading is safe (discrete)."""
+        idx = rows.nonzero().squeeze(-1)
+        p, obst, want = pos[idx], obstacles[idx], proposed[idx]
+        raw = (self.headings if self.discrete else self._fan) * self.env.step_length  # [C, 2]
+        cand = self._clip(p, raw.expand(len(idx), -1, -1))  # [n, C, 2]
+        best = self._closest_safe(p, cand, want, obst, self.grow)
+        if not self.discrete:  # no safe fan move: stay put (always safe)
+            chosen = torch.where((best >= 0)[:, None], raw[best.clamp(min=0)], torch.zeros_like(want))
+            action[idx] = (chosen / self.env.step_length).to(action.dtype)
+            return action
+        unresolved[idx] = best < 0
+        for grow in self._fallback:  # best effort, from the most to the least cautious
+            todo = (best < 0).nonzero().squeeze(-1)
+            if not len(todo):
+                break
+            best[todo] = self._closest_safe(p[todo], cand[todo], want[todo], obst[todo], grow)
+        ok = best >= 0
+        action[idx[ok]] = best[ok].to(action.dtype)
         return action
 
-    def _count(self, tensordict: TensorDictBase, unsafe: torch.Tensor) -> None:
-        """Count decisions and interventions of robots still in their episode (no success or collision
+    def _count(self, tensordict: TensorDictBase, unsafe: torch.Tensor, unresolved: torch.Tensor) -> None:
+        """Count decisions, interventions and unresolved ones of robots still in their episode (no success or collision
         yet, fewer than ``max_steps`` steps): the evaluator keeps stepping robots whose episode ended."""
         active = torch.ones_like(unsafe)
         for flag in ("success", "collision"):
@@ -112,3 +156,31 @@ class SafetyShield(TensorDictModuleBase):
             active &= tensordict.get("steps").reshape(-1) < self.env.max_steps
         self.decisions += int(active.sum())
         self.interventions += int((unsafe & active).sum())
+        self.unresolved += int((unresolved & active).sum())
+
+
+class RandomWarmup(TensorDictModuleBase):
+    """``policy``, or uniform random actions from ``action_spec`` while ``random_now()`` is true: the
+    collector's ``init_random_frames`` as a policy, so that a :class:`SafetyShield` can wear the random
+    phase too (the collector's own random frames bypass the policy).
+
+    Shape contract: writes ``action`` ``action_spec.shape`` (``[N, 2]`` or ``[N]``) during the random phase,
+    whatever ``policy`` writes after it.
+    """
+
+    def __init__(self, policy: Any, action_spec: Any, random_now: Callable[[], bool]) -> None:
+        super().__init__()
+        self.policy, self.action_spec, self.random_now = policy, action_spec, random_now
+        self.in_keys = list(getattr(policy, "in_keys", ["observation"]))
+        self.out_keys = list(getattr(policy, "out_keys", ["action"]))
+
+    def bind_env(self, env: Any) -> None:
+        """Pass :meth:`SafetyShield.bind_env` on to ``policy`` (if it binds)."""
+        if hasattr(self.policy, "bind_env"):
+            self.policy.bind_env(env)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self.random_now():
+            tensordict.set("action", self.action_spec.rand())
+            return tensordict
+        return self.policy(tensordict)

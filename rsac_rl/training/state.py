@@ -43,6 +43,8 @@ class TrainState:
         best: the best quick-eval score so far, ``(success, -path_length)``, or None before the first.
         quick_eval_s: seconds spent in the quick evaluations behind ``best.pt`` so far.
         collect_s: seconds spent waiting for the collector (env steps and policy forward) so far.
+        shield_interventions: collected steps whose action the safety shield replaced (``algo.shield``).
+        shield_unresolved: collected steps where no heading was safe (discrete actions with ``algo.shield``).
     """
 
     frames: int = 0
@@ -52,9 +54,11 @@ class TrainState:
     best: tuple[float, float] | None = None
     quick_eval_s: float = 0.0
     collect_s: float = 0.0
+    shield_interventions: int = 0
+    shield_unresolved: int = 0
 
     def as_dict(self) -> dict[str, Any]:
-        """The counters as saved in ``state.pt`` (``frames``, ``iteration``, ``learn_s``, ``elapsed_s``, ``best``)."""
+        """The counters as saved in ``state.pt`` (every attribute, by name)."""
         return asdict(self)
 
     @classmethod
@@ -62,7 +66,9 @@ class TrainState:
         """The counters of a loaded ``state.pt``."""
         best = tuple(state["best"]) if state.get("best") is not None else None
         counters = (int(state["frames"]), int(state["iteration"]), state["learn_s"], state["elapsed_s"], best)
-        return cls(*counters, state.get("quick_eval_s", 0.0), state.get("collect_s", 0.0))
+        later = {k: state.get(k, 0.0) for k in ("quick_eval_s", "collect_s")}  # absent in older state files
+        later |= {k: int(state.get(k, 0)) for k in ("shield_interventions", "shield_unresolved")}
+        return cls(*counters, **later)
 
 
 def save_state(run_dir: Path, state: dict[str, Any]) -> None:

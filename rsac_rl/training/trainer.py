@@ -4,7 +4,8 @@ Read top to bottom::
 
     expert_data()   expert demos (collected by the exact planner's expert, or loaded)        -> demos.pt
     pretrain()      Algorithm.pretrain: BC (+ DAgger) and MC critics / DQfD margin         -> pretrained.pt
-    learn()         Collector(behaviour) -> replay (n-step, prioritized) + expert rows -> MixedBatches
+    learn()         Collector(behaviour, shielded with algo.shield) -> replay (n-step, prioritized)
+                    + expert rows -> MixedBatches
                     -> Updater (loss, Adam, clipping, target update) -> priorities         -> last/best/state.pt
     final_eval()    the project's evaluator on the eval env                 -> eval.json, plots/, rollouts.pt
 
@@ -35,7 +36,7 @@ from rsac_rl.data.batches import LOSS_KEYS, MixedBatches
 from rsac_rl.data.expert_dataset import collect_expert_data, load_dataset
 from rsac_rl.data.replay import anneal_beta, make_replay_buffer
 from rsac_rl.envs import FieldEnv
-from rsac_rl.evaluation.checkpoint import atomic_save
+from rsac_rl.evaluation.checkpoint import atomic_save, load_policy
 from rsac_rl.evaluation.env_record import eval_env_record
 from rsac_rl.evaluation.evaluate import evaluate, write_eval_json
 from rsac_rl.training.logger import RunLogger
@@ -143,6 +144,9 @@ class Trainer:
             random_starts=e.random_starts,
             seed=self.cfg.seed + seed_offset,
             behaviour=behaviour,
+            kind=e.kind,
+            kind_noise=e.kind_noise,
+            headings=e.headings,
         )
 
     def pretrain(self) -> None:
@@ -175,12 +179,13 @@ class Trainer:
         c, total = self.cfg.collector, self.cfg.collector.total_frames
         if total - self.state.frames <= 0:
             return
+        policy, init_random = self._collection_policy()
         collector = Collector(
             self.env,
-            self.algo.behaviour,
+            policy,
             frames_per_batch=c.frames_per_batch,
             total_frames=total - self.state.frames,
-            init_random_frames=max(0, c.init_random_frames - self.state.frames),
+            init_random_frames=init_random,
             device=self.cfg.device,
             storing_device="cpu",
         )
@@ -200,53 +205,77 @@ class Trainer:
         collector.shutdown()
 
     def final_eval(self) -> dict[str, Any]:
-        """Phase 4: the evaluator on the eval env (``eval.env`` overrides); writes eval.json, plots, rollouts."""
-        cfg = self.cfg
+        """Phase 4: the evaluator on the eval env (``eval.env`` overrides); writes eval.json, plots, rollouts
+        (and, with ``eval.pretrained``, eval_pretrained.json: the same evaluation of the policy before RL)."""
+        cfg, ev = self.cfg, self.cfg.eval
         train_wall = self.state.elapsed_s + time.perf_counter() - self.t_start
-        if cfg.eval.use_best:
+        if ev.use_best:
             best = torch.load(self.ckpt_dir / "best.pt", weights_only=False)["actor"]
             self.algo.actor.load_state_dict(best)
-        final_kw = env_kwargs(eval_env_config(cfg))
-        ev = cfg.eval
-        policy = self.algo.actor
-        if ev.shield:
-            from rsac_rl.safety import SafetyShield
-
-            policy = SafetyShield(policy)
-        result = evaluate(
-            policy,
-            final_kw,
-            targets=to_plain(ev.targets),
-            episodes=ev.episodes,
-            start=to_plain(ev.start),
-            random_episodes=ev.random_episodes,
-            seed=cfg.seed + 7,
-            deterministic=ev.deterministic,
-            max_steps=ev.max_steps,
-            keep_rollouts=ev.plots,
-        )
+        result = self._evaluate(self.algo.actor, keep_rollouts=ev.plots)
         for row in result["targets"].values():
             metrics = {f"eval/final_{k}": v for k, v in row.items() if isinstance(v, int | float)}
             self.logger.log(metrics, self.state.frames)
-        out = write_eval_json(
-            result,
-            self.run_dir / "eval.json",
-            train_wall_s=round(train_wall, 2),
-            env_frames=self.state.frames,
-            algo=self.algo.name,
-            shield=ev.shield,
-            **eval_env_record(cfg, cfg.env),
-        )
+        record = {"env_frames": self.state.frames, "algo": self.algo.name, "shield": ev.shield}
+        record |= eval_env_record(cfg, cfg.env)
+        out = write_eval_json(result, self.run_dir / "eval.json", train_wall_s=round(train_wall, 2), **record)
+        if ev.pretrained and (self.ckpt_dir / "pretrained.pt").is_file():
+            before = self._evaluate(load_policy(self.ckpt_dir / "pretrained.pt")[0], keep_rollouts=False)
+            write_eval_json(before, self.run_dir / "eval_pretrained.json", **{**record, "env_frames": 0})
         if ev.plots:
             from rsac_rl.analysis.figures import plot_paths
 
+            final_kw = env_kwargs(eval_env_config(cfg))
             plot_paths(result["rollouts"], self.run_dir / "plots", FieldEnv(**{**final_kw, "num_envs": 1}))
             # the evaluated episodes (positions, obstacles, outcomes) for reports and notebooks
             torch.save({k: v.to_dict() for k, v in result["rollouts"].items()}, self.run_dir / "rollouts.pt")
         (self.run_dir / "curves.json").write_text(json.dumps(self.logger.history))
         return out
 
+    def _evaluate(self, policy: Any, keep_rollouts: bool) -> dict[str, Any]:
+        """The final evaluation of ``policy`` (wearing the shield with ``eval.shield``) on the eval env."""
+        ev = self.cfg.eval
+        if ev.shield:
+            from rsac_rl.safety import SafetyShield
+
+            policy = SafetyShield(policy)
+        return evaluate(
+            policy,
+            env_kwargs(eval_env_config(self.cfg)),
+            targets=to_plain(ev.targets),
+            episodes=ev.episodes,
+            start=to_plain(ev.start),
+            random_episodes=ev.random_episodes,
+            seed=self.cfg.seed + 7,
+            deterministic=ev.deterministic,
+            max_steps=ev.max_steps,
+            keep_rollouts=keep_rollouts,
+        )
+
     # ------------------------------------------------------------------------------------ learner loop
+    def _collection_policy(self) -> tuple[Any, int]:
+        """The collector's policy and ``init_random_frames``: the behaviour, or with ``algo.shield`` the
+        behaviour (after random warm-up frames, drawn by the policy instead of the collector) wearing a
+        :class:`~rsac_rl.safety.shield.SafetyShield` bound to the training env.
+
+        The replay then holds the shielded action, the one executed: for off-policy learning the transition
+        ``(s, a_exec, r, s')`` is what happened (``r`` and ``s'`` came from ``a_exec``); storing the proposal
+        would pair it with another action's outcome and bias the critic, while a behaviour that differs from
+        the learner's policy is what off-policy methods are built for.
+        """
+        c = self.cfg.collector
+        init_random = max(0, c.init_random_frames - self.state.frames)
+        if not self.cfg.algo.shield:
+            return self.algo.behaviour, init_random
+        from rsac_rl.safety.shield import RandomWarmup, SafetyShield
+
+        policy = self.algo.behaviour
+        if init_random:
+            policy = RandomWarmup(policy, self.env.action_spec, lambda: self.state.frames < c.init_random_frames)
+        shield = SafetyShield(policy)
+        shield.bind_env(self.base)
+        return shield, 0
+
     def _build_learner(self) -> None:
         """The updater, the online replay and the expert replay (same n-step transform) and their mixing."""
         a, n_envs = self.cfg.algo, self.cfg.collector.num_envs
@@ -275,8 +304,11 @@ class Trainer:
         cfg, s, a = self.cfg, self.state, self.cfg.algo
         s.iteration += 1
         s.frames += data.numel()
-        self.replay.extend(data)
         metrics = _episode_metrics(data)
+        if "shield_intervention" in data.keys():  # algo.shield: count, log, and keep the replay's layout
+            metrics |= self._shield_metrics(data)
+            data = data.exclude("shield_intervention", "shield_unresolved")
+        self.replay.extend(data)
         n_updates = int(data.numel() * a.utd_ratio) if s.frames >= cfg.collector.init_random_frames else 0
         t0 = time.perf_counter()
         outs = []
@@ -299,6 +331,15 @@ class Trainer:
             self.logger.log(metrics, s.frames)
         if s.iteration % cfg.checkpoint_interval == 0 or s.frames >= cfg.collector.total_frames:
             self.checkpoint()
+
+    def _shield_metrics(self, data: TensorDictBase) -> dict[str, float]:
+        """The shield's share of replaced actions in a batch ``[N, T]`` and the run's cumulative counts."""
+        s, hit, unresolved = self.state, data["shield_intervention"], data["shield_unresolved"]
+        s.shield_interventions += int(hit.sum())
+        s.shield_unresolved += int(unresolved.sum())
+        rate = float(hit.float().mean())
+        return {"train/shield_intervention_rate": rate, "train/shield_interventions": s.shield_interventions,
+                "train/shield_unresolved": s.shield_unresolved}  # fmt: skip
 
     def _elapsed(self) -> float:
         return self.state.elapsed_s + time.perf_counter() - self.t_start
