@@ -151,6 +151,7 @@ class SACConfig(AlgoConfig):
     pretrain_lr: float | None = num(lo=0)
     pretrain_cosine: bool = MISSING
     bc_weight: float = num(lo=0, lo_incl=True)
+    bc_online: bool = MISSING
     alpha_init: float = num(lo=0)
     target_entropy: Any = MISSING
     target_entropy_weight: float = num(lo=0, hi=1)
@@ -374,6 +375,11 @@ def validate(cfg: DictConfig) -> None:
         if a.get("name") not in ALGOS:
             _fail("algo.name", a.get("name"), "one of " + ", ".join(ALGOS))
         check_section(algo_schema(a.name), a, "algo")
+        if a.name not in DQN_ALGOS and a.bc_online:  # training/online_labels.py: a stateless expert labels
+            if a.bc_weight <= 0:
+                _fail("algo.bc_online", True, "labels online states for the BC term: needs algo.bc_weight > 0")
+            if cfg.expert.kind == "bug":
+                _fail("expert.kind", "bug", "algo.bc_online labels states of many robots at once: a stateless expert")
         if a.name in DQN_ALGOS:
             if cfg.env.get("action") != "discrete":
                 _fail("env.action", cfg.env.get("action"), f"algo.name={a.name} acts on headings: must be discrete")

@@ -110,3 +110,49 @@ def test_trainer_counters_advance_and_resume(tmp_path):
     actor0 = first.algo.actor.state_dict()
     for k, v in second.algo.actor.state_dict().items():
         torch.testing.assert_close(v, actor0[k])
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_bc_online_labels_collected_states_and_the_bc_term_covers_them(tmp_path, discrete):
+    """``algo.bc_online``: every stored online row carries the (noise-free) expert's action for its state and
+    ``bc_label``; with no expert rows in the batch (``expert_ratio=0``) the BC term is then the mean BC loss of
+    the online rows (positive: the actor is not the expert), and the same rows unlabelled give none."""
+    from rsac_rl.planning.expert import ExpertPolicy
+
+    over = ["algo.expert_ratio=0", "algo.utd_ratio=0.05", "algo.bc_online=true", "algo.prioritized=false"]
+    cfg = make_cfg(*over, *(["env.action=discrete"] if discrete else []))
+    trainer = Trainer(cfg, tmp_path)
+    trainer.expert_data()
+    trainer.pretrain()
+    trainer._build_learner()
+    with torch.no_grad():
+        data = trainer.env.rollout(16, trainer.algo.behaviour, break_when_any_done=False)  # [N, T]
+    trainer._learner_iteration(data)
+    stored = trainer.replay[:]
+    assert bool(stored["bc_label"].all())
+    expert = ExpertPolicy.for_env(trainer.base, clearance=cfg.expert.clearance, noise=0.0)
+    flat = stored.reshape(-1).select("position", "target", "obstacles").clone()  # the states n-step replay kept
+    want = expert(flat)["expert_action"].reshape(stored["expert_action"].shape)
+    torch.testing.assert_close(stored["expert_action"].to(want.dtype), want)
+    batch = trainer.batches.sample(1)[0]
+    assert not batch["is_expert"].any() and batch["bc_label"].all()
+    loss = trainer.algo.loss
+    out = loss(batch.clone())
+    with loss.actor_network_params.to_module(loss.actor_network):
+        dist = loss.actor_network.get_dist(batch.clone())
+    if discrete:
+        per = torch.nn.functional.cross_entropy(dist.logits, batch["expert_action"].long(), reduction="none")
+    else:
+        per = (dist.deterministic_sample - batch["expert_action"]).pow(2).sum(-1)
+    assert float(out["loss_bc"]) > 0 and float(per.mean()) > 0  # the actor does not yet act as the expert
+    batch.set("bc_label", torch.zeros_like(batch["bc_label"]))  # the same rows, unlabelled: nothing to clone
+    assert float(loss(batch)["loss_bc"]) == 0.0
+
+
+def test_bc_online_rejects_what_cannot_label():
+    from rsac_rl.configs import ConfigError
+
+    with pytest.raises(ConfigError, match="algo.bc_online"):
+        make_cfg("algo.bc_online=true", "algo.bc_weight=0")
+    with pytest.raises(ConfigError, match="stateless expert"):
+        make_cfg("algo.bc_online=true", "expert.kind=bug")

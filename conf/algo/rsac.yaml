@@ -19,6 +19,7 @@ pretrain_lr: null        # learning rate of pre-training (null = lr)
 pretrain_cosine: false   # pre-training learning rate decays to 0 on a cosine
 expert_ratio: 0.5        # share of each RL batch drawn from the expert demonstrations (0 = none)
 bc_weight: 0.4           # BC term kept in the actor loss during RL, in units of mean|Q| (TD3+BC; 0 = pure SAC)
+bc_online: false         # DAgger during RL: the expert labels every collected state, the BC term covers them too
 utd_ratio: 0.25          # gradient updates per collected robot-step
 target_update: 0.005     # SoftUpdate tau of the target critics
 alpha_init: 0.05         # initial SAC temperature

@@ -147,7 +147,8 @@ class SAC(Algorithm):
 
     def make_updater(self, with_demos: bool) -> Updater:
         a = self.cfg
-        self.loss.bc_weight = a.bc_weight if with_demos else 0.0  # the BC term of the actor loss (sac_bc.py)
+        labelled = with_demos or a.bc_online  # expert rows, or online rows the expert labels (bc_online)
+        self.loss.bc_weight = a.bc_weight if labelled else 0.0  # the BC term of the actor loss (sac_bc.py)
         keys = ["loss_actor", "loss_qvalue", "loss_alpha"] + (["loss_bc"] if self.loss.bc_weight > 0 else [])
         optimizer = make_optimizer(self.loss, a.lr, fused=a.fused)
         return Updater(

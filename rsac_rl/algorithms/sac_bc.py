@@ -8,7 +8,8 @@ take the BC term from that same distribution instead of a second actor (and crit
 ``BC`` is the squared error of the deterministic action (continuous) or the cross-entropy with the expert
 heading (discrete); ``Q(s, pi(s))`` is the critics' minimum on the policy's actions (detached), the TD3+BC
 scale (Fujimoto & Gu 2021: alpha = 2.5 is ``bc_weight = 0.4``), which makes ``bc_weight`` independent of
-the reward scale. Rows are expert rows where ``sample["is_expert"]``; with ``bc_weight = 0`` (or no
+the reward scale. Rows are those with ``sample["bc_label"]`` (expert rows, and with ``algo.bc_online`` the
+online rows the expert labelled; ``is_expert`` without it); with ``bc_weight = 0`` (or no
 ``is_expert`` in the batch) the losses are TorchRL's, unchanged.
 """
 
@@ -31,7 +32,7 @@ class _BCTerm:
 
     def _bc_term(self, per_row: Tensor, q_policy: Tensor, td: TensorDictBase) -> None:
         """``per_row`` ``[B]`` BC losses, ``q_policy`` ``[B]`` critic values of the policy's actions."""
-        mask = td.get("is_expert").reshape(-1).float()
+        mask = td.get("bc_label" if "bc_label" in td.keys() else "is_expert").reshape(-1).float()
         scale = q_policy.detach().abs().mean()
         self._bc = self.bc_weight * scale * (per_row * mask).sum() / mask.sum().clamp(min=1.0)
 

@@ -24,9 +24,12 @@ LOSS_KEYS = (
 
 
 def with_expert_flag(td: TensorDictBase, flag: bool) -> TensorDictBase:
-    """Add ``is_expert`` ``[B]`` and, for online rows, an ``expert_action`` placeholder (so online and
-    expert batches concatenate)."""
+    """Add ``is_expert`` ``[B]``, ``bc_label`` ``[B]`` (rows the BC term covers: expert rows, and online rows
+    the expert labelled with ``algo.bc_online``) and, for unlabelled online rows, an ``expert_action``
+    placeholder (so online and expert batches concatenate)."""
     td.set("is_expert", torch.full(td.batch_size, flag, dtype=torch.bool))
+    if "bc_label" not in td.keys():
+        td.set("bc_label", torch.full(td.batch_size, flag, dtype=torch.bool))
     if not flag and "expert_action" not in td.keys():
         td.set("expert_action", torch.zeros_like(td.get("action")))
     return td
@@ -37,11 +40,12 @@ class MixedBatches:
     (when there is one) and the rest from the online replay, drawn for several updates at once.
 
     Shape contract: :meth:`sample` ``(k)`` returns a TensorDict ``[k, B]`` (one row of ``B`` per update,
-    online rows first) with :data:`LOSS_KEYS`, ``is_expert`` ``[k, B]`` bool, ``expert_action`` (zeros on
-    online rows), ``steps_to_next_obs`` (n-step replay) and ``priority_weight`` (prioritized replay; 1 on
-    expert rows). Two buffer samples per call, whatever ``k``. With prioritized replay, the priorities of
-    update ``i`` are written back by :meth:`update_priorities` before update ``i + 1`` runs, but its rows
-    were drawn with the priorities of the call (as in distributed prioritized replay).
+    online rows first) with :data:`LOSS_KEYS`, ``is_expert`` and ``bc_label`` ``[k, B]`` bool,
+    ``expert_action`` (zeros on unlabelled online rows), ``steps_to_next_obs`` (n-step replay) and
+    ``priority_weight`` (prioritized replay; 1 on expert rows). Two buffer samples per call, whatever ``k``.
+    With prioritized replay, the priorities of update ``i`` are written back by :meth:`update_priorities`
+    before update ``i + 1`` runs, but its rows were drawn with the priorities of the call (as in distributed
+    prioritized replay).
     """
 
     def __init__(
@@ -69,7 +73,8 @@ class MixedBatches:
         if self.n_online:
             online = self.replay.sample(k * self.n_online)
             weighted = "priority_weight" in online.keys()
-            keys = [*LOSS_KEYS, *(key for key in ("steps_to_next_obs", "priority_weight") if key in online.keys())]
+            extra = ("steps_to_next_obs", "priority_weight", "expert_action", "bc_label")
+            keys = [*LOSS_KEYS, *(key for key in extra if key in online.keys())]
             self._index = online.get("index").reshape(k, self.n_online, -1) if self.prioritized else None
             parts.append(with_expert_flag(online.select(*keys), False).reshape(k, self.n_online))
         if self.n_demo:

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["RunLogger"]
+from tensordict import TensorDictBase
+
+__all__ = ["RunLogger", "episode_metrics"]
 
 
 class RunLogger:
@@ -31,3 +33,16 @@ class RunLogger:
             self.history.setdefault(k, []).append((step, v))
             if self.logger is not None:
                 self.logger.log_scalar(k, v, step=step)
+
+
+def episode_metrics(data: TensorDictBase) -> dict[str, float]:
+    """Reward, success and collision rates of the episodes that ended in a collector batch ``[N, T]``."""
+    done = data["next", "done"].squeeze(-1)
+    if not done.any():
+        return {}
+    nxt = data["next"]
+    return {
+        "train/episode_reward": float(nxt["episode_reward"].squeeze(-1)[done].mean()),
+        "train/success_rate": float(nxt["success"].squeeze(-1)[done].float().mean()),
+        "train/collision_rate": float(nxt["collision"].squeeze(-1)[done].float().mean()),
+    }

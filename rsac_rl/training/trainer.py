@@ -39,7 +39,8 @@ from rsac_rl.envs import FieldEnv
 from rsac_rl.evaluation.checkpoint import atomic_save, load_policy
 from rsac_rl.evaluation.env_record import eval_env_record
 from rsac_rl.evaluation.evaluate import evaluate, write_eval_json
-from rsac_rl.training.logger import RunLogger
+from rsac_rl.training.logger import RunLogger, episode_metrics
+from rsac_rl.training.online_labels import OnlineExpertLabels
 from rsac_rl.training.quick_eval import quick_eval
 from rsac_rl.training.state import (
     TrainState,
@@ -298,17 +299,19 @@ class Trainer:
             )
             demo_rb.extend(self.demos.select(*LOSS_KEYS, "expert_action"))
         self.batches = MixedBatches(self.replay, demo_rb, a.batch_size, a.expert_ratio, device=self.cfg.device)
+        online = a.get("bc_online", False)  # SAC family only (the BC term): DAgger during RL
+        self.labels = OnlineExpertLabels(self.cfg.expert, self.base, self.cfg.seed + 3000) if online else None
 
     def _learner_iteration(self, data: TensorDictBase) -> None:
         """One collector batch ``[N, T]``: store it, run ``utd_ratio`` updates per frame, log, checkpoint."""
         cfg, s, a = self.cfg, self.state, self.cfg.algo
         s.iteration += 1
         s.frames += data.numel()
-        metrics = _episode_metrics(data)
+        metrics = episode_metrics(data)
         if "shield_intervention" in data.keys():  # algo.shield: count, log, and keep the replay's layout
             metrics |= self._shield_metrics(data)
             data = data.exclude("shield_intervention", "shield_unresolved")
-        self.replay.extend(data)
+        self.replay.extend(data if self.labels is None else self.labels(data))
         n_updates = int(data.numel() * a.utd_ratio) if s.frames >= cfg.collector.init_random_frames else 0
         t0 = time.perf_counter()
         outs = []
@@ -386,16 +389,3 @@ class Trainer:
         self.logger.history = truncate_history(saved["history"], self.state.frames)
         set_rng_state(saved["rng"], self.base.rng)
         log.info("resumed from %s at frame %d (iteration %d)", self.ckpt_dir, self.state.frames, self.state.iteration)
-
-
-def _episode_metrics(data: TensorDictBase) -> dict[str, float]:
-    """Reward, success and collision rates of the episodes that ended in a collector batch ``[N, T]``."""
-    done = data["next", "done"].squeeze(-1)
-    if not done.any():
-        return {}
-    nxt = data["next"]
-    return {
-        "train/episode_reward": float(nxt["episode_reward"].squeeze(-1)[done].mean()),
-        "train/success_rate": float(nxt["success"].squeeze(-1)[done].float().mean()),
-        "train/collision_rate": float(nxt["collision"].squeeze(-1)[done].float().mean()),
-    }

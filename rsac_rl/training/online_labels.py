@@ -1,0 +1,56 @@
+"""DAgger during RL (``algo.bc_online``): the expert labels the states the policy visits while it learns.
+
+R-SAC's BC term (:mod:`rsac_rl.algorithms.sac_bc`) normally covers only the expert rows of each batch, the
+states of the demonstrations. The RL policy drifts to states the demonstrations never showed (pressed
+against the field's boundary next to a target on it, circling an obstacle) and nothing tells it there
+what the expert would do: time-outs of robots that are stuck. With ``algo.bc_online=true`` every collected
+state gets the expert's clean action as ``expert_action`` and ``bc_label = True`` before it is stored, so the
+BC term (same weight, same TD3+BC scale) covers the online rows as well: DAgger's aggregation (Ross et al.
+2011) run inside the RL loop, with the critic's Q term still pulling the policy towards shorter paths.
+
+The labelling expert is the demonstrations' one (``expert.kind``, ``expert.clearance``) without DART noise;
+it must be stateless (``exact``, ``noisy``, ``headings``): a batch of states from many robots and times is
+labelled at once, which a stateful edge-follower (``bug``) cannot do.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from omegaconf import DictConfig
+from tensordict import TensorDictBase
+
+from rsac_rl.envs import FieldEnv
+
+__all__ = ["STATELESS_EXPERTS", "OnlineExpertLabels"]
+
+#: Expert kinds whose action depends on the current state only (a batch of any states can be labelled).
+STATELESS_EXPERTS = ("exact", "noisy", "headings")
+
+
+class OnlineExpertLabels:
+    """Labels a collector batch ``[N, T]`` (reads ``position`` ``[N, T, 2]``, ``target`` ``[N, T, 2]``,
+    ``obstacles`` ``[N, T, K, 4]``; writes ``expert_action`` shaped like ``action`` and ``bc_label``
+    ``[N, T]`` bool, True)."""
+
+    def __init__(self, expert_cfg: DictConfig, env: FieldEnv, seed: int) -> None:
+        from rsac_rl.planning.expert import make_expert
+
+        if expert_cfg.kind not in STATELESS_EXPERTS:
+            raise ValueError(
+                f"algo.bc_online needs a stateless expert ({', '.join(STATELESS_EXPERTS)}), got expert.kind="
+                f"{expert_cfg.kind!r}"
+            )
+        kw: dict[str, Any] = dict(clearance=expert_cfg.clearance, kind_noise=expert_cfg.kind_noise)
+        self.expert = make_expert(expert_cfg.kind, env, seed=seed, headings=expert_cfg.headings, **kw)
+        self.labelled = 0
+
+    @torch.no_grad()
+    def __call__(self, data: TensorDictBase) -> TensorDictBase:
+        flat = data.reshape(-1).select("position", "target", "obstacles").clone(False)
+        label = self.expert(flat).get("expert_action").reshape(*data.shape, *data.get("action").shape[data.ndim :])
+        data.set("expert_action", label.to(data.get("action").dtype))
+        data.set("bc_label", torch.ones(data.shape, dtype=torch.bool))
+        self.labelled += data.numel()
+        return data
