@@ -47,6 +47,115 @@ def test_one_robot_env_equals_field_env():
             assert np.array_equal(obs, td["observation"][0].numpy())
 
 
+def _trajectories_match(gym_env, kw: dict, seed: int, steps: int, discrete: bool = False) -> int:
+    """Step the gym env and FieldEnv(num_envs=1, seed=seed) side by side under the same random actions
+    (resets included); assert equal outputs and return the number of finished episodes.
+
+    Tolerances are float32 round-off of a compiled kernel against eager torch: observations (in [-2, 2])
+    1e-5; positions and path lengths 1e-5 relative (one ulp of 500 is 3e-5 field units); rewards 5e-5,
+    as a reward is a difference of distances divided by step_length (one ulp of 600 / 5 = 1.2e-5);
+    flags exactly."""
+    obs, info = gym_env.reset(seed=seed)
+    ref = FieldEnv(num_envs=1, **{**kw, "seed": seed})
+    td = ref.reset()
+    np.testing.assert_allclose(obs, td["observation"][0].numpy(), atol=1e-5, rtol=0)
+    ends = 0
+    for a in _actions(1, steps, seed):
+        a = (a[:, 0] * 4 + 4).long().clamp(0, 7) if discrete else a
+        obs, r, term, trunc, info = gym_env.step(a[0].numpy())
+        td["action"] = a
+        out, td = ref.step_and_maybe_reset(td)
+        nxt = out["next"]
+        np.testing.assert_allclose(obs, nxt["observation"][0].numpy(), atol=1e-5, rtol=0)
+        assert abs(r - nxt["reward"].item()) <= 5e-5
+        assert (term, trunc) == (nxt["terminated"].item(), nxt["truncated"].item())
+        for k in ("position", "target"):
+            np.testing.assert_allclose(info[k], nxt[k][0].numpy(), atol=1e-5, rtol=1e-5)
+        assert info["path_length"] == pytest.approx(nxt["path_length"].item(), rel=1e-5, abs=1e-5)
+        assert all(info[k] == nxt[k].item() for k in ("success", "collision", "out_of_field"))
+        if term or trunc:
+            ends += 1
+            obs, _ = gym_env.reset()
+            np.testing.assert_allclose(obs, td["observation"][0].numpy(), atol=1e-5, rtol=0)
+    return ends
+
+
+@pytest.fixture(scope="module")
+def compiled_env():
+    """The AOTInductor fast path (compiled once per machine: ~20 s the first time, then loaded from disk)."""
+    return gymnasium.make("rsac_rl/AgriField-v0", compile=True, **KW).unwrapped
+
+
+def test_compiled_one_robot_env_equals_field_env(compiled_env):
+    """Same math as env_step: 4 seeds x 250 random steps (some beyond the action box, resets at the
+    40-step time limit and on collisions) against the eager FieldEnv."""
+    assert compiled_env.compiled
+    ends = sum(_trajectories_match(compiled_env, KW, seed, 250) for seed in (0, 1, 2, 3))
+    assert ends >= 4 * 6  # at least the time limits: 250 steps at max_steps=40
+
+
+def test_compiled_env_outputs_stay_valid_and_sync_back(compiled_env):
+    """Returned observations are views of a step's own buffer (the next step never overwrites them), and
+    the FieldEnv under the gym env sees the compiled path's state."""
+    obs0, _ = compiled_env.reset(seed=5)
+    keep = obs0.copy()
+    obs1, _, _, _, info = compiled_env.step(np.array([1.0, 0.0], dtype=np.float32))
+    compiled_env.step(np.array([0.0, 1.0], dtype=np.float32))
+    assert np.array_equal(obs0, keep) and not np.array_equal(obs0, obs1)
+    s = compiled_env.field_env._s
+    assert s["steps"].item() == 2 and s["steps"].dtype == torch.int64
+    assert s["position"].shape == (1, 2) and s["obstacles"].shape == (1, 8, 4)
+    _, _, _, _, info2 = compiled_env.step(np.array([0.0, 0.0], dtype=np.float32))
+    np.testing.assert_array_equal(compiled_env.field_env._s["position"][0].numpy(), info2["position"])
+    with pytest.raises(ValueError, match="NaN"):
+        compiled_env.step(np.array([np.nan, 0.0], dtype=np.float32))
+
+
+def test_compiled_env_without_the_private_boxed_call_gives_the_same_steps(compiled_env, monkeypatch):
+    """``loader.boxed_run`` is not public API: without it the package's own call is used, same outputs."""
+    import rsac_rl.envs.gym_env as gym_env
+
+    load = torch._inductor.aoti_load_package
+
+    class Public:  # the package as a torch without ``loader.boxed_run`` would expose it
+        def __init__(self, path: str) -> None:
+            self.runner = load(path)
+
+        def __call__(self, *xs):
+            return self.runner(*xs)
+
+    monkeypatch.setattr(gym_env, "_COMPILED", {})
+    monkeypatch.setattr(torch._inductor, "aoti_load_package", Public)
+    public = gymnasium.make("rsac_rl/AgriField-v0", compile=True, **KW).unwrapped
+    a, _ = public.reset(seed=4)
+    b, _ = compiled_env.reset(seed=4)
+    for act in np.random.default_rng(0).uniform(-1, 1, (60, 2)).astype(np.float32):
+        out_a, out_b = public.step(act), compiled_env.step(act)
+        np.testing.assert_array_equal(out_a[0], out_b[0])
+        assert out_a[1:4] == out_b[1:4]
+        if out_a[2] or out_a[3]:
+            public.reset(seed=5), compiled_env.reset(seed=5)
+
+
+def test_compiled_env_passes_checker(compiled_env):
+    check_env(compiled_env, skip_render_check=True)
+
+
+@pytest.mark.slow
+def test_compiled_discrete_static_env_equals_field_env():
+    """The discrete, static-field variant of the fast path (its own compilation)."""
+    kw = {**KW, "dynamic": False, "action": "discrete"}
+    env = gymnasium.make("rsac_rl/AgriField-v0", compile=True, **kw).unwrapped
+    assert sum(_trajectories_match(env, kw, seed, 200, discrete=True) for seed in (0, 1)) > 0
+    with pytest.raises(ValueError, match="heading index"):
+        env.step(8)
+
+
+def test_eager_env_equals_field_env_many_seeds():
+    gym_env = gymnasium.make("rsac_rl/AgriField-v0", **KW).unwrapped
+    assert sum(_trajectories_match(gym_env, KW, seed, 120) for seed in (4, 7)) > 0
+
+
 def test_make_vec_returns_native_vector_env():
     venv = gymnasium.make_vec("rsac_rl/AgriField-v0", num_envs=5, vectorization_mode="vector_entry_point")
     assert isinstance(venv.unwrapped, AgriFieldVectorEnv)
