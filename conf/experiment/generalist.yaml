@@ -20,6 +20,7 @@ algo:
   pretrain_cosine: true
   pretrain_lr: 1.0e-3
   buffer_size: 200000
+  bc_online: true         # DAgger during RL: 3 seeds from one pre-training, random pairs 61.8/98.6/93.8 % -> 99.6/98.8/98.4 %
 collector:
   total_frames: 20000
 eval:

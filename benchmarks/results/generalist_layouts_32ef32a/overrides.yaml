@@ -1,0 +1,2 @@
+- +experiment=generalist_layouts
+- eval.pretrained=true
