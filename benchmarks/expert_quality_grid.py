@@ -1,0 +1,93 @@
+"""The expert-quality table of issue #15 from a ``+experiment=expert_quality`` sweep directory, as JSON: per
+``expert.kind``, the expert's own optimality ratio at the grid's target, and over seeds the ratio (and success)
+of the policy after pre-training (``eval_pretrained.json``) and after RL (``eval.json``), with rliable's
+stratified-bootstrap 95 % CIs (IQM from 5 runs on, else the mean: :mod:`rsac_rl.analysis.stats`), plus the
+per-seed change RL made (after RL - pre-trained).
+
+    python benchmarks/expert_quality_grid.py multirun/expert_quality/<date> [--expert-json FILE]
+
+``--expert-json``: a ``benchmarks/expert_quality.py`` result holding each kind's ratio (else the expert is
+evaluated here, one deterministic episode per kind, as ``rsac-eval policy=expert expert.kind=KIND`` would).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import defaultdict
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+from rsac_rl.analysis.stats import bootstrap_ci, statistic_for
+
+
+def expert_ratio(kind: str, target: list[float], cfg: dict) -> float:
+    """The expert's optimality ratio for one deterministic episode from the grid's start to ``target``."""
+    from rsac_rl.configs import env_kwargs
+    from rsac_rl.envs import FieldEnv
+    from rsac_rl.evaluation.evaluate import evaluate
+    from rsac_rl.planning.expert import make_expert
+
+    e = cfg["expert"]
+
+    class Expert:  # bound to each evaluation env like EnvBoundExpert, for any kind
+        def bind_env(self, env: FieldEnv) -> None:
+            self.policy = make_expert(kind, env, clearance=e["clearance"], kind_noise=e["kind_noise"],
+                                      headings=e["headings"])  # fmt: skip
+
+        def __call__(self, td):
+            return self.policy(td)
+
+    kw = env_kwargs(OmegaConf.create(cfg["env"]))
+    row = evaluate(Expert(), kw, targets=[target], episodes=1, seed=0)["targets"]
+    return next(iter(row.values()))["optimality_ratio"]
+
+
+def ci(values: list[float]) -> dict:
+    point, lo, hi = bootstrap_ci(values)
+    return {"point": round(point, 4), "lo": round(lo, 4), "hi": round(hi, 4), "stat": statistic_for(len(values))}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("sweep", type=Path)
+    parser.add_argument("--expert-json", type=Path, default=None)
+    args = parser.parse_args()
+    runs: dict[str, list[dict]] = defaultdict(list)
+    cfgs: dict[str, dict] = {}
+    for ev in sorted(args.sweep.glob("*/eval.json")):
+        run = ev.parent
+        cfg = OmegaConf.to_container(OmegaConf.load(run / ".hydra" / "config.yaml"), resolve=True)
+        kind = cfg["expert"]["kind"]
+        after = json.loads(ev.read_text())["targets"]
+        before = json.loads((run / "eval_pretrained.json").read_text())["targets"]
+        key = next(iter(after))
+        runs[kind].append({"seed": cfg["seed"], "after": after[key], "before": before[key], "target": key})
+        cfgs[kind] = cfg
+    given = json.loads(args.expert_json.read_text())["kinds"] if args.expert_json else {}
+    out: dict = {"benchmark": "expert_quality_grid", "sweep": str(args.sweep), "kinds": {}}
+    for kind, rows in runs.items():
+        target = [float(v) for v in rows[0]["target"].split(",")]
+        ratio = given[kind]["summary"]["ratio_500_500"] if kind in given else expert_ratio(kind, target, cfgs[kind])
+        pre = [r["before"]["optimality_ratio"] for r in rows]
+        post = [r["after"]["optimality_ratio"] for r in rows]
+        change = [b - a for a, b in zip(pre, post, strict=True) if a is not None and b is not None]
+        out["kinds"][kind] = {
+            "target": rows[0]["target"],
+            "seeds": [r["seed"] for r in rows],
+            "expert_ratio": ratio,
+            "pretrained_ratio": ci(pre),
+            "after_rl_ratio": ci(post),
+            "rl_change": ci(change),
+            "after_rl_shorter_than_expert": sum(p is not None and p < ratio for p in post),
+            "after_rl_shorter_than_pretrained": sum(c < 0 for c in change),
+            "pretrained_success": [r["before"]["success_rate"] for r in rows],
+            "after_rl_success": [r["after"]["success_rate"] for r in rows],
+            "per_seed": {"pretrained": pre, "after_rl": post},
+        }
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
