@@ -4,6 +4,7 @@ intervention rate, the SPL and path-length change over the episodes both finishe
 time of one shielded decision vs an unshielded one (1,024 robots).
 
     python benchmarks/shield.py [--checkpoint RUN/checkpoints/last.pt] [--episodes 200] [--pairs 1000]
+    python benchmarks/shield.py --checkpoint LAYOUT_GENERAL/last.pt --layout-seeds 1000000 1010000  # held-out fields
 """
 
 from __future__ import annotations
@@ -28,8 +29,10 @@ KEEP = ("success_rate", "collision_rate", "timeout_rate", "stuck_rate", "spl", "
 
 def evaluate_all(policy: object, kw: dict, targets: list, episodes: int, pairs: int) -> dict[str, dict]:
     """eval.json rows and episode results of ``policy`` on ``targets`` (``episodes`` each) and ``pairs`` pairs."""
-    fixed = evaluate(policy, {**kw, "start": [0, 0]}, targets=targets, episodes=episodes, seed=11, keep_rollouts=True)
     rand = evaluate(policy, kw, targets=["random"], episodes=pairs, seed=12, keep_rollouts=True)
+    if not targets or not episodes:
+        return rand
+    fixed = evaluate(policy, {**kw, "start": [0, 0]}, targets=targets, episodes=episodes, seed=11, keep_rollouts=True)
     return {"targets": fixed["targets"] | rand["targets"], "rollouts": fixed["rollouts"] | rand["rollouts"]}
 
 
@@ -82,6 +85,8 @@ def main() -> None:
     parser.add_argument("--checkpoint", type=Path, default=DEMO)
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--pairs", type=int, default=1000)
+    parser.add_argument("--layout-seeds", type=int, nargs=2, default=None, metavar=("LOW", "HIGH"),
+                        help="random fields of these seeds, not the paper map (e.g. 1000000 1010000)")  # fmt: skip
     args = parser.parse_args()
     torch.set_num_threads(1)
     ckpt = read_checkpoint(args.checkpoint)
@@ -90,8 +95,13 @@ def main() -> None:
     kw = {k: env_cfg[k] for k in ("lidar_rays", "action", "num_headings") if k in env_cfg}
     kw |= {"layout": "paper", "dynamic": True, "start": "random", "target": "random"}
     targets = [list(t) for t in paper.TARGETS]
+    if args.layout_seeds:  # held-out random fields of the checkpoint's generator: random pairs only
+        kw |= {k: env_cfg[k] for k in ("random_layout", "edge_target_prob", "min_target_distance") if k in env_cfg}
+        kw |= {"layout": "random", "layout_seeds": list(args.layout_seeds)}
+        targets = []
     out: dict[str, object] = {"benchmark": "shield", "checkpoint": str(args.checkpoint), "episodes": args.episodes}
     out["pairs"] = args.pairs
+    out["field"] = {"layout": kw["layout"], "layout_seeds": kw.get("layout_seeds")}
     with torch.no_grad():
         plain = evaluate_all(actor, kw, targets, args.episodes, args.pairs)
         shielded = evaluate_all(SafetyShield(actor), kw, targets, args.episodes, args.pairs)
