@@ -212,6 +212,7 @@ class EvalConfig:
     plots: bool = MISSING
     use_best: bool = MISSING
     shield: bool = MISSING
+    recovery: bool = MISSING
     pretrained: bool = MISSING
     env: dict[str, Any] = field(default_factory=dict)
 

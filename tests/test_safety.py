@@ -314,3 +314,51 @@ def test_the_intervention_count_survives_a_resume(tmp_path):
     counts = [v for _, v in history["train/shield_interventions"]]
     assert counts[1] == n0 and counts[-1] == second.state.shield_interventions > n0
     assert counts == _counts_from_rates(history, 256)  # no batch counted twice or lost across the resume
+
+
+class _ModeProbe(torch.nn.Module):
+    """Stands still when acting deterministically, proposes (1, 0) when sampling (exploration RANDOM)."""
+
+    in_keys, out_keys = ["observation"], ["action"]
+
+    def forward(self, td):
+        from torchrl.envs.utils import ExplorationType, exploration_type
+
+        sampled = exploration_type() == ExplorationType.RANDOM
+        td.set("action", torch.full((td.batch_size[0], 2), 1.0 if sampled else 0.0) * torch.tensor([1.0, 0.0]))
+        return td
+
+
+def test_stuck_recovery_samples_only_after_a_window_without_progress():
+    from rsac_rl.safety import StuckRecovery
+
+    rec = StuckRecovery(_ModeProbe(), window=5, min_progress=5.0, escape_steps=3)
+    rec.bind_env(None)
+    pos = torch.tensor([[100.0, 100.0], [0.0, 100.0]])  # robot 0 never moves; robot 1 walks 10 per step
+    tgt = torch.tensor([[500.0, 100.0], [500.0, 100.0]])
+    sampled = []
+    for t in range(12):
+        td = TensorDict({"observation": torch.zeros(2, 3), "position": pos.clone(), "target": tgt,
+                         "steps": torch.full((2, 1), t)}, batch_size=[2])  # fmt: skip
+        out = rec(td)
+        sampled.append(out["action"][:, 0].tolist())
+        assert out["recovering"].reshape(-1).tolist() == [x == 1.0 for x in sampled[-1]]
+        pos[1, 0] += 10.0
+    # robot 0: the window fills at decision 4 (no progress) -> 3 sampled decisions; its history restarts with
+    # the escape, so the next full window (decisions 5-9, still no progress) starts another at decision 9
+    assert [s[0] for s in sampled] == [0, 0, 0, 0, 1, 1, 1, 0, 0, 1, 1, 1]
+    assert all(s[1] == 0 for s in sampled)  # the robot making progress keeps its deterministic action
+    assert rec.summary() == {"recoveries": 2, "recovery_steps": 6}
+    td = TensorDict({"observation": torch.zeros(2, 3), "position": pos, "target": tgt,
+                     "steps": torch.zeros(2, 1, dtype=torch.long)}, batch_size=[2])  # fmt: skip
+    assert not rec(td)["recovering"].any()  # a new episode forgets the history
+
+
+def test_rsac_eval_with_recovery_inside_the_shield(tmp_path):
+    over = ("policy=random", "eval.shield=true", "eval.recovery=true", "env.max_steps=120", "eval.episodes=8")
+    p = run_cli("rsac-eval", tmp_path / "ev", *over, "eval.plots=false")
+    assert p.returncode == 0, p.stderr[-2000:]
+    ev = json.loads((tmp_path / "ev" / "eval.json").read_text())
+    row = ev["targets"]["500,500"]
+    assert ev["recovery"] is True and row["recoveries"] > 0 and row["recovery_steps"] >= row["recoveries"]
+    assert row["shield_decisions"] > 0 and row["collision_rate"] == 0.0

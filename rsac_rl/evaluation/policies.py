@@ -29,7 +29,7 @@ class UniformRandomPolicy(TensorDictModuleBase):
         self.gen = torch.Generator().manual_seed(self.seed)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        n = self.env.num_envs
+        n = tensordict.batch_size[0]  # the env's robots, or a subset of them (e.g. StuckRecovery's rows)
         if self.env.action_mode == "discrete":
             action = torch.randint(0, self.env.num_headings, (n,), generator=self.gen)
         else:

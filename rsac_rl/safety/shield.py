@@ -72,9 +72,11 @@ class SafetyShield(TensorDictModuleBase):
             self.policy.bind_env(env)
 
     def summary(self) -> dict[str, int]:
-        """What the shield did since :meth:`bind_env` (for ``eval.json``)."""
-        return {"shield_decisions": self.decisions, "shield_interventions": self.interventions,
-                "shield_unresolved": self.unresolved}  # fmt: skip
+        """What the shield (and the policy it wraps, e.g. a :class:`StuckRecovery`) did since :meth:`bind_env`
+        (for ``eval.json``)."""
+        inner = self.policy.summary() if hasattr(self.policy, "summary") else {}
+        return inner | {"shield_decisions": self.decisions, "shield_interventions": self.interventions,
+                        "shield_unresolved": self.unresolved}  # fmt: skip
 
     def _clip(self, pos: torch.Tensor, moves: torch.Tensor) -> torch.Tensor:
         """The moves ``[N, M, 2]`` from ``pos`` ``[N, 2]`` as the env makes them: end points clipped to the field."""

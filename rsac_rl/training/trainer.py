@@ -217,7 +217,7 @@ class Trainer:
         for row in result["targets"].values():
             metrics = {f"eval/final_{k}": v for k, v in row.items() if isinstance(v, int | float)}
             self.logger.log(metrics, self.state.frames)
-        record = {"env_frames": self.state.frames, "algo": self.algo.name, "shield": ev.shield}
+        record = {"env_frames": self.state.frames, "algo": self.algo.name, "shield": ev.shield, "recovery": ev.recovery}
         record |= eval_env_record(cfg, cfg.env)
         out = write_eval_json(result, self.run_dir / "eval.json", train_wall_s=round(train_wall, 2), **record)
         if ev.pretrained and (self.ckpt_dir / "pretrained.pt").is_file():
@@ -234,12 +234,12 @@ class Trainer:
         return out
 
     def _evaluate(self, policy: Any, keep_rollouts: bool) -> dict[str, Any]:
-        """The final evaluation of ``policy`` (wearing the shield with ``eval.shield``) on the eval env."""
+        """The final evaluation of ``policy`` (wearing ``eval.shield`` / ``eval.recovery``) on the eval env."""
         ev = self.cfg.eval
-        if ev.shield:
-            from rsac_rl.safety import SafetyShield
+        if ev.shield or ev.recovery:
+            from rsac_rl.safety import wear
 
-            policy = SafetyShield(policy)
+            policy = wear(policy, ev.shield, ev.recovery)
         return evaluate(
             policy,
             env_kwargs(eval_env_config(self.cfg)),
