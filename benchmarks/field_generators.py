@@ -30,7 +30,7 @@ from rsac_rl.envs import GENERATORS
 from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint, trained_env
 from rsac_rl.evaluation.evaluate import evaluate
 from rsac_rl.planning.expert import EnvBoundExpert
-from rsac_rl.safety import SafetyShield
+from rsac_rl.safety import SafetyShield, wear
 
 DEMO = Path(__file__).resolve().parent / "results" / "demo_run" / "checkpoints" / "best.pt"
 #: Field seeds per generator: rects on the held-out range of the layout-general training, the others their own.
@@ -106,6 +106,7 @@ def main() -> None:
     parser.add_argument("--num-obstacles", default="", help="comma-separated counts (default: the checkpoint's)")
     parser.add_argument("--sizes", default="", help="comma-separated min:max side ranges (default: the checkpoint's)")
     parser.add_argument("--no-expert", action="store_true", help="leave out the exact expert's rows")
+    parser.add_argument("--recovery", action="store_true", help="add rows with the shield and the stuck recovery")
     parser.add_argument("--expert-clearance", type=float, default=5.0)
     parser.add_argument("--seed", type=int, default=12, help="env seed: the same pairs for every policy")
     parser.add_argument("--threads", type=int, default=1)
@@ -138,6 +139,8 @@ def main() -> None:
                 env = {**kw, "layout": "random", "layout_seeds": list(seeds), "random_layout": spec, "dynamic": dyn}
                 rows = {"policy": row(actor, env, args.pairs, args.seed)}
                 rows["shielded"] = row(SafetyShield(actor), env, args.pairs, args.seed)
+                if args.recovery:  # eval.recovery=true eval.shield=true
+                    rows["shielded_recovery"] = row(wear(actor, True, True), env, args.pairs, args.seed)
                 if not args.no_expert:
                     rows["expert"] = row(EnvBoundExpert(clearance=args.expert_clearance), env, args.pairs, args.seed)
                 rows["wall_s"] = round(time.perf_counter() - t0, 1)
