@@ -250,3 +250,16 @@ def test_stable_baselines3_sac_trains():
     obs, _ = env.reset(seed=0)
     action, _ = model.predict(obs, deterministic=True)
     assert env.action_space.contains(action)
+
+
+def test_compile_failure_falls_back_to_the_eager_step(monkeypatch):
+    import rsac_rl.envs.gym_env as gym_env
+
+    def broken(*a, **k):
+        raise RuntimeError("no C++ compiler")
+
+    monkeypatch.setattr(gym_env, "_aot_compiled", broken)
+    env = gymnasium.make("rsac_rl/AgriField-v0", compile=True, **KW).unwrapped
+    assert not env.compiled
+    obs, _ = env.reset(seed=0)
+    assert env.step(np.array([1.0, 0.0], dtype=np.float32))[0].shape == obs.shape

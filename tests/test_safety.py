@@ -362,3 +362,19 @@ def test_rsac_eval_with_recovery_inside_the_shield(tmp_path):
     row = ev["targets"]["500,500"]
     assert ev["recovery"] is True and row["recoveries"] > 0 and row["recovery_steps"] >= row["recoveries"]
     assert row["shield_decisions"] > 0 and row["collision_rate"] == 0.0
+
+
+def test_stuck_recovery_leaves_finished_robots_alone():
+    """The evaluator keeps stepping robots whose episode ended: a robot resting at its goal is not 'stuck'."""
+    from rsac_rl.safety import StuckRecovery
+
+    rec = StuckRecovery(_ModeProbe(), window=3, escape_steps=2)
+    rec.bind_env(None)
+    pos, tgt = torch.full((2, 2), 100.0), torch.full((2, 2), 400.0)  # neither robot moves
+    for t in range(8):
+        td = TensorDict({"observation": torch.zeros(2, 3), "position": pos, "target": tgt,
+                         "steps": torch.full((2, 1), t), "success": torch.tensor([[True], [False]])},
+                        batch_size=[2])  # fmt: skip
+        out = rec(td)
+        assert not bool(out["recovering"][0]) and float(out["action"][0, 0]) == 0.0
+    assert rec.summary()["recoveries"] >= 2  # only robot 1, still in its episode, escapes

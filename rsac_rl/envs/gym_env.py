@@ -187,7 +187,11 @@ class AgriFieldGymEnv(gym.Env):
             args = (torch.zeros(sum(_sizes(fe.num_obstacles, fe.lidar_rays))), act)
             args += (torch.zeros(1, fe.num_obstacles),) if self._moving else ()
             key = (fe._cfg, fe.num_obstacles, fe.lidar_rays, fe.num_headings, str(fe.device))
-            self._run = _aot_compiled(flat, args, key)
+            try:
+                self._run = _aot_compiled(flat, args, key)
+            except Exception as e:  # e.g. no C++ compiler on this machine: the eager step, same math
+                log.warning("AOTInductor compilation failed (%s: %s); stepping eagerly", type(e).__name__, e)
+                self.compiled = False
 
     @property
     def field_env(self) -> FieldEnv:

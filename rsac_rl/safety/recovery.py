@@ -7,8 +7,12 @@ action distribution there (the SAC actor's tanh-Gaussian, or the heading distrib
 while every other step keeps the deterministic action, so paths that never get stuck are unchanged. Wear
 it inside the shield (``SafetyShield(StuckRecovery(actor))``) so the sampled actions are checked too.
 
+Only policies that sample (the SAC family's actors) change their action under ``ExplorationType.RANDOM``; a
+greedy Q-value actor or the expert acts the same, so recovery does nothing for them (its counters still count).
+
 Shape contract: reads ``position`` ``[N, 2]``, ``target`` ``[N, 2]`` and, when present, ``steps`` ``[N, 1]``
-(0 marks a new episode); writes the wrapped policy's ``action`` (rows in recovery re-drawn) and
+(0 marks a new episode), ``success`` / ``collision`` ``[N, 1]`` (robots whose episode ended are left alone);
+writes the wrapped policy's ``action`` (rows in recovery re-drawn) and
 ``recovering`` ``[N, 1]`` bool.
 """
 
@@ -39,10 +43,12 @@ class StuckRecovery(TensorDictModuleBase):
         self.in_keys = [*getattr(policy, "in_keys", ["observation"]), "position", "target"]
         self.out_keys = [*getattr(policy, "out_keys", ["action"]), "recovering"]
         self._hist: torch.Tensor | None = None
+        self.max_steps: int | None = None
 
     def bind_env(self, env: Any) -> None:
         """Forget every robot's history (a new batch of episodes); reset the counters."""
         self._hist = None
+        self.max_steps = getattr(env, "max_steps", None)
         self.recoveries = self.recovery_steps = 0
         if hasattr(self.policy, "bind_env"):
             self.policy.bind_env(env)
@@ -57,22 +63,34 @@ class StuckRecovery(TensorDictModuleBase):
         dist = (tensordict.get("position") - tensordict.get("target")).norm(dim=-1)
         n = dist.shape[0]
         if self._hist is None or self._hist.shape[0] != n:
-            self._hist = torch.full((n, self.window), float("nan"))
-            self._left = torch.zeros(n, dtype=torch.long)
+            self._hist = torch.full((n, self.window), float("nan"), device=dist.device)
+            self._left = torch.zeros(n, dtype=torch.long, device=dist.device)
         if "steps" in tensordict.keys():  # a new episode: forget that robot's history
             new = tensordict.get("steps").reshape(-1) == 0
             self._hist[new] = float("nan")
             self._left[new] = 0
         self._hist = torch.cat([self._hist[:, 1:], dist[:, None]], 1)
         oldest = self._hist[:, 0]
-        start = ~torch.isnan(oldest) & (oldest - dist < self.min_progress) & (self._left == 0)
+        live = self._in_episode(tensordict)  # the evaluator keeps stepping robots whose episode ended
+        start = live & ~torch.isnan(oldest) & (oldest - dist < self.min_progress) & (self._left == 0)
         self._left[start] = self.escape_steps
         self._hist[start] = float("nan")  # judge the escape on fresh progress
         self.recoveries += int(start.sum())
+        self._left[~live] = 0
         active = self._left > 0
         self._left[active] -= 1
         self.recovery_steps += int(active.sum())
         return active
+
+    def _in_episode(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """``[N]`` robots still in their episode: no success or collision yet, fewer than ``max_steps`` steps."""
+        live = torch.ones(tensordict.batch_size[0], dtype=torch.bool, device=tensordict.device)
+        for flag in ("success", "collision"):
+            if flag in tensordict.keys():
+                live &= ~tensordict.get(flag).reshape(-1)
+        if "steps" in tensordict.keys() and self.max_steps is not None:
+            live &= tensordict.get("steps").reshape(-1) < self.max_steps
+        return live
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensordict = self.policy(tensordict)
