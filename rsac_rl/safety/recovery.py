@@ -25,6 +25,8 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from rsac_rl.safety.shield import in_episode
+
 __all__ = ["StuckRecovery"]
 
 
@@ -71,7 +73,7 @@ class StuckRecovery(TensorDictModuleBase):
             self._left[new] = 0
         self._hist = torch.cat([self._hist[:, 1:], dist[:, None]], 1)
         oldest = self._hist[:, 0]
-        live = self._in_episode(tensordict)  # the evaluator keeps stepping robots whose episode ended
+        live = in_episode(tensordict, self.max_steps)  # the evaluator keeps stepping robots whose episode ended
         start = live & ~torch.isnan(oldest) & (oldest - dist < self.min_progress) & (self._left == 0)
         self._left[start] = self.escape_steps
         self._hist[start] = float("nan")  # judge the escape on fresh progress
@@ -81,16 +83,6 @@ class StuckRecovery(TensorDictModuleBase):
         self._left[active] -= 1
         self.recovery_steps += int(active.sum())
         return active
-
-    def _in_episode(self, tensordict: TensorDictBase) -> torch.Tensor:
-        """``[N]`` robots still in their episode: no success or collision yet, fewer than ``max_steps`` steps."""
-        live = torch.ones(tensordict.batch_size[0], dtype=torch.bool, device=tensordict.device)
-        for flag in ("success", "collision"):
-            if flag in tensordict.keys():
-                live &= ~tensordict.get(flag).reshape(-1)
-        if "steps" in tensordict.keys() and self.max_steps is not None:
-            live &= tensordict.get("steps").reshape(-1) < self.max_steps
-        return live
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensordict = self.policy(tensordict)

@@ -35,7 +35,7 @@ from tensordict.nn import TensorDictModuleBase
 from rsac_rl.envs.geometry import entry_time, inflate
 from rsac_rl.envs.physics import displacement
 
-__all__ = ["RandomWarmup", "SafetyShield"]
+__all__ = ["RandomWarmup", "SafetyShield", "in_episode"]
 
 _MARGIN = 1e-3  # extra growth of every box: float32 round-off never decides a collision
 
@@ -148,17 +148,24 @@ class SafetyShield(TensorDictModuleBase):
         return action
 
     def _count(self, tensordict: TensorDictBase, unsafe: torch.Tensor, unresolved: torch.Tensor) -> None:
-        """Count decisions, interventions and unresolved ones of robots still in their episode (no success or collision
-        yet, fewer than ``max_steps`` steps): the evaluator keeps stepping robots whose episode ended."""
-        active = torch.ones_like(unsafe)
-        for flag in ("success", "collision"):
-            if flag in tensordict.keys():
-                active &= ~tensordict.get(flag).reshape(-1)
-        if "steps" in tensordict.keys():
-            active &= tensordict.get("steps").reshape(-1) < self.env.max_steps
+        """Count decisions, interventions and unresolved ones of robots still in their episode
+        (:func:`in_episode`): the evaluator keeps stepping robots whose episode ended."""
+        active = in_episode(tensordict, self.env.max_steps)
         self.decisions += int(active.sum())
         self.interventions += int((unsafe & active).sum())
         self.unresolved += int((unresolved & active).sum())
+
+
+def in_episode(tensordict: TensorDictBase, max_steps: int | None) -> torch.Tensor:
+    """``[N]`` robots still in their episode: no ``success`` or ``collision`` yet and, when ``steps`` and
+    ``max_steps`` are known, fewer than ``max_steps`` steps (missing keys count as still running)."""
+    live = torch.ones(tensordict.batch_size[0], dtype=torch.bool, device=tensordict.get("position").device)
+    for flag in ("success", "collision"):
+        if flag in tensordict.keys():
+            live &= ~tensordict.get(flag).reshape(-1)
+    if "steps" in tensordict.keys() and max_steps is not None:
+        live &= tensordict.get("steps").reshape(-1) < max_steps
+    return live
 
 
 class RandomWarmup(TensorDictModuleBase):
