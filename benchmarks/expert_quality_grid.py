@@ -25,22 +25,12 @@ from rsac_rl.analysis.stats import bootstrap_ci, statistic_for
 def expert_ratio(kind: str, target: list[float], cfg: dict) -> float:
     """The expert's optimality ratio for one deterministic episode from the grid's start to ``target``."""
     from rsac_rl.configs import env_kwargs
-    from rsac_rl.envs import FieldEnv
     from rsac_rl.evaluation.evaluate import evaluate
-    from rsac_rl.planning.expert import make_expert
+    from rsac_rl.planning.expert import EnvBoundExpert
 
     e = cfg["expert"]
-
-    class Expert:  # bound to each evaluation env like EnvBoundExpert, for any kind
-        def bind_env(self, env: FieldEnv) -> None:
-            self.policy = make_expert(kind, env, clearance=e["clearance"], kind_noise=e["kind_noise"],
-                                      headings=e["headings"])  # fmt: skip
-
-        def __call__(self, td):
-            return self.policy(td)
-
-    kw = env_kwargs(OmegaConf.create(cfg["env"]))
-    row = evaluate(Expert(), kw, targets=[target], episodes=1, seed=0)["targets"]
+    expert = EnvBoundExpert(kind, clearance=e["clearance"], kind_noise=e["kind_noise"], headings=e["headings"])
+    row = evaluate(expert, env_kwargs(OmegaConf.create(cfg["env"])), targets=[target], episodes=1, seed=0)["targets"]
     return next(iter(row.values()))["optimality_ratio"]
 
 

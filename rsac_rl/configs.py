@@ -25,6 +25,7 @@ from omegaconf import MISSING, DictConfig, ListConfig, OmegaConf
 SAC_ALGOS = ("rsac", "sac")
 DQN_ALGOS = ("dqn", "d3qn")
 ALGOS = SAC_ALGOS + DQN_ALGOS
+STATELESS_EXPERTS = ("exact", "noisy", "headings")  # expert.kind values acting on the state alone (bc_online)
 LOGGER_BACKENDS = ("csv", "tensorboard", "wandb", "mlflow", "")
 
 #: Keys renamed by the Trainer redesign: old key -> new key (None: removed, the message says what to use).
@@ -379,8 +380,8 @@ def validate(cfg: DictConfig) -> None:
         if a.name not in DQN_ALGOS and a.bc_online:  # training/online_labels.py: a stateless expert labels
             if a.bc_weight <= 0:
                 _fail("algo.bc_online", True, "labels online states for the BC term: needs algo.bc_weight > 0")
-            if cfg.expert.kind == "bug":
-                _fail("expert.kind", "bug", "algo.bc_online labels states of many robots at once: a stateless expert")
+            if cfg.expert.kind not in STATELESS_EXPERTS:
+                _fail("expert.kind", cfg.expert.kind, f"algo.bc_online needs a stateless expert: {STATELESS_EXPERTS}")
         if a.name in DQN_ALGOS:
             if cfg.env.get("action") != "discrete":
                 _fail("env.action", cfg.env.get("action"), f"algo.name={a.name} acts on headings: must be discrete")

@@ -58,6 +58,21 @@ def dart(clean: torch.Tensor, noise: float, rng: torch.Generator, num_headings: 
     return torch.where(flip, rand, clean)
 
 
+def env_geometry(env: FieldEnv) -> dict[str, Any]:
+    """The keyword arguments every expert's constructor takes from the env it acts in: field size, step
+    length, goal and robot radii, action mode, headings and (dynamic fields only) the obstacle speed."""
+    return dict(
+        width=env.width,
+        height=env.height,
+        step_length=env.step_length,
+        goal_radius=env.goal_radius,
+        robot_radius=env.robot_radius,
+        action=env.action_mode,
+        num_headings=env.num_headings,
+        obstacle_speed=env.obstacle_speed if env.dynamic else 0.0,
+    )
+
+
 def step_blocked(pos: torch.Tensor, step: torch.Tensor, boxes: torch.Tensor, size: torch.Tensor) -> torch.Tensor:
     """``[B]`` bool: the step ``[B, 2]`` from ``pos`` ``[B, 2]`` enters a box ``[B, K, 4]`` or ends outside
     the field ``[0, size]``."""
@@ -137,17 +152,7 @@ class ExpertPolicy(TensorDictModuleBase):
     def for_env(cls, env: FieldEnv, **kwargs: Any) -> ExpertPolicy:
         """An expert matching ``env``'s geometry and action mode (``kwargs``: clearance, noise, seed,
         label_noise, snap_headings)."""
-        return cls(
-            env.width,
-            env.height,
-            env.step_length,
-            env.goal_radius,
-            env.robot_radius,
-            action=env.action_mode,
-            num_headings=env.num_headings,
-            obstacle_speed=env.obstacle_speed if env.dynamic else 0.0,
-            **kwargs,
-        )
+        return cls(**env_geometry(env), **kwargs)
 
     def plan(self, pos: torch.Tensor, tgt: torch.Tensor, obstacles: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """Next waypoint ``[B, 2]`` and cost-to-go ``[B]``.

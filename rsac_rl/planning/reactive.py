@@ -28,7 +28,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from rsac_rl.envs.geometry import entry_time, inflate, segment_goal_time
-from rsac_rl.planning.expert import dart, unit_headings
+from rsac_rl.planning.expert import dart, env_geometry, unit_headings
 
 if TYPE_CHECKING:
     from rsac_rl.envs.field_env import FieldEnv
@@ -101,17 +101,7 @@ class BugExpert(TensorDictModuleBase):
     @classmethod
     def for_env(cls, env: FieldEnv, **kwargs: Any) -> BugExpert:
         """A bug expert matching ``env``'s geometry and action mode (``kwargs``: clearance, noise, seed)."""
-        return cls(
-            env.width,
-            env.height,
-            env.step_length,
-            env.goal_radius,
-            env.robot_radius,
-            action=env.action_mode,
-            num_headings=env.num_headings,
-            obstacle_speed=env.obstacle_speed if env.dynamic else 0.0,
-            **kwargs,
-        )
+        return cls(**env_geometry(env), **kwargs)
 
     # ------------------------------------------------------------------ memory
     def _recall(self, tgt: torch.Tensor, steps: torch.Tensor | None) -> dict[str, torch.Tensor]:

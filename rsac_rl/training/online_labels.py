@@ -15,18 +15,14 @@ labelled at once, which a stateful edge-follower (``bug``) cannot do.
 
 from __future__ import annotations
 
-from typing import Any
-
 import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
 
+from rsac_rl.configs import STATELESS_EXPERTS
 from rsac_rl.envs import FieldEnv
 
 __all__ = ["STATELESS_EXPERTS", "OnlineExpertLabels"]
-
-#: Expert kinds whose action depends on the current state only (a batch of any states can be labelled).
-STATELESS_EXPERTS = ("exact", "noisy", "headings")
 
 
 class OnlineExpertLabels:
@@ -42,9 +38,8 @@ class OnlineExpertLabels:
                 f"algo.bc_online needs a stateless expert ({', '.join(STATELESS_EXPERTS)}), got expert.kind="
                 f"{expert_cfg.kind!r}"
             )
-        kw: dict[str, Any] = dict(clearance=expert_cfg.clearance, kind_noise=expert_cfg.kind_noise)
-        self.expert = make_expert(expert_cfg.kind, env, seed=seed, headings=expert_cfg.headings, **kw)
-        self.labelled = 0
+        e = expert_cfg
+        self.expert = make_expert(e.kind, env, e.clearance, seed=seed, kind_noise=e.kind_noise, headings=e.headings)
 
     @torch.no_grad()
     def __call__(self, data: TensorDictBase) -> TensorDictBase:
@@ -52,5 +47,4 @@ class OnlineExpertLabels:
         label = self.expert(flat).get("expert_action").reshape(*data.shape, *data.get("action").shape[data.ndim :])
         data.set("expert_action", label.to(data.get("action").dtype))
         data.set("bc_label", torch.ones(data.shape, dtype=torch.bool))
-        self.labelled += data.numel()
         return data
