@@ -107,6 +107,9 @@ def main() -> None:
     parser.add_argument("--sizes", default="", help="comma-separated min:max side ranges (default: the checkpoint's)")
     parser.add_argument("--no-expert", action="store_true", help="leave out the exact expert's rows")
     parser.add_argument("--recovery", action="store_true", help="add rows with the shield and the stuck recovery")
+    parser.add_argument(
+        "--recovery-by", default="sample", help="comma-separated eval.recovery_by values of the recovery rows"
+    )
     parser.add_argument("--expert-clearance", type=float, default=5.0)
     parser.add_argument("--seed", type=int, default=12, help="env seed: the same pairs for every policy")
     parser.add_argument("--threads", type=int, default=1)
@@ -139,8 +142,9 @@ def main() -> None:
                 env = {**kw, "layout": "random", "layout_seeds": list(seeds), "random_layout": spec, "dynamic": dyn}
                 rows = {"policy": row(actor, env, args.pairs, args.seed)}
                 rows["shielded"] = row(SafetyShield(actor), env, args.pairs, args.seed)
-                if args.recovery:  # eval.recovery=true eval.shield=true
-                    rows["shielded_recovery"] = row(wear(actor, True, True), env, args.pairs, args.seed)
+                for by in args.recovery_by.split(",") if args.recovery else ():  # eval.recovery=true eval.shield=true
+                    name = "shielded_recovery" if by == "sample" else f"shielded_recovery_{by}"
+                    rows[name] = row(wear(actor, True, True, by), env, args.pairs, args.seed)
                 if not args.no_expert:
                     rows["expert"] = row(EnvBoundExpert(clearance=args.expert_clearance), env, args.pairs, args.seed)
                 rows["wall_s"] = round(time.perf_counter() - t0, 1)

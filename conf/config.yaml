@@ -45,6 +45,7 @@ eval:
   use_best: false        # rsac-train: evaluate checkpoints/best.pt (best quick eval) instead of the final policy
   shield: false          # the policy wears the safety shield (rsac_rl/safety): unsafe moves replaced before a step
   recovery: false        # a robot without progress for 40 steps acts on sampled actions for 20 (rsac_rl/safety/recovery.py)
+  recovery_by: sample    # sample | expert: the exact planner drives a stuck robot to the end of its episode
   pretrained: false      # rsac-train: also evaluate checkpoints/pretrained.pt (the policy before RL) -> eval_pretrained.json
   env: {}                # env overrides for the final evaluation only, e.g. held-out fields:
                          # +eval.env.layout_seeds=[100000,110000] (+eval.env.layout=paper, +eval.env.dynamic=true)

@@ -214,6 +214,7 @@ class EvalConfig:
     use_best: bool = MISSING
     shield: bool = MISSING
     recovery: bool = MISSING
+    recovery_by: str = choice(MISSING, "sample", "expert")
     pretrained: bool = MISSING
     env: dict[str, Any] = field(default_factory=dict)
 

@@ -378,3 +378,61 @@ def test_stuck_recovery_leaves_finished_robots_alone():
         out = rec(td)
         assert not bool(out["recovering"][0]) and float(out["action"][0, 0]) == 0.0
     assert rec.summary()["recoveries"] >= 2  # only robot 1, still in its episode, escapes
+
+
+class _Fallback(torch.nn.Module):
+    """A fallback that proposes (0, 1) and records the rows it was asked about."""
+
+    in_keys, out_keys = ["observation"], ["action"]
+
+    def __init__(self):
+        super().__init__()
+        self.rows, self.bound = [], None
+
+    def bind_env(self, env):
+        self.bound = env
+
+    def forward(self, td):
+        self.rows.append(td.batch_size[0])
+        td.set("action", torch.tensor([0.0, 1.0]).expand(td.batch_size[0], 2).clone())
+        return td
+
+
+def test_stuck_recovery_hands_stuck_rows_to_the_fallback():
+    from rsac_rl.safety import StuckRecovery
+
+    fallback = _Fallback()
+    rec = StuckRecovery(_ModeProbe(), window=4, escape_steps=100, fallback=fallback)
+    rec.bind_env("env")
+    assert fallback.bound == "env"  # bound to the same env as the policy
+    pos = torch.tensor([[100.0, 100.0], [0.0, 100.0]])  # robot 0 stuck, robot 1 walks 10 per step
+    tgt = torch.full((2, 2), 500.0)
+    for t in range(10):
+        td = TensorDict({"observation": torch.zeros(2, 3), "position": pos.clone(), "target": tgt,
+                         "steps": torch.full((2, 1), t)}, batch_size=[2])  # fmt: skip
+        out = rec(td)
+        pos[1, 0] += 10.0
+        # from decision 3 on (the first full window), robot 0 acts on the fallback's action, never sampled
+        assert out["action"][0].tolist() == ([0.0, 1.0] if t >= 3 else [0.0, 0.0])
+        assert out["action"][1].tolist() == [0.0, 0.0]
+    assert fallback.rows == [1] * 7  # only the stuck row is handed over, once per decision
+    assert rec.summary() == {"recoveries": 1, "recovery_steps": 7}
+
+
+def test_rsac_eval_recovery_by_expert(tmp_path):
+    """policy=random wanders; once stuck, the exact planner takes over and reaches the target."""
+    over = ("policy=random", "eval.shield=true", "eval.recovery=true", "eval.episodes=4", "eval.plots=false")
+    by = {}
+    for name in ("sample", "expert"):
+        p = run_cli("rsac-eval", tmp_path / name, *over, f"eval.recovery_by={name}")
+        assert p.returncode == 0, p.stderr[-2000:]
+        by[name] = json.loads((tmp_path / name / "eval.json").read_text())
+    row = by["expert"]["targets"]["500,500"]
+    assert by["expert"]["recovery_by"] == "expert" and row["recoveries"] >= 4
+    assert row["success_rate"] == 1.0 and row["collision_rate"] == 0.0
+    assert by["sample"]["targets"]["500,500"]["success_rate"] < 1.0  # a random walk alone does not get there
+
+
+def test_recovery_by_is_validated(tmp_path):
+    p = run_cli("rsac-eval", tmp_path / "bad", "policy=random", "eval.recovery=true", "eval.recovery_by=teleport")
+    assert p.returncode != 0 and "eval.recovery_by='teleport' is invalid" in p.stdout + p.stderr

@@ -77,7 +77,7 @@ def _run(cfg: DictConfig) -> None:
     if cfg.eval.shield or cfg.eval.recovery:
         from rsac_rl.safety import wear
 
-        policy = wear(policy, cfg.eval.shield, cfg.eval.recovery)
+        policy = wear(policy, cfg.eval.shield, cfg.eval.recovery, cfg.eval.recovery_by)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)  # sampled actions (eval.deterministic=false): the same seed, the same episodes
@@ -95,6 +95,7 @@ def _run(cfg: DictConfig) -> None:
         keep_rollouts=cfg.eval.plots,
     )
     record = {"policy": name, "shield": cfg.eval.shield, "recovery": cfg.eval.recovery}
+    record["recovery_by"] = cfg.eval.recovery_by if cfg.eval.recovery else None
     record |= eval_env_record(cfg, train_env)
     write_eval_json(result, out_dir / "eval.json", **record)
     if cfg.eval.plots:

@@ -1,5 +1,5 @@
 """Stuck recovery: a robot that makes no progress towards its target for a while acts on sampled actions
-for a few steps, then goes back to its policy's deterministic action.
+(or on a fallback planner's) for a few steps, then goes back to its policy's deterministic action.
 
 A deterministic lidar-only policy in a static field can fall into a limit cycle in front of a wall or in a
 pocket (``stuck_rate`` in eval.json); nothing in a static field breaks it. Sampling from the policy's own
@@ -8,7 +8,12 @@ while every other step keeps the deterministic action, so paths that never get s
 it inside the shield (``SafetyShield(StuckRecovery(actor))``) so the sampled actions are checked too.
 
 Only policies that sample (the SAC family's actors) change their action under ``ExplorationType.RANDOM``; a
-greedy Q-value actor or the expert acts the same, so recovery does nothing for them (its counters still count).
+greedy Q-value actor or the expert acts the same, so recovery by sampling does nothing for them (its counters
+still count).
+
+With a ``fallback`` policy (``eval.recovery_by=expert``: the exact planner, which needs the field's map, as the
+shield does) the stuck robot acts on the fallback's action instead, the "simplex" pattern of runtime
+assurance: a verified controller takes over while a monitor (here: no progress) says the learned one failed.
 
 Shape contract: reads ``position`` ``[N, 2]``, ``target`` ``[N, 2]`` and, when present, ``steps`` ``[N, 1]``
 (0 marks a new episode), ``success`` / ``collision`` ``[N, 1]`` (robots whose episode ended are left alone);
@@ -32,15 +37,24 @@ __all__ = ["StuckRecovery"]
 
 class StuckRecovery(TensorDictModuleBase):
     """Wraps ``policy``: a robot whose distance to the target fell by less than ``min_progress`` over the last
-    ``window`` decisions acts on sampled actions for ``escape_steps`` decisions. :meth:`bind_env` resets the
-    per-robot history and the counters (``recoveries``: escapes started, ``recovery_steps``)."""
+    ``window`` decisions acts on sampled actions (or, with ``fallback``, on ``fallback``'s actions; it is bound
+    to the same env) for ``escape_steps`` decisions. :meth:`bind_env` resets the per-robot history and the
+    counters (``recoveries``: escapes started, ``recovery_steps``)."""
 
-    def __init__(self, policy: Any, window: int = 40, min_progress: float = 5.0, escape_steps: int = 20) -> None:
+    def __init__(
+        self,
+        policy: Any,
+        window: int = 40,
+        min_progress: float = 5.0,
+        escape_steps: int = 20,
+        fallback: Any | None = None,
+    ) -> None:
         super().__init__()
         if window < 2 or escape_steps < 1 or min_progress <= 0:
             raise ValueError(f"need window >= 2, escape_steps >= 1, min_progress > 0; got {window}, "
                              f"{escape_steps}, {min_progress}")  # fmt: skip
         self.policy = policy
+        self.fallback = fallback
         self.window, self.min_progress, self.escape_steps = int(window), float(min_progress), int(escape_steps)
         self.in_keys = [*getattr(policy, "in_keys", ["observation"]), "position", "target"]
         self.out_keys = [*getattr(policy, "out_keys", ["action"]), "recovering"]
@@ -52,8 +66,9 @@ class StuckRecovery(TensorDictModuleBase):
         self._hist = None
         self.max_steps = getattr(env, "max_steps", None)
         self.recoveries = self.recovery_steps = 0
-        if hasattr(self.policy, "bind_env"):
-            self.policy.bind_env(env)
+        for module in (self.policy, self.fallback):
+            if hasattr(module, "bind_env"):
+                module.bind_env(env)
 
     def summary(self) -> dict[str, int]:
         """What the recovery did since :meth:`bind_env` (merged into ``eval.json``'s rows)."""
@@ -90,8 +105,11 @@ class StuckRecovery(TensorDictModuleBase):
         if active.any():
             idx = active.nonzero().squeeze(-1)
             sub = tensordict[idx].clone()
-            with set_exploration_type(ExplorationType.RANDOM):
-                sub = self.policy(sub)
+            if self.fallback is not None:
+                sub = self.fallback(sub)
+            else:
+                with set_exploration_type(ExplorationType.RANDOM):
+                    sub = self.policy(sub)
             action = tensordict.get("action").clone()
             action[idx] = sub.get("action")
             tensordict.set("action", action)

@@ -218,6 +218,7 @@ class Trainer:
             metrics = {f"eval/final_{k}": v for k, v in row.items() if isinstance(v, int | float)}
             self.logger.log(metrics, self.state.frames)
         record = {"env_frames": self.state.frames, "algo": self.algo.name, "shield": ev.shield, "recovery": ev.recovery}
+        record["recovery_by"] = ev.recovery_by if ev.recovery else None
         record |= eval_env_record(cfg, cfg.env)
         out = write_eval_json(result, self.run_dir / "eval.json", train_wall_s=round(train_wall, 2), **record)
         if ev.pretrained and (self.ckpt_dir / "pretrained.pt").is_file():
@@ -239,7 +240,7 @@ class Trainer:
         if ev.shield or ev.recovery:
             from rsac_rl.safety import wear
 
-            policy = wear(policy, ev.shield, ev.recovery)
+            policy = wear(policy, ev.shield, ev.recovery, ev.recovery_by)
         return evaluate(
             policy,
             env_kwargs(eval_env_config(self.cfg)),
