@@ -50,6 +50,34 @@ def test_rollout_stops_at_the_step_limit_and_counts_running_episodes_as_timeouts
         record_episodes(env, Straight(), steps=0)
 
 
+class StandStillAfter:
+    """Robot 0 stands still from the start; robot 1 walks to the target (the expert)."""
+
+    def __init__(self, expert):
+        self.expert = expert
+
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        td = self.expert(td)
+        action = td["action"].clone()
+        action[0] = 0.0
+        td.set("action", action)
+        return td
+
+
+def test_stop_stuck_ends_the_rollout_when_only_stuck_robots_are_left():
+    kw = dict(num_envs=2, layout=SIMPLE, start=(10, 10), target=(150, 150), max_steps=300, seed=0)
+    env = FieldEnv(**kw)
+    full = rollout(env, StandStillAfter(ExpertPolicy.for_env(env, clearance=5.0)))
+    env = FieldEnv(**kw)
+    quick = rollout(env, StandStillAfter(ExpertPolicy.for_env(env, clearance=5.0)), stop_stuck=30)
+    arrive = int(full["steps"][1])
+    assert full["positions"].shape[1] == 301 and bool(full["success"][1]) and 30 < arrive < 300
+    # robot 1 arrives; robot 0 has stood still for 30 steps by then: the loop stops right there
+    assert quick["positions"].shape[1] == arrive + 1
+    assert bool(quick["success"][1]) and bool(quick["timeout"][0]) and bool(stuck(quick)[0])
+    torch.testing.assert_close(quick["path_length"], full["path_length"])
+
+
 def test_rollout_freezes_an_episode_at_its_end():
     env = FieldEnv(num_envs=2, layout=SIMPLE, start=(0, 0), target=(150, 150), max_steps=100, seed=0)
     res = rollout(env, Straight())  # the straight line from (0, 0) to (150, 150) crosses the obstacle

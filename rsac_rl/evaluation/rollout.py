@@ -57,6 +57,7 @@ def record_episodes(
     steps: int | None = None,
     deterministic: bool = True,
     full: bool = True,
+    stop_stuck: int | None = None,
 ) -> TensorDict:
     """Run every robot of ``env`` through its first episode and keep every step: the one rollout loop.
 
@@ -71,6 +72,10 @@ def record_episodes(
         deterministic: act with the policy's mode (``ExplorationType.DETERMINISTIC``), else sample.
         full: keep observations and the policy's outputs; False keeps only what :func:`to_rollout` reads
             (``position``, ``target``, ``obstacles``, ``valid`` and ``"next"`` without ``observation``).
+        stop_stuck: also stop once every robot still in its episode got less than
+            :data:`~rsac_rl.evaluation.metrics.STUCK_PROGRESS` closer to its target over the last
+            ``stop_stuck`` steps (None: never); those episodes end as time-outs. For quick evaluations:
+            a stuck robot no longer costs the whole ``max_steps``.
 
     Returns:
         TensorDict with batch ``[N, T]`` (``T``: steps made, ``K`` obstacles, ``D = 5 + 2R`` observation
@@ -118,10 +123,23 @@ def record_episodes(
             for k in NEXT_FLAT:
                 cols[k].append(nxt.get(k).reshape(N).clone())
             alive = alive & ~cols["done"][-1]
-            if not alive.any():
+            moving = alive if not stop_stuck else alive & ~_stuck(paths["position"], first, stop_stuck)
+            if not moving.any():
                 break
             td = nxt.exclude("reward", "done", "terminated", "truncated")
     return _assemble(first, paths, cols, outputs)
+
+
+def _stuck(positions: list[torch.Tensor], first: dict[str, torch.Tensor], window: int) -> torch.Tensor:
+    """``[N]`` bool: robots that got less than ``STUCK_PROGRESS`` closer to the target over the last ``window``
+    steps of ``positions`` (all False before ``window`` steps were made)."""
+    from rsac_rl.evaluation.metrics import STUCK_PROGRESS
+
+    if len(positions) <= window:
+        return torch.zeros(positions[0].shape[0], dtype=torch.bool)
+    tgt = first["target"]
+    progress = (positions[-1 - window] - tgt).norm(dim=-1) - (positions[-1] - tgt).norm(dim=-1)
+    return progress < STUCK_PROGRESS
 
 
 def _assemble(
@@ -223,7 +241,10 @@ def rollout(
     policy: Callable[[TensorDictBase], Any],
     deterministic: bool = True,
     max_steps: int | None = None,
+    stop_stuck: int | None = None,
 ) -> TensorDict:
     """Per-episode results ``[N]`` (see :func:`to_rollout`) of every robot's first episode in ``env``:
-    :func:`to_rollout` of a lean :func:`record_episodes` (at most ``max_steps`` steps, None: the env's)."""
-    return to_rollout(record_episodes(env, policy, steps=max_steps, deterministic=deterministic, full=False))
+    :func:`to_rollout` of a lean :func:`record_episodes` (at most ``max_steps`` steps, None: the env's;
+    ``stop_stuck``: see there)."""
+    rec = record_episodes(env, policy, steps=max_steps, deterministic=deterministic, full=False, stop_stuck=stop_stuck)
+    return to_rollout(rec)
