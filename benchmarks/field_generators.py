@@ -8,10 +8,14 @@ one the checkpoint was trained with (lidar, step length, goal radius, action mod
 ``rsac_rl.evaluation.checkpoint.trained_env``); the field's obstacle count and side range are the
 checkpoint's ``env.random_layout`` unless ``--num-obstacles`` / ``--sizes`` say otherwise (lists give one
 row per combination). Rows: success, collision and timeout rates, SPL, optimality ratio, unreachable pairs,
-shield interventions (and their rate per decision).
+shield interventions (and their rate per decision). ``--recovery`` adds rows with the shield and the stuck
+recovery (``eval.recovery=true``; ``--recovery-by sample,expert`` says by what: the policy's sampled actions,
+or the exact planner driving a stuck robot to the end of its episode), with the recoveries started and the
+share of decisions the recovery made.
 
     python benchmarks/field_generators.py [--checkpoint PATH] [--pairs 1000] [--generators rects,touching]
         [--dynamic both|static|moving] [--num-obstacles 4,8,16] [--sizes 30:120,10:40] [--no-expert]
+        [--recovery [--recovery-by sample,expert]]
 """
 
 from __future__ import annotations
@@ -53,6 +57,8 @@ KEEP = (
     "shield_decisions",
     "shield_interventions",
     "shield_unresolved",
+    "recoveries",
+    "recovery_steps",
 )
 #: Env keys the benchmark sets itself (the rest come from the checkpoint's training env).
 OWN_KEYS = ("layout", "start", "target", "dynamic", "layout_seeds", "random_layout", "compile")
@@ -72,6 +78,8 @@ def row(policy: Any, kw: dict[str, Any], pairs: int, seed: int) -> dict[str, Any
     out = {k: res[k] for k in KEEP if k in res}
     if out.get("shield_decisions"):
         out["shield_intervention_rate"] = round(out["shield_interventions"] / out["shield_decisions"], 5)
+        if "recovery_steps" in out:  # share of decisions made by the recovery (sampled or the planner's)
+            out["recovery_decision_rate"] = round(out["recovery_steps"] / out["shield_decisions"], 5)
     return out
 
 

@@ -241,3 +241,39 @@ def test_mixed_batches_shapes_and_priorities() -> None:
     mixed.update_priorities(1, batch, lambda e: e)
     draws = mixed.sample(20)["observation"][:, :6].reshape(-1)
     assert torch.isin(draws, hot).float().mean() > 0.9
+
+
+def test_one_priority_write_per_chunk_equals_one_per_update() -> None:
+    """flush_priorities writes the chunk's priorities at once; the trees end as after per-update writes (a row
+    drawn by two updates keeps the later update's priority)."""
+    import copy
+
+    from rsac_rl.data.batches import MixedBatches
+
+    torch.manual_seed(0)
+    online = make_replay_buffer(64, 8, n_step=1, prioritized=True, alpha=0.6, beta=0.4, num_envs=N)
+    steps = 8  # few rows: a chunk of 6 x 8 draws many rows twice
+    obs = torch.arange(N * steps, dtype=torch.float32).view(N, steps, 1)
+    data = {"observation": obs, "action": torch.zeros(N, steps, 2), ("next", "observation"): obs + 0.5}
+    data |= {("next", k): torch.zeros(N, steps, 1, dtype=torch.bool) for k in ("done", "terminated", "truncated")}
+    data[("next", "reward")] = torch.zeros(N, steps, 1)
+    online.extend(TensorDict(data, batch_size=[N, steps]))
+    mixed = MixedBatches(online, None, batch_size=8, expert_ratio=0.0)
+    chunk = mixed.sample(6)
+    index = mixed._index.reshape(-1, mixed._index.shape[-1])
+    assert torch.unique(index, dim=0).shape[0] < index.shape[0]  # duplicates exist
+    reference = copy.deepcopy(online)
+    errors = torch.rand(6, 8) * 10
+    for i in range(6):
+        batch = chunk[i]
+        batch.set("td_error", errors[i])
+        mixed.update_priorities(i, batch, lambda e: e)
+        reference.update_priority(mixed._index[i], errors[i])  # one write per update, in order
+    assert len(online.sampler._sum_tree) == len(reference.sampler._sum_tree)
+    before = torch.tensor([online.sampler._sum_tree[j] for j in range(N * steps)])
+    mixed.flush_priorities()
+    ours = torch.tensor([online.sampler._sum_tree[j] for j in range(N * steps)])
+    ref = torch.tensor([reference.sampler._sum_tree[j] for j in range(N * steps)])
+    assert not torch.equal(before, ours)
+    torch.testing.assert_close(ours, ref)
+    assert mixed._pending == []

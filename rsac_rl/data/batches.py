@@ -43,9 +43,11 @@ class MixedBatches:
     online rows first) with :data:`LOSS_KEYS`, ``is_expert`` and ``bc_label`` ``[k, B]`` bool,
     ``expert_action`` (zeros on unlabelled online rows), ``steps_to_next_obs`` (n-step replay) and
     ``priority_weight`` (prioritized replay; 1 on expert rows). Two buffer samples per call, whatever ``k``.
-    With prioritized replay, the priorities of update ``i`` are written back by :meth:`update_priorities`
-    before update ``i + 1`` runs, but its rows were drawn with the priorities of the call (as in distributed
-    prioritized replay).
+    With prioritized replay, :meth:`update_priorities` keeps the priorities of update ``i`` and
+    :meth:`flush_priorities` writes those of every update of the chunk in one call (the next :meth:`sample`
+    flushes first). All rows of a chunk were drawn with the priorities of the call (as in distributed
+    prioritized replay), so one write per chunk gives the tree the same contents as one write per update: a
+    row drawn by two updates keeps the later one's priority.
     """
 
     def __init__(
@@ -62,6 +64,7 @@ class MixedBatches:
         self.device = torch.device(device)
         self.prioritized = isinstance(replay.sampler, PrioritizedSampler)
         self._index: torch.Tensor | None = None
+        self._pending: list[tuple[int, torch.Tensor]] = []
 
     def ready(self) -> bool:
         """Whether the online replay holds enough rows for a batch."""
@@ -69,6 +72,7 @@ class MixedBatches:
 
     def sample(self, k: int = 1) -> TensorDict:
         """``k`` learner batches as one TensorDict ``[k, B]`` (see the class docstring)."""
+        self.flush_priorities()
         parts, weighted = [], False
         if self.n_online:
             online = self.replay.sample(k * self.n_online)
@@ -90,9 +94,23 @@ class MixedBatches:
     def update_priorities(
         self, i: int, batch: TensorDictBase, priority: Callable[[torch.Tensor], torch.Tensor]
     ) -> None:
-        """Write ``priority(batch["td_error"])`` of the online rows of update ``i`` of the last
-        :meth:`sample` into the replay (no-op for a uniform replay)."""
+        """Keep ``priority(batch["td_error"])`` of the online rows of update ``i`` of the last :meth:`sample`
+        for :meth:`flush_priorities` (no-op for a uniform replay)."""
         if self._index is None:
             return
         err = batch.get("td_error")[: self.n_online].detach().cpu()
-        self.replay.update_priority(self._index[i], priority(err))
+        self._pending.append((i, priority(err)))
+
+    def flush_priorities(self) -> None:
+        """Write the kept priorities into the replay in one call, the last write of a row winning."""
+        if not self._pending or self._index is None:
+            self._pending.clear()
+            return
+        index = torch.cat([self._index[i] for i, _ in self._pending])  # [M, storage dims]
+        value = torch.cat([p.reshape(-1) for _, p in self._pending])
+        self._pending.clear()
+        rows, inverse = torch.unique(index, dim=0, return_inverse=True)
+        last = torch.zeros(rows.shape[0], dtype=torch.long).scatter_reduce_(
+            0, inverse, torch.arange(index.shape[0]), "amax", include_self=False
+        )
+        self.replay.update_priority(index[last], value[last])

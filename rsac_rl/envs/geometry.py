@@ -38,7 +38,7 @@ def entry_time(p: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor, tol: float
     """:func:`segment_entry_time` with one segment per box: ``p, d`` ``[..., K, 2]`` (broadcastable),
     ``boxes`` ``[..., K, 4]``; returns ``[..., K]``. Used for the swept test in a moving obstacle's frame,
     where each obstacle sees its own relative displacement."""
-    if tol == 0 and torch.compiler.is_compiling():
+    if tol == 0:  # the same arithmetic on x and y planes: fewer, smaller ops (eager) and wider vectors (compiled)
         return _entry_time_planar(p, d, boxes)
     lo = boxes[..., :2]
     hi = lo + boxes[..., 2:]
@@ -72,8 +72,9 @@ def _slab(p: torch.Tensor, d: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor) 
 
 
 def _entry_time_planar(p: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
-    """:func:`entry_time` (``tol=0``) on separate x and y planes: the same arithmetic per element, but no
-    size-2 innermost dimension, which a compiled CPU kernel would vectorise 2 lanes wide."""
+    """:func:`entry_time` (``tol=0``) on separate x and y planes: the same arithmetic per element (bitwise
+    the same results), but no size-2 innermost dimension, which a compiled CPU kernel would vectorise 2 lanes
+    wide and which costs eager mode two reductions."""
     return entry_time_xy(*p.unbind(-1), *d.unbind(-1), *boxes.unbind(-1))
 
 

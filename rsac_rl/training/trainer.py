@@ -322,6 +322,7 @@ class Trainer:
                 batch = chunk[i]
                 outs.append(self.updater(batch))
                 self.batches.update_priorities(i, batch, self.algo.priority)
+            self.batches.flush_priorities()  # one write of the chunk's priorities
         s.learn_s += time.perf_counter() - t0
         metrics |= self.algo.on_batch(data.numel())
         anneal_beta(self.replay, s.frames / cfg.collector.total_frames)
