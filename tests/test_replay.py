@@ -277,3 +277,4 @@ def test_one_priority_write_per_chunk_equals_one_per_update() -> None:
     assert not torch.equal(before, ours)
     torch.testing.assert_close(ours, ref)
     assert mixed._pending == []
+    assert online.sampler._max_priority[0] == reference.sampler._max_priority[0] == errors.max()

@@ -102,15 +102,13 @@ class MixedBatches:
         self._pending.append((i, priority(err)))
 
     def flush_priorities(self) -> None:
-        """Write the kept priorities into the replay in one call, the last write of a row winning."""
+        """Write the kept priorities into the replay in one call, in update order (a row drawn by two updates
+        ends with the later one's priority, and the running maximum sees every value, as with one write per
+        update)."""
         if not self._pending or self._index is None:
             self._pending.clear()
             return
-        index = torch.cat([self._index[i] for i, _ in self._pending])  # [M, storage dims]
+        index = torch.cat([self._index[i] for i, _ in self._pending])  # [M, storage dims], in update order
         value = torch.cat([p.reshape(-1) for _, p in self._pending])
         self._pending.clear()
-        rows, inverse = torch.unique(index, dim=0, return_inverse=True)
-        last = torch.zeros(rows.shape[0], dtype=torch.long).scatter_reduce_(
-            0, inverse, torch.arange(index.shape[0]), "amax", include_self=False
-        )
-        self.replay.update_priority(index[last], value[last])
+        self.replay.update_priority(index, value)  # the trees apply the writes in order: the last one wins
