@@ -54,12 +54,20 @@ POOL = 16  # distinct pre-generated batches cycled through (sampling cost exclud
 SCALE_BIAS = math.log(math.expm1(1.0))  # NormalParamExtractor "biased_softplus_1.0"
 
 
-def make_batches(discrete: bool, seed: int = 0) -> list[TensorDict]:
+def make_batches(discrete: bool, seed: int = 0, training_keys: bool = False) -> list[TensorDict]:
+    """``POOL`` random batches; ``training_keys`` adds what a training batch carries (read by
+    ``PlainSAC(same_work=True)``): expert actions, BC labels, IS weights, n-step counts."""
     g = torch.Generator().manual_seed(seed)
     out = []
     for _ in range(POOL):
         action = torch.randint(0, N_ACT, (B,), generator=g) if discrete else torch.rand(B, ACT, generator=g) * 2 - 1
         term = torch.rand(B, 1, generator=g) < 0.05
+        extra = {
+            "expert_action": torch.rand(B, ACT, generator=g) * 2 - 1,
+            "bc_label": torch.arange(B) >= B // 2,  # half expert rows, as algo.expert_ratio=0.5
+            "priority_weight": torch.rand(B, generator=g) * 0.5 + 0.5,
+            "steps_to_next_obs": torch.randint(1, 6, (B, 1), generator=g),
+        }
         out.append(
             TensorDict(
                 {
@@ -69,6 +77,7 @@ def make_batches(discrete: bool, seed: int = 0) -> list[TensorDict]:
                     ("next", "reward"): torch.randn(B, 1, generator=g),
                     ("next", "done"): term.clone(),
                     ("next", "terminated"): term,
+                    **(extra if training_keys else {}),
                 },
                 batch_size=[B],
             )
@@ -97,11 +106,18 @@ def make_ours(discrete: bool, compile: bool) -> Updater:
 # ----------------------------------------------------------------------------------------------------------
 # plain torch reference on the same networks
 class PlainSAC:
-    """Hand-written SAC / discrete SAC update (no TorchRL): same nets, losses, optimizer and target rule."""
+    """Hand-written SAC / discrete SAC update (no TorchRL): same nets, losses, optimizer and target rule.
 
-    def __init__(self, discrete: bool) -> None:
+    ``same_work=True`` (continuous only) adds what the training loop's update also does: importance weights
+    of prioritized replay on both losses, n-step discounts ``gamma ** steps_to_next_obs``, the BC term on
+    labelled rows at the TD3+BC scale (``algo.bc_weight`` 0.4) and gradient-norm clipping (``algo.grad_clip``
+    10), with the fused Adam of the config."""
+
+    def __init__(self, discrete: bool, same_work: bool = False) -> None:
         torch.manual_seed(0)
-        self.discrete = discrete
+        if same_work and discrete:
+            raise ValueError("same_work is for continuous SAC")
+        self.discrete, self.same_work = discrete, same_work
         q_in, q_out = (OBS, N_ACT) if discrete else (OBS + ACT, 1)
         self.actor = ResidualMLP(OBS, N_ACT if discrete else 2 * ACT, HIDDEN, DEPTH, True)
         self.q1, self.q2 = (ResidualMLP(q_in, q_out, HIDDEN, DEPTH, True) for _ in range(2))
@@ -120,22 +136,27 @@ class PlainSAC:
                 {"params": [self.log_alpha]},
             ],
             lr=LR,
+            **({"fused": True} if same_work else {}),
         )
+        self.params = [p for g in self.opt.param_groups for p in g["params"]]
 
-    def _pi(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _pi(self, obs: torch.Tensor, with_mean: bool = False) -> tuple[torch.Tensor, ...]:
         loc, raw = self.actor(obs).chunk(2, -1)
         scale = F.softplus(raw + SCALE_BIAS).clamp_min(1e-4)
         u = loc + scale * torch.randn_like(loc)
         normal_lp = -0.5 * ((u - loc) / scale) ** 2 - scale.log() - 0.5 * math.log(2 * math.pi)
         log_det = 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))  # log(1 - tanh(u)^2)
-        return torch.tanh(u), (normal_lp - log_det).sum(-1)
+        out = (torch.tanh(u), (normal_lp - log_det).sum(-1))
+        return (*out, torch.tanh(loc)) if with_mean else out
 
     @staticmethod
     def _detached_call(net: nn.Module, *args: torch.Tensor) -> torch.Tensor:
         params = {k: v.detach() for k, v in net.named_parameters()}
         return torch.func.functional_call(net, params, args)
 
-    def update(self, obs, action, next_obs, reward, terminated) -> torch.Tensor:
+    def update(self, obs, action, next_obs, reward, terminated, extra=None) -> torch.Tensor:
+        if self.same_work:
+            return self._update_same_work(obs, action, next_obs, reward, terminated, *extra)
         alpha = self.log_alpha.detach().exp()
         not_term = (~terminated).float()
         if self.discrete:
@@ -175,6 +196,32 @@ class PlainSAC:
         td_error = torch.maximum((q1 - y).abs(), (q2 - y).abs()).detach()
         return torch.stack([loss_q.detach(), loss_actor.detach(), loss_alpha.detach(), td_error.mean()])
 
+    def _update_same_work(self, obs, action, next_obs, reward, terminated, expert_action, label, w, k):
+        alpha = self.log_alpha.detach().exp()
+        with torch.no_grad():
+            a_next, logp_next = self._pi(next_obs)
+            q_next = torch.minimum(self.q1_t(next_obs, a_next), self.q2_t(next_obs, a_next)).squeeze(-1)
+            discount = (GAMMA ** k.float()).squeeze(-1) * (~terminated).float().squeeze(-1)
+            y = reward.squeeze(-1) + discount * (q_next - alpha * logp_next)
+        q1, q2 = self.q1(obs, action).squeeze(-1), self.q2(obs, action).squeeze(-1)
+        a_new, logp, mean = self._pi(obs, with_mean=True)
+        q_pi = torch.minimum(
+            self._detached_call(self.q1, obs, a_new), self._detached_call(self.q2, obs, a_new)
+        ).squeeze(-1)
+        loss_actor = (w * (alpha * logp - q_pi)).mean()
+        mask = label.float()
+        bc = 0.4 * q_pi.detach().abs().mean() * (((mean - expert_action) ** 2).sum(-1) * mask).sum() / mask.sum()
+        loss_q = (w * ((q1 - y) ** 2 + (q2 - y) ** 2)).mean()
+        loss_alpha = (-self.log_alpha * (logp.detach() + self.target_entropy)).mean()
+        (loss_q + loss_actor + loss_alpha + bc).backward()
+        torch.nn.utils.clip_grad_norm_(self.params, 10.0)
+        self.opt.step()
+        self.opt.zero_grad(set_to_none=True)
+        with torch.no_grad():
+            torch._foreach_lerp_(self.target_params, self.critic_params, TAU)
+        td_error = torch.maximum((q1 - y).abs(), (q2 - y).abs()).detach()
+        return torch.stack([loss_q.detach(), loss_actor.detach(), bc.detach(), td_error.mean()])
+
 
 def plain_fn(plain: PlainSAC, compile: bool) -> Callable[[TensorDict], torch.Tensor]:
     step = torch.compile(plain.update) if compile else plain.update
@@ -183,8 +230,11 @@ def plain_fn(plain: PlainSAC, compile: bool) -> Callable[[TensorDict], torch.Ten
     def run(td: TensorDict) -> torch.Tensor:
         calls[0] += 1
         fn = step if calls[0] > 1 else plain.update  # first call eager, like Updater(compile_warmup=1)
+        extra = None
+        if plain.same_work:
+            extra = tuple(td[k] for k in ("expert_action", "bc_label", "priority_weight", "steps_to_next_obs"))
         return fn(td["observation"], td["action"], td["next", "observation"], td["next", "reward"],
-                  td["next", "terminated"])  # fmt: skip
+                  td["next", "terminated"], extra)  # fmt: skip
 
     return run
 
@@ -221,8 +271,14 @@ def in_loop(frames: int, chunks: int, chunk_updates: int, *overrides: str) -> di
     per_batch = updates / len(learn)
     steady_s = (learn[-1] - learn[1]) / (per_batch * (len(learn) - 2))  # without the first two (warm-up, compile)
     plain, batches = plain_fn(PlainSAC(False), False), make_batches(False)
+    same, same_batches = plain_fn(PlainSAC(False, same_work=True), False), make_batches(False, training_keys=True)
     timed(plain, batches, 5)
-    plain_s = statistics.median(timed(plain, batches, chunk_updates) / chunk_updates for _ in range(chunks))
+    timed(same, same_batches, 5)
+    plain_t, same_t = [], []
+    for _ in range(chunks):  # interleaved
+        plain_t.append(timed(plain, batches, chunk_updates) / chunk_updates)
+        same_t.append(timed(same, same_batches, chunk_updates) / chunk_updates)
+    plain_s, same_s = statistics.median(plain_t), statistics.median(same_t)
     return {
         "overrides": list(overrides),
         "updates": updates,
@@ -232,6 +288,10 @@ def in_loop(frames: int, chunks: int, chunk_updates: int, *overrides: str) -> di
         "ms_per_update_plain": round(1e3 * plain_s, 2),
         "ratio_in_loop_over_plain": round(loop_s / plain_s, 3),
         "ratio_in_loop_steady_over_plain": round(steady_s / plain_s, 3),
+        # the same work in plain torch: IS weights, n-step discounts, BC term, grad clipping, fused Adam
+        "ms_per_update_plain_same_work": round(1e3 * same_s, 2),
+        "ratio_in_loop_over_plain_same_work": round(loop_s / same_s, 3),
+        "ratio_in_loop_steady_over_plain_same_work": round(steady_s / same_s, 3),
     }
 
 
