@@ -5,6 +5,11 @@ stratified-bootstrap 95 % CIs (IQM from 5 runs on, else the mean: :mod:`rsac_rl.
 per-seed change RL made (after RL - pre-trained).
 
     python benchmarks/expert_quality_grid.py multirun/expert_quality/<date> [--expert-json FILE]
+    python benchmarks/expert_quality_grid.py multirun/mechanisms_headings/<date> --group arm --reference full
+
+``--group arm``: one row per ``arm`` tag instead of per expert kind (e.g. ``+experiment=mechanisms_headings``:
+one expert, four arms), each with the per-seed difference of its after-RL ratio from the ``--reference`` arm's
+(paired by seed: the same seed gives the same demonstrations).
 
 ``--expert-json``: a ``benchmarks/expert_quality.py`` result holding each kind's ratio (else the expert is
 evaluated here, one deterministic episode per kind, as ``rsac-eval policy=expert expert.kind=KIND`` would).
@@ -43,23 +48,30 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("sweep", type=Path)
     parser.add_argument("--expert-json", type=Path, default=None)
+    parser.add_argument("--group", choices=("expert", "arm"), default="expert", help="one row per expert kind or arm")
+    parser.add_argument("--reference", default=None, help="with --group arm: the arm the others are compared to")
     args = parser.parse_args()
     runs: dict[str, list[dict]] = defaultdict(list)
     cfgs: dict[str, dict] = {}
-    for ev in sorted(args.sweep.glob("*/eval.json")):
+    for ev in sorted(args.sweep.glob("**/eval.json")):
         run = ev.parent
         cfg = OmegaConf.to_container(OmegaConf.load(run / ".hydra" / "config.yaml"), resolve=True)
-        kind = cfg["expert"]["kind"]
+        kind = cfg["expert"]["kind"] if args.group == "expert" else cfg["arm"]
         after = json.loads(ev.read_text())["targets"]
         before = json.loads((run / "eval_pretrained.json").read_text())["targets"]
         key = next(iter(after))
         runs[kind].append({"seed": cfg["seed"], "after": after[key], "before": before[key], "target": key})
         cfgs[kind] = cfg
     given = json.loads(args.expert_json.read_text())["kinds"] if args.expert_json else {}
-    out: dict = {"benchmark": "expert_quality_grid", "sweep": str(args.sweep), "kinds": {}}
+    out: dict = {"benchmark": "expert_quality_grid", "sweep": str(args.sweep), "group": args.group, "kinds": {}}
+    ratios: dict[str, float] = {}
     for kind, rows in runs.items():
         target = [float(v) for v in rows[0]["target"].split(",")]
-        ratio = given[kind]["summary"]["ratio_500_500"] if kind in given else expert_ratio(kind, target, cfgs[kind])
+        expert = cfgs[kind]["expert"]["kind"]
+        if expert not in ratios:
+            known = given[expert]["summary"]["ratio_500_500"] if expert in given else None
+            ratios[expert] = known if known is not None else expert_ratio(expert, target, cfgs[kind])
+        ratio = ratios[expert]
         pre = [r["before"]["optimality_ratio"] for r in rows]
         post = [r["after"]["optimality_ratio"] for r in rows]
         change = [b - a for a, b in zip(pre, post, strict=True) if a is not None and b is not None]
@@ -76,6 +88,12 @@ def main() -> None:
             "after_rl_success": [r["after"]["success_rate"] for r in rows],
             "per_seed": {"pretrained": pre, "after_rl": post},
         }
+    if args.reference is not None:
+        ref = {r["seed"]: r["after"]["optimality_ratio"] for r in runs[args.reference]}
+        for kind, rows in runs.items():
+            diff = [r["after"]["optimality_ratio"] - ref[r["seed"]] for r in rows if r["seed"] in ref]
+            if kind != args.reference and diff:
+                out["kinds"][kind][f"after_rl_minus_{args.reference}"] = ci(diff)
     print(json.dumps(out, indent=1))
 
 
