@@ -50,6 +50,11 @@ class _FieldEnvMeta(type(EnvBase)):  # type: ignore[misc]
         return env
 
 
+#: Inductor options of the compiled step. Its tiling heuristics leave loops that read the obstacles'
+#: ``[N, K, 4]`` rows (stride 4) scalar; without them they are vectorised (4,096 robots: ~1.4x steps/s).
+COMPILE_OPTIONS = {"cpp.enable_tiling_heuristics": False}
+
+
 class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
     """``N`` robots in rectangular fields with rectangular obstacles, static or moving.
 
@@ -221,7 +226,8 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         # the compiled step fuses ~150 tensor ops into a few loops, at the price of a one-off compilation of
         # ~30-60 s; worth it for large batches
         self.compiled = compile
-        self._step_fn = torch.compile(env_step, fullgraph=True, dynamic=False) if compile else env_step
+        step = torch.compile(env_step, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
+        self._step_fn = step if compile else env_step
 
     # state views kept for tests and notebooks: [N, 2] positions, [N, R] lidar, [N] layout seeds
     @property

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import torch
 
-from rsac_rl.envs.geometry import RayTable, entry_time, inflate, ray_cast_table, segment_goal_time
+from rsac_rl.envs.geometry import RayTable, entry_time, entry_time_xy, inflate, ray_cast_table, segment_goal_time
 
 __all__ = ["check_action", "displacement", "observation", "physics_step"]
 
@@ -67,19 +67,24 @@ def _move_obstacles(
         t_hit ``[N]`` (first entry time of the segment, ``inf``: none), the moved xywh ``[N, K, 4]`` and
         their inflated boxes ``[N, K, 4]``.
     """
-    ang = theta * (2 * math.pi)
-    v = torch.stack([ang.cos(), ang.sin()], -1) * g.obstacle_speed
-    xy = xywh[..., :2]
-    new_xy = torch.minimum((xy + v).clamp(min=0.0), field - xywh[..., 2:])
-    v = new_xy - xy
+    # on flat x and y planes [N * K] (the same arithmetic per element as on [N, K, 2] tensors, in fewer ops;
+    # flat, so a compiled kernel vectorises over all N * K pairs instead of K = 8 at a time)
+    n, k = theta.shape
+    ang = theta.reshape(-1) * (2 * math.pi)
+    x, y, w, h = xywh.reshape(n * k, 4).unbind(-1)
+    vx = torch.minimum((x + ang.cos() * g.obstacle_speed).clamp(min=0.0), field[0] - w) - x
+    vy = torch.minimum((y + ang.sin() * g.obstacle_speed).clamp(min=0.0), field[1] - h) - y
     # cancel moves whose swept area covers the robot or the target: in the obstacle's frame the
     # point moves by -v, so this is the same swept test the robot's own step gets
-    grown = inflate(xywh, g.robot_radius + 1e-3)
-    points = torch.stack([p0, target], 1).unsqueeze(2)  # [N, 2, 1, 2]: the robot and the target
-    blocked = entry_time(points, (-v).unsqueeze(1), grown.unsqueeze(1)).isfinite().any(1)  # [N, K]
-    v = torch.where(blocked.unsqueeze(-1), 0.0, v)
-    t_hit = entry_time(p0.unsqueeze(1), d.unsqueeze(1) - v, boxes).amin(-1)
-    xywh = torch.cat([xy + v, xywh[..., 2:]], -1)
+    r = g.robot_radius + 1e-3
+    grown = (x - r, y - r, w + 2 * r, h + 2 * r)
+    px, py, tx, ty = (c.repeat_interleave(k) for c in (*p0.unbind(-1), *target.unbind(-1)))  # [N * K]
+    blocked = entry_time_xy(px, py, -vx, -vy, *grown).isfinite()
+    blocked |= entry_time_xy(tx, ty, -vx, -vy, *grown).isfinite()
+    vx, vy = torch.where(blocked, 0.0, vx), torch.where(blocked, 0.0, vy)
+    dx, dy = (c.repeat_interleave(k) for c in d.unbind(-1))
+    t_hit = entry_time_xy(px, py, dx - vx, dy - vy, *boxes.reshape(n * k, 4).unbind(-1)).reshape(n, k).amin(-1)
+    xywh = torch.stack([x + vx, y + vy, w, h], -1).reshape(n, k, 4)
     return t_hit, xywh, inflate(xywh, g.robot_radius)
 
 
