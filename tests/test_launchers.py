@@ -16,9 +16,16 @@ GRIDS = {
     "nstep": ["algo.n_step=1,5", "seed=0"],
     "ablation": ["+arm=full,no_multistep", "seed=0"],
 }
+#: issue 15's grids (behind make test-slow)
+SLOW_GRIDS = {
+    "mechanisms_headings": ["+arm=full,no_residual", "seed=0"],
+    "ablation_dynamic": ["+arm=no_residual,no_multistep", "seed=0", "eval.episodes=2"],
+}
 
 
-@pytest.mark.parametrize("grid", sorted(GRIDS))
+@pytest.mark.parametrize(
+    "grid", [*sorted(GRIDS), *(pytest.param(g, marks=pytest.mark.slow) for g in sorted(SLOW_GRIDS))]
+)
 def test_smoke_grid_through_joblib_and_report(tmp_path, grid):
     sweep = tmp_path / grid
     cmd = [
@@ -27,7 +34,7 @@ def test_smoke_grid_through_joblib_and_report(tmp_path, grid):
         f"+experiment={grid}",
         "hydra/launcher=joblib",
         "hydra.launcher.n_jobs=2",
-        *GRIDS[grid],
+        *{**GRIDS, **SLOW_GRIDS}[grid],
         *TINY,
         f"hydra.sweep.dir={sweep}",
     ]
