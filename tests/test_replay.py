@@ -278,3 +278,21 @@ def test_one_priority_write_per_chunk_equals_one_per_update() -> None:
     torch.testing.assert_close(ours, ref)
     assert mixed._pending == []
     assert online.sampler._max_priority[0] == reference.sampler._max_priority[0] == errors.max()
+
+
+def test_demos_shorter_than_n_step_give_a_clear_error() -> None:
+    from rsac_rl.data.batches import MixedBatches
+
+    online = make_replay_buffer(400, 8, n_step=10, num_envs=N)
+    demos = make_replay_buffer(400, 8, n_step=10, num_envs=N)
+    steps = 6  # fewer than n_step per robot, no episode end: no complete 10-step transition
+    obs = torch.arange(N * steps, dtype=torch.float32).view(N, steps, 1)
+    data = {"observation": obs, "action": torch.zeros(N, steps, 2), ("next", "observation"): obs + 0.5}
+    data |= {("next", k): torch.zeros(N, steps, 1, dtype=torch.bool) for k in ("done", "terminated", "truncated")}
+    data[("next", "reward")] = torch.zeros(N, steps, 1)
+    demos.extend(TensorDict({**data, "expert_action": torch.ones(N, steps, 2)}, batch_size=[N, steps]))
+    online.extend(TensorDict({k: v.repeat(1, 3, *([1] * (v.dim() - 2))) for k, v in data.items()},
+                             batch_size=[N, 3 * steps]))  # fmt: skip
+    mixed = MixedBatches(online, demos, batch_size=8, expert_ratio=0.5)
+    with pytest.raises(ValueError, match="shorter than algo.n_step"):
+        mixed.sample(1)

@@ -82,7 +82,15 @@ class MixedBatches:
             self._index = online.get("index").reshape(k, self.n_online, -1) if self.prioritized else None
             parts.append(with_expert_flag(online.select(*keys), False).reshape(k, self.n_online))
         if self.n_demo:
-            demo = self.demos.sample(k * self.n_demo)
+            try:
+                demo = self.demos.sample(k * self.n_demo)
+            except RuntimeError as e:
+                if "empty storage" not in str(e):
+                    raise
+                raise ValueError(
+                    "the expert demonstrations hold no complete n-step transition: each robot's demo is shorter "
+                    "than algo.n_step steps; raise expert.frames (or lower expert.num_envs or algo.n_step)"
+                ) from e
             keys = [*LOSS_KEYS, "expert_action", *(key for key in ("steps_to_next_obs",) if key in demo.keys())]
             demo = with_expert_flag(demo.select(*keys), True)
             if weighted:
