@@ -4,7 +4,7 @@ of the policy after pre-training (``eval_pretrained.json``) and after RL (``eval
 stratified-bootstrap 95 % CIs (IQM from 5 runs on, else the mean: :mod:`rsac_rl.analysis.stats`), plus the
 per-seed change RL made (after RL - pre-trained).
 
-    python benchmarks/expert_quality_grid.py multirun/expert_quality/<date> [--expert-json FILE]
+    python benchmarks/expert_quality_grid.py multirun/expert_quality/<date> [MORE_SWEEPS ...] [--expert-json FILE]
     python benchmarks/expert_quality_grid.py multirun/mechanisms_headings/<date> --group arm --reference full
 
 ``--group arm``: one row per ``arm`` tag instead of per expert kind (e.g. ``+experiment=mechanisms_headings``:
@@ -46,14 +46,14 @@ def ci(values: list[float]) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("sweep", type=Path)
+    parser.add_argument("sweep", type=Path, nargs="+", help="sweep directories (their runs are pooled)")
     parser.add_argument("--expert-json", type=Path, default=None)
     parser.add_argument("--group", choices=("expert", "arm"), default="expert", help="one row per expert kind or arm")
     parser.add_argument("--reference", default=None, help="with --group arm: the arm the others are compared to")
     args = parser.parse_args()
     runs: dict[str, list[dict]] = defaultdict(list)
     cfgs: dict[str, dict] = {}
-    for ev in sorted(args.sweep.glob("**/eval.json")):
+    for ev in sorted(e for sweep in args.sweep for e in sweep.glob("**/eval.json")):
         run = ev.parent
         cfg = OmegaConf.to_container(OmegaConf.load(run / ".hydra" / "config.yaml"), resolve=True)
         kind = cfg["expert"]["kind"] if args.group == "expert" else cfg["arm"]
@@ -63,7 +63,8 @@ def main() -> None:
         runs[kind].append({"seed": cfg["seed"], "after": after[key], "before": before[key], "target": key})
         cfgs[kind] = cfg
     given = json.loads(args.expert_json.read_text())["kinds"] if args.expert_json else {}
-    out: dict = {"benchmark": "expert_quality_grid", "sweep": str(args.sweep), "group": args.group, "kinds": {}}
+    out: dict = {"benchmark": "expert_quality_grid", "sweep": [str(p) for p in args.sweep], "group": args.group}
+    out["kinds"] = {}
     ratios: dict[str, float] = {}
     for kind, rows in runs.items():
         target = [float(v) for v in rows[0]["target"].split(",")]
