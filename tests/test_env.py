@@ -280,3 +280,25 @@ def test_property_no_robot_inside_obstacle_or_outside_field(seed, dynamic, speed
         assert torch.isfinite(nxt["reward"]).all()
         assert torch.equal(nxt["done"], nxt["terminated"] | nxt["truncated"])
         path = torch.where(nxt["done"].squeeze(-1), torch.zeros_like(path), path)
+
+
+def test_compiled_step_equals_the_eager_step():
+    """FieldEnv(compile=True) (the whole pure step in one torch.compile graph, COMPILE_OPTIONS) steps like the
+    eager env: same flags and resets, states within float32 round-off, over moving obstacles and partial resets."""
+    kw = dict(num_envs=64, dynamic=True, start="random", target="random", lidar_rays=16, max_steps=40, seed=3)
+    envs = [FieldEnv(**kw), FieldEnv(**kw, compile=True)]
+    tds = [env.reset() for env in envs]
+    g = torch.Generator().manual_seed(0)
+    for _ in range(60):  # max_steps 40: every robot resets at least once
+        action = torch.rand(64, 2, generator=g) * 2 - 1
+        outs = []
+        for i, env in enumerate(envs):
+            tds[i]["action"] = action.clone()
+            out, tds[i] = env.step_and_maybe_reset(tds[i])
+            outs.append(out["next"])
+        a, b = outs
+        for key in ("done", "terminated", "truncated", "success", "collision", "steps"):
+            assert torch.equal(a[key], b[key]), key
+        for key in ("observation", "reward", "position", "obstacles", "path_length"):
+            torch.testing.assert_close(a[key], b[key], rtol=1e-5, atol=1e-4)
+        torch.testing.assert_close(tds[0]["observation"], tds[1]["observation"], rtol=1e-5, atol=1e-4)
