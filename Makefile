@@ -45,7 +45,9 @@ bench: $(STAMP)
 	  echo "== $$b -> $$out"; $(BIN)/python $$b > $$out && cat $$out; \
 	done
 
-GRIDS := paper_static paper_dynamic compare nstep ablation
+# the paper's grids (Tables 3-7), then issue 15's (expert quality; the ablation with the 8-heading expert and
+# among moving obstacles). Five seeds for all: make paper ARGS="seed=0,1,2,3,4" (~5 h on 2 cores)
+GRIDS := paper_static paper_dynamic compare nstep ablation expert_quality mechanisms_headings ablation_dynamic
 LAUNCH ?= hydra/launcher=joblib hydra.launcher.n_jobs=2
 
 sweep: $(STAMP)
