@@ -19,7 +19,8 @@ RECOVERY_BY = ("sample", "expert")
 def wear(policy: Any, shield: bool, recovery: bool, recovery_by: str = "sample") -> Any:
     """``policy`` as evaluated with ``eval.shield`` / ``eval.recovery`` / ``eval.recovery_by``: the recovery
     inside the shield, so the shield also checks the recovery's actions. ``recovery_by="sample"``: the
-    policy's own sampled actions for 20 decisions; ``"expert"``: the exact planner's, until the episode ends
+    policy's own sampled actions for 20 decisions; ``"expert"``: the exact planner's (clearance 0, the shortest
+    path; the shield keeps it clear of obstacles), until the episode ends
     (:class:`~rsac_rl.safety.recovery.StuckRecovery`)."""
     if recovery_by not in RECOVERY_BY:
         raise ValueError(f"eval.recovery_by={recovery_by!r} is invalid: one of {', '.join(RECOVERY_BY)}")
