@@ -39,7 +39,11 @@ def expert_ratio(kind: str, target: list[float], cfg: dict) -> float:
     return next(iter(row.values()))["optimality_ratio"]
 
 
-def ci(values: list[float]) -> dict:
+def ci(values: list[float | None]) -> dict | None:
+    """The rliable point estimate and 95 % CI of the non-None ``values`` (None: there are none)."""
+    values = [v for v in values if v is not None]
+    if not values:
+        return None
     point, lo, hi = bootstrap_ci(values)
     return {"point": round(point, 4), "lo": round(lo, 4), "hi": round(hi, 4), "stat": statistic_for(len(values))}
 
@@ -58,8 +62,10 @@ def main() -> None:
         cfg = OmegaConf.to_container(OmegaConf.load(run / ".hydra" / "config.yaml"), resolve=True)
         kind = cfg["expert"]["kind"] if args.group == "expert" else cfg["arm"]
         after = json.loads(ev.read_text())["targets"]
-        before = json.loads((run / "eval_pretrained.json").read_text())["targets"]
         key = next(iter(after))
+        pre_file = run / "eval_pretrained.json"  # absent without eval.pretrained=true (or without pre-training)
+        none = {key: {"optimality_ratio": None, "success_rate": None}}
+        before = json.loads(pre_file.read_text())["targets"] if pre_file.is_file() else none
         runs[kind].append({"seed": cfg["seed"], "after": after[key], "before": before[key], "target": key})
         cfgs[kind] = cfg
     given = json.loads(args.expert_json.read_text())["kinds"] if args.expert_json else {}
@@ -82,6 +88,7 @@ def main() -> None:
             "expert_ratio": ratio,
             "pretrained_ratio": ci(pre),
             "after_rl_ratio": ci(post),
+            "after_rl_ratio_runs": sum(p is not None for p in post),  # runs that reached the target
             "rl_change": ci(change),
             "after_rl_shorter_than_expert": sum(p is not None and p < ratio for p in post),
             "after_rl_shorter_than_pretrained": sum(c < 0 for c in change),
@@ -92,7 +99,8 @@ def main() -> None:
     if args.reference is not None:
         ref = {r["seed"]: r["after"]["optimality_ratio"] for r in runs[args.reference]}
         for kind, rows in runs.items():
-            diff = [r["after"]["optimality_ratio"] - ref[r["seed"]] for r in rows if r["seed"] in ref]
+            pairs = [(r["after"]["optimality_ratio"], ref.get(r["seed"])) for r in rows]
+            diff = [a - b for a, b in pairs if a is not None and b is not None]  # seeds where both arrived
             if kind != args.reference and diff:
                 out["kinds"][kind][f"after_rl_minus_{args.reference}"] = ci(diff)
     print(json.dumps(out, indent=1))
