@@ -57,10 +57,10 @@ def main() -> None:
     args = parser.parse_args()
     runs: dict[str, list[dict]] = defaultdict(list)
     cfgs: dict[str, dict] = {}
-    for ev in sorted(e for sweep in args.sweep for e in sweep.glob("**/eval.json")):
+    for ev in sorted(e for sweep in args.sweep for e in sweep.glob("*/eval.json")):
         run = ev.parent
         cfg = OmegaConf.to_container(OmegaConf.load(run / ".hydra" / "config.yaml"), resolve=True)
-        kind = cfg["expert"]["kind"] if args.group == "expert" else cfg["arm"]
+        kind = cfg["expert"]["kind"] if args.group == "expert" else cfg.get("arm") or "untagged"
         after = json.loads(ev.read_text())["targets"]
         key = next(iter(after))
         pre_file = run / "eval_pretrained.json"  # absent without eval.pretrained=true (or without pre-training)

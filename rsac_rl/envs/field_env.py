@@ -226,8 +226,10 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         # the compiled step fuses ~150 tensor ops into a few loops, at the price of a one-off compilation of
         # ~30-60 s; worth it for large batches
         self.compiled = compile
-        step = torch.compile(env_step, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
-        self._step_fn = step if compile else env_step
+        if compile:
+            self._step_fn = torch.compile(env_step, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
+        else:
+            self._step_fn = env_step
 
     # state views kept for tests and notebooks: [N, 2] positions, [N, R] lidar, [N] layout seeds
     @property
