@@ -26,6 +26,7 @@ SAC_ALGOS = ("rsac", "sac")
 DQN_ALGOS = ("dqn", "d3qn")
 ALGOS = SAC_ALGOS + DQN_ALGOS
 STATELESS_EXPERTS = ("exact", "noisy", "headings")  # expert.kind values acting on the state alone (bc_online)
+RECOVERY_BY = ("sample", "expert")  # eval.recovery_by: what a stuck robot acts on (rsac_rl.safety.wear)
 LOGGER_BACKENDS = ("csv", "tensorboard", "wandb", "mlflow", "")
 
 #: Keys renamed by the Trainer redesign: old key -> new key (None: removed, the message says what to use).
@@ -214,7 +215,7 @@ class EvalConfig:
     use_best: bool = MISSING
     shield: bool = MISSING
     recovery: bool = MISSING
-    recovery_by: str = choice(MISSING, "sample", "expert")
+    recovery_by: str = choice(MISSING, *RECOVERY_BY)
     pretrained: bool = MISSING
     env: dict[str, Any] = field(default_factory=dict)
 

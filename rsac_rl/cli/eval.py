@@ -74,10 +74,9 @@ def _run(cfg: DictConfig) -> None:
     except (ConfigError, ValueError) as e:
         log.error("%s", e)
         sys.exit(2)
-    if cfg.eval.shield or cfg.eval.recovery:
-        from rsac_rl.safety import wear
+    from rsac_rl.safety import safety_record, wear
 
-        policy = wear(policy, cfg.eval.shield, cfg.eval.recovery, cfg.eval.recovery_by)
+    policy = wear(policy, cfg.eval.shield, cfg.eval.recovery, cfg.eval.recovery_by)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)  # sampled actions (eval.deterministic=false): the same seed, the same episodes
@@ -94,9 +93,7 @@ def _run(cfg: DictConfig) -> None:
         max_steps=cfg.eval.max_steps,
         keep_rollouts=cfg.eval.plots,
     )
-    record = {"policy": name, "shield": cfg.eval.shield, "recovery": cfg.eval.recovery}
-    record["recovery_by"] = cfg.eval.recovery_by if cfg.eval.recovery else None
-    record |= eval_env_record(cfg, train_env)
+    record = {"policy": name, **safety_record(cfg.eval), **eval_env_record(cfg, train_env)}
     write_eval_json(result, out_dir / "eval.json", **record)
     if cfg.eval.plots:
         from rsac_rl.analysis.figures import plot_paths

@@ -2,18 +2,17 @@
 
 from typing import Any
 
+from omegaconf import DictConfig
+
+from rsac_rl.configs import RECOVERY_BY
 from rsac_rl.safety.recovery import StuckRecovery
 from rsac_rl.safety.shield import SafetyShield
 
-__all__ = ["RECOVERY_BY", "SafetyShield", "StuckRecovery", "wear"]
+__all__ = ["RECOVERY_BY", "SafetyShield", "StuckRecovery", "safety_record", "wear"]
 
 #: Decisions the planner drives a stuck robot (``eval.recovery_by=expert``): more than any episode, so once the
 #: monitor trips the planner finishes the episode.
 EXPERT_ESCAPE = 1_000_000
-
-
-#: ``eval.recovery_by``: what a stuck robot acts on during its escape.
-RECOVERY_BY = ("sample", "expert")
 
 
 def wear(policy: Any, shield: bool, recovery: bool, recovery_by: str = "sample") -> Any:
@@ -31,3 +30,8 @@ def wear(policy: Any, shield: bool, recovery: bool, recovery_by: str = "sample")
     elif recovery:
         policy = StuckRecovery(policy)
     return SafetyShield(policy) if shield else policy
+
+
+def safety_record(ev: DictConfig) -> dict[str, Any]:
+    """What ``eval.json`` records of the safety layers an ``eval`` config section puts on the policy."""
+    return {"shield": ev.shield, "recovery": ev.recovery, "recovery_by": ev.recovery_by if ev.recovery else None}

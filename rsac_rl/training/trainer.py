@@ -217,8 +217,9 @@ class Trainer:
         for row in result["targets"].values():
             metrics = {f"eval/final_{k}": v for k, v in row.items() if isinstance(v, int | float)}
             self.logger.log(metrics, self.state.frames)
-        record = {"env_frames": self.state.frames, "algo": self.algo.name, "shield": ev.shield, "recovery": ev.recovery}
-        record["recovery_by"] = ev.recovery_by if ev.recovery else None
+        from rsac_rl.safety import safety_record
+
+        record = {"env_frames": self.state.frames, "algo": self.algo.name, **safety_record(ev)}
         record |= eval_env_record(cfg, cfg.env)
         out = write_eval_json(result, self.run_dir / "eval.json", train_wall_s=round(train_wall, 2), **record)
         if ev.pretrained and (self.ckpt_dir / "pretrained.pt").is_file():
@@ -237,10 +238,9 @@ class Trainer:
     def _evaluate(self, policy: Any, keep_rollouts: bool) -> dict[str, Any]:
         """The final evaluation of ``policy`` (wearing ``eval.shield`` / ``eval.recovery``) on the eval env."""
         ev = self.cfg.eval
-        if ev.shield or ev.recovery:
-            from rsac_rl.safety import wear
+        from rsac_rl.safety import wear
 
-            policy = wear(policy, ev.shield, ev.recovery, ev.recovery_by)
+        policy = wear(policy, ev.shield, ev.recovery, ev.recovery_by)
         return evaluate(
             policy,
             env_kwargs(eval_env_config(self.cfg)),
