@@ -17,7 +17,7 @@ from tensordict import TensorDictBase
 from rsac_rl.envs import FieldEnv
 from rsac_rl.planning.visgraph import plan_batch
 
-__all__ = ["STUCK_PROGRESS", "STUCK_WINDOW", "optimal_lengths", "stuck", "summarize"]
+__all__ = ["STUCK_PROGRESS", "STUCK_WINDOW", "no_progress", "optimal_lengths", "stuck", "summarize"]
 
 #: A time-out is *stuck* when the robot got less than ``STUCK_PROGRESS`` units closer to its target over
 #: its last ``STUCK_WINDOW`` steps (pressed against a wall or an obstacle, or circling): the failure mode
@@ -44,12 +44,17 @@ def optimal_lengths(res: TensorDictBase, env: FieldEnv) -> torch.Tensor:
     return plan.length.float()
 
 
+def no_progress(before: torch.Tensor, now: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """``[N]`` bool: robots that got less than :data:`STUCK_PROGRESS` closer to ``target`` from positions
+    ``before`` to ``now`` (all ``[N, 2]``)."""
+    return (before - target).norm(dim=-1) - (now - target).norm(dim=-1) < STUCK_PROGRESS
+
+
 def stuck(res: TensorDictBase) -> torch.Tensor:
     """``[N]`` bool: timed-out episodes whose robot made no progress (see :data:`STUCK_WINDOW`)."""
     pos, tgt = res["positions"], res["target"]
     k = min(STUCK_WINDOW, pos.shape[1] - 1)
-    progress = (pos[:, -1 - k] - tgt).norm(dim=-1) - (pos[:, -1] - tgt).norm(dim=-1)
-    return res["timeout"] & (progress < STUCK_PROGRESS)
+    return res["timeout"] & no_progress(pos[:, -1 - k], pos[:, -1], tgt)
 
 
 def summarize(res: TensorDictBase, optimal: torch.Tensor) -> dict[str, Any]:

@@ -24,6 +24,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from rsac_rl.envs import FieldEnv
+from rsac_rl.evaluation.metrics import no_progress
 
 __all__ = ["episode", "episode_lengths", "record_episodes", "rollout", "to_rollout", "trajectory"]
 
@@ -131,15 +132,11 @@ def record_episodes(
 
 
 def _stuck(positions: list[torch.Tensor], first: dict[str, torch.Tensor], window: int) -> torch.Tensor:
-    """``[N]`` bool: robots that got less than ``STUCK_PROGRESS`` closer to the target over the last ``window``
-    steps of ``positions`` (all False before ``window`` steps were made)."""
-    from rsac_rl.evaluation.metrics import STUCK_PROGRESS
-
+    """``[N]`` bool: robots without progress over the last ``window`` steps of ``positions``
+    (:func:`~rsac_rl.evaluation.metrics.no_progress`; all False before ``window`` steps were made)."""
     if len(positions) <= window:
         return torch.zeros(positions[0].shape[0], dtype=torch.bool)
-    tgt = first["target"]
-    progress = (positions[-1 - window] - tgt).norm(dim=-1) - (positions[-1] - tgt).norm(dim=-1)
-    return progress < STUCK_PROGRESS
+    return no_progress(positions[-1 - window], positions[-1], first["target"])
 
 
 def _assemble(
