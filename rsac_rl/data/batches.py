@@ -113,8 +113,7 @@ class MixedBatches:
         """Write the kept priorities into the replay in one call, in update order (a row drawn by two updates
         ends with the later one's priority, and the running maximum sees every value, as with one write per
         update)."""
-        if not self._pending or self._index is None:
-            self._pending.clear()
+        if not self._pending:  # update_priorities keeps nothing without a prioritized replay
             return
         index = torch.cat([self._index[i] for i, _ in self._pending])  # [M, storage dims], in update order
         value = torch.cat([p.reshape(-1) for _, p in self._pending])

@@ -28,7 +28,7 @@ from rsac_rl.envs.layouts import Layout, RandomLayoutSpec, as_point, load_layout
 from rsac_rl.envs.physics import _clean_unit, _Geometry, check_action, observation
 from rsac_rl.envs.reward import RewardConfig
 from rsac_rl.envs.sampling import LayoutCache, sample_free_points
-from rsac_rl.envs.step import STATE_KEYS, StepConfig, StepTables, env_step
+from rsac_rl.envs.step import COMPILE_OPTIONS, STATE_KEYS, StepConfig, StepTables, env_step
 
 ACTION_MODES = ("continuous", "discrete")
 #: The keys a reset writes (the public state, the observation and the done flags).
@@ -48,11 +48,6 @@ class _FieldEnvMeta(type(EnvBase)):  # type: ignore[misc]
         env = super().__call__(*args, **kwargs)
         env._use_compiled_step(bool(compile))
         return env
-
-
-#: Inductor options of the compiled step. Its tiling heuristics leave loops that read the obstacles'
-#: ``[N, K, 4]`` rows (stride 4) scalar; without them they are vectorised (4,096 robots: ~1.4x steps/s).
-COMPILE_OPTIONS = {"cpp.enable_tiling_heuristics": False}
 
 
 class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
@@ -226,10 +221,10 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         # the compiled step fuses ~150 tensor ops into a few loops, at the price of a one-off compilation of
         # ~30-60 s; worth it for large batches
         self.compiled = compile
+        step = env_step
         if compile:
-            self._step_fn = torch.compile(env_step, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
-        else:
-            self._step_fn = env_step
+            step = torch.compile(env_step, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
+        self._step_fn = step
 
     # state views kept for tests and notebooks: [N, 2] positions, [N, R] lidar, [N] layout seeds
     @property

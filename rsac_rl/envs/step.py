@@ -26,7 +26,11 @@ from rsac_rl.envs.geometry import RayTable
 from rsac_rl.envs.physics import _Geometry, displacement, observation, physics_step
 from rsac_rl.envs.reward import RewardConfig, step_reward
 
-__all__ = ["OUTPUT_KEYS", "STATE_KEYS", "StepConfig", "StepTables", "env_step"]
+__all__ = ["COMPILE_OPTIONS", "OUTPUT_KEYS", "STATE_KEYS", "StepConfig", "StepTables", "env_step"]
+
+#: Inductor options for ``torch.compile(env_step)``. Its tiling heuristics leave loops that read the obstacles'
+#: ``[N, K, 4]`` rows (stride 4) scalar; without them they are vectorised (4,096 robots: ~1.4x steps/s).
+COMPILE_OPTIONS = {"cpp.enable_tiling_heuristics": False}
 
 #: The state tensors; all but the last two are outputs of the env too.
 STATE_KEYS = (
