@@ -81,11 +81,16 @@ def test_random_policy_never_collides_with_the_shield():
     assert row["shield_decisions"] >= row["shield_interventions"]
 
 
+def _rsac_eval(run_dir, *overrides: str) -> dict:
+    """``rsac-eval OVERRIDES`` into ``run_dir`` (it must succeed) and the eval.json it wrote."""
+    p = run_cli("rsac-eval", run_dir, *overrides)
+    assert p.returncode == 0, p.stderr[-2000:]
+    return json.loads((run_dir / "eval.json").read_text())
+
+
 def test_rsac_eval_with_the_shield_writes_its_counts(tmp_path):
     over = ("policy=random", "eval.shield=true", "env.dynamic=true", "env.max_steps=100", "eval.episodes=16")
-    p = run_cli("rsac-eval", tmp_path / "ev", *over, "eval.plots=false")
-    assert p.returncode == 0, p.stderr[-2000:]
-    ev = json.loads((tmp_path / "ev" / "eval.json").read_text())
+    ev = _rsac_eval(tmp_path / "ev", *over, "eval.plots=false")
     row = ev["targets"]["500,500"]
     assert ev["shield"] is True and ev["policy"] == "random"
     assert row["collision_rate"] == 0.0 and row["shield_decisions"] > 0
@@ -356,9 +361,7 @@ def test_stuck_recovery_samples_only_after_a_window_without_progress():
 
 def test_rsac_eval_with_recovery_inside_the_shield(tmp_path):
     over = ("policy=random", "eval.shield=true", "eval.recovery=true", "env.max_steps=120", "eval.episodes=8")
-    p = run_cli("rsac-eval", tmp_path / "ev", *over, "eval.plots=false")
-    assert p.returncode == 0, p.stderr[-2000:]
-    ev = json.loads((tmp_path / "ev" / "eval.json").read_text())
+    ev = _rsac_eval(tmp_path / "ev", *over, "eval.plots=false")
     row = ev["targets"]["500,500"]
     assert ev["recovery"] is True and row["recoveries"] > 0 and row["recovery_steps"] >= row["recoveries"]
     assert row["shield_decisions"] > 0 and row["collision_rate"] == 0.0
@@ -422,11 +425,7 @@ def test_stuck_recovery_hands_stuck_rows_to_the_fallback():
 def test_rsac_eval_recovery_by_expert(tmp_path):
     """policy=random wanders; once stuck, the exact planner takes over and reaches the target."""
     over = ("policy=random", "eval.shield=true", "eval.recovery=true", "eval.episodes=4", "eval.plots=false")
-    by = {}
-    for name in ("sample", "expert"):
-        p = run_cli("rsac-eval", tmp_path / name, *over, f"eval.recovery_by={name}")
-        assert p.returncode == 0, p.stderr[-2000:]
-        by[name] = json.loads((tmp_path / name / "eval.json").read_text())
+    by = {name: _rsac_eval(tmp_path / name, *over, f"eval.recovery_by={name}") for name in ("sample", "expert")}
     row = by["expert"]["targets"]["500,500"]
     assert by["expert"]["recovery_by"] == "expert" and row["recoveries"] >= 4
     assert row["success_rate"] == 1.0 and row["collision_rate"] == 0.0
