@@ -187,14 +187,19 @@ class PlainSAC:
             entropy_term = logp.detach()
         loss_q = ((q1 - y) ** 2 + (q2 - y) ** 2).mean()
         loss_alpha = (-self.log_alpha * (entropy_term + self.target_entropy)).mean()
-        total = loss_q + loss_actor + loss_alpha
+        self._step(loss_q + loss_actor + loss_alpha)
+        td_error = torch.maximum((q1 - y).abs(), (q2 - y).abs()).detach()
+        return torch.stack([loss_q.detach(), loss_actor.detach(), loss_alpha.detach(), td_error.mean()])
+
+    def _step(self, total: torch.Tensor, max_grad_norm: float | None = None) -> None:
+        """Backward, optional gradient clipping, one optimizer step, the soft target update."""
         total.backward()
+        if max_grad_norm is not None:
+            torch.nn.utils.clip_grad_norm_(self.params, max_grad_norm)
         self.opt.step()
         self.opt.zero_grad(set_to_none=True)
         with torch.no_grad():
             torch._foreach_lerp_(self.target_params, self.critic_params, TAU)
-        td_error = torch.maximum((q1 - y).abs(), (q2 - y).abs()).detach()
-        return torch.stack([loss_q.detach(), loss_actor.detach(), loss_alpha.detach(), td_error.mean()])
 
     def _update_same_work(self, obs, action, next_obs, reward, terminated, expert_action, label, w, k):
         alpha = self.log_alpha.detach().exp()
@@ -213,12 +218,7 @@ class PlainSAC:
         bc = 0.4 * q_pi.detach().abs().mean() * (((mean - expert_action) ** 2).sum(-1) * mask).sum() / mask.sum()
         loss_q = (w * ((q1 - y) ** 2 + (q2 - y) ** 2)).mean()
         loss_alpha = (-self.log_alpha * (logp.detach() + self.target_entropy)).mean()
-        (loss_q + loss_actor + loss_alpha + bc).backward()
-        torch.nn.utils.clip_grad_norm_(self.params, 10.0)
-        self.opt.step()
-        self.opt.zero_grad(set_to_none=True)
-        with torch.no_grad():
-            torch._foreach_lerp_(self.target_params, self.critic_params, TAU)
+        self._step(loss_q + loss_actor + loss_alpha + bc, max_grad_norm=10.0)
         td_error = torch.maximum((q1 - y).abs(), (q2 - y).abs()).detach()
         return torch.stack([loss_q.detach(), loss_actor.detach(), bc.detach(), td_error.mean()])
 
