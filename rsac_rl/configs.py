@@ -152,6 +152,7 @@ class SACConfig(AlgoConfig):
     pretrain_batch_size: int | None = num(lo=0)
     pretrain_lr: float | None = num(lo=0)
     pretrain_cosine: bool = MISSING
+    pretrain_parallel: bool = True  # critics' MC pre-training in a second thread while the actor's BC runs
     bc_weight: float = num(lo=0, lo_incl=True)
     bc_online: bool = MISSING
     alpha_init: float = num(lo=0)

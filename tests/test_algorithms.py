@@ -72,6 +72,22 @@ def test_one_learner_step(tmp_path, name):
         assert w.min() < 0.999 and w.max() <= 1.0 + 1e-6
 
 
+def test_parallel_pretraining_gives_the_sequential_networks(tmp_path):
+    """algo.pretrain_parallel: the critics' MC regression in a second thread beside BC ends with the same
+    weights, bit for bit, as BC then MC (disjoint parameters, one generator each)."""
+    weights = {}
+    for parallel in (False, True):
+        trainer = Trainer(make_cfg(f"algo.pretrain_parallel={str(parallel).lower()}"), tmp_path / str(parallel))
+        trainer.expert_data()
+        trainer.pretrain()
+        weights[parallel] = {k: v.detach().clone() for k, v in trainer.algo.loss.state_dict().items()}
+        logged = trainer.logger.history
+        assert "pretrain/critic_loss" in logged and "pretrain/bc_loss" in logged
+    assert weights[False].keys() == weights[True].keys()
+    for key, value in weights[False].items():
+        assert torch.equal(value, weights[True][key]), key
+
+
 def test_epsilon_annealed_per_batch():
     cfg = make_cfg("algo=dqn", "algo.eps_init=1.0", "algo.eps_end=0.1", "algo.eps_annealing_frames=1000")
     algo = make_algorithm(cfg.algo, cfg.model, 21, _discrete_spec(8), 8)

@@ -17,6 +17,8 @@ pretrain_steps: 3000     # gradient steps of pre-training
 pretrain_batch_size: null  # batch of pre-training (null = batch_size)
 pretrain_lr: null        # learning rate of pre-training (null = lr)
 pretrain_cosine: false   # pre-training learning rate decays to 0 on a cosine
+pretrain_parallel: true  # the critics' MC pre-training runs in a second thread beside the actor's BC (same
+                         # numbers; without DAgger rounds): uses a second core (false = one after the other)
 expert_ratio: 0.5        # share of each RL batch drawn from the expert demonstrations (0 = none)
 bc_weight: 0.4           # BC term kept in the actor loss during RL, in units of mean|Q| (TD3+BC; 0 = pure SAC)
 bc_online: false         # DAgger during RL: the expert labels every collected state, the BC term covers them too

@@ -10,6 +10,7 @@ into the input sample for prioritized replay.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import torch
@@ -159,21 +160,36 @@ class SAC(Algorithm):
         self, demos: TensorDictBase, seed: int, relabel: Relabel | None = None, rounds: int = 0, round_steps: int = 0
     ) -> tuple[TensorDictBase, list[dict[str, float]]]:
         """BC of the actor (then ``rounds`` DAgger rounds of ``round_steps`` BC steps each, on demos grown by
-        ``relabel``), then MC regression of the critics on the complete episodes; targets start as copies."""
+        ``relabel``) and MC regression of the critics on the complete episodes (in a second thread, during
+        BC, with ``algo.pretrain_parallel`` and no DAgger rounds; after them otherwise); targets start as
+        copies."""
         a = self.cfg
         steps, bs, lr = a.pretrain_steps, a.pretrain_batch_size or a.batch_size, a.pretrain_lr or a.lr
         sup = dict(continuous=self.continuous, cosine=a.pretrain_cosine)
-        flat = demos.reshape(-1)
-        bc = pretrain_actor(self.loss, flat, steps, bs, lr, seed=seed, **sup)
-        logs: list[dict[str, float]] = []
-        for r in range(rounds if relabel is not None else 0):
-            demos = torch.cat([demos, relabel(self.actor, r)], 0)
-            flat = demos.reshape(-1)
-            bc = pretrain_actor(self.loss, flat, round_steps or steps, bs, lr, seed=seed + r + 1, **sup)
-            logs.append({f"pretrain/dagger_{r}_bc_loss": bc[-1], "expert/frames": demos.numel()})
-        g = mc_returns(demos, a.gamma).reshape(-1)
-        keep = demos["episode_complete"].reshape(-1)
-        qc = pretrain_critic(self.loss, flat[keep], g[keep], steps, bs, lr, seed=seed, **sup)
+        rounds = rounds if relabel is not None else 0
+
+        def critic(demos: TensorDictBase) -> list[float]:  # MC regression on the complete episodes
+            flat, g = demos.reshape(-1), mc_returns(demos, a.gamma).reshape(-1)
+            keep = demos["episode_complete"].reshape(-1)
+            return pretrain_critic(self.loss, flat[keep], g[keep], steps, bs, lr, seed=seed, **sup)
+
+        # without DAgger rounds the critics' data is known now: they train on a second core while BC runs
+        # (disjoint parameters and generators, so the same numbers as one after the other)
+        pool = ThreadPoolExecutor(1, "pretrain-critic") if a.pretrain_parallel and not rounds else None
+        qc_future = pool.submit(critic, demos) if pool is not None else None
+        try:
+            bc = pretrain_actor(self.loss, demos.reshape(-1), steps, bs, lr, seed=seed, **sup)
+            logs: list[dict[str, float]] = []
+            for r in range(rounds):
+                demos = torch.cat([demos, relabel(self.actor, r)], 0)  # type: ignore[misc]
+                bc = pretrain_actor(
+                    self.loss, demos.reshape(-1), round_steps or steps, bs, lr, seed=seed + r + 1, **sup
+                )
+                logs.append({f"pretrain/dagger_{r}_bc_loss": bc[-1], "expert/frames": demos.numel()})
+            qc = qc_future.result() if qc_future is not None else critic(demos)
+        finally:
+            if pool is not None:
+                pool.shutdown(wait=True)
         self.target_updater.init_()  # target critics start as copies of the pre-trained critics
         logs.append({"pretrain/bc_loss": bc[-1], "pretrain/critic_loss": qc[-1]})
         return demos, logs
