@@ -100,3 +100,23 @@ def test_numpy_observation_and_move_equal_field_env():
     np.testing.assert_allclose(moved[~hit], want[~hit], atol=1e-4)
     assert np.allclose(np.linalg.norm(displacement([[1, 1]], 5.0), axis=-1), 5.0)  # clipped to one step
     assert np.allclose(displacement([2], 5.0, num_headings=8), [[0.0, 5.0]])  # heading 2 of 8: +y
+
+
+@pytest.mark.parametrize(("algo", "action"), [("rsac", "continuous"), *CASES[1:]])
+def test_greedy_net_acts_as_the_deterministic_actor_bit_for_bit(tmp_path, algo, action):
+    """GreedyNet (the quick evaluation's policy, and the exported network) shares the live actor's weights
+    and gives exactly its DETERMINISTIC actions; after a weight change too."""
+    from rsac_rl.evaluation.checkpoint import load_policy
+    from rsac_rl.models.policy import GreedyNet
+
+    actor, meta = load_policy(_checkpoint(tmp_path, algo, action))
+    greedy = GreedyNet(actor, meta)
+    obs = torch.rand(1000, 37, generator=torch.Generator().manual_seed(0)) * 4 - 2
+    for _ in range(2):
+        with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+            want = actor(TensorDict({"observation": obs}, [1000]))["action"]
+        got = greedy.act(TensorDict({"observation": obs}, [1000]))["action"]
+        assert got.dtype == want.dtype and torch.equal(got, want)
+        with torch.no_grad():  # training moves the actor's weights: GreedyNet follows (shared parameters)
+            for p in actor.parameters():
+                p.add_(0.1 * torch.randn_like(p))

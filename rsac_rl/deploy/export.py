@@ -16,10 +16,9 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from torch import nn
 
 from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint, trained_env
-from rsac_rl.models.policy import Q_VALUE_ALGOS
+from rsac_rl.models.policy import GreedyNet
 
 __all__ = ["DeterministicPolicy", "export_onnx", "export_pt2", "policy_constants"]
 
@@ -27,24 +26,12 @@ __all__ = ["DeterministicPolicy", "export_onnx", "export_pt2", "policy_constants
 CONSTANT_KEYS = ("step_length", "lidar_range", "num_headings", "lidar_rays")
 
 
-class DeterministicPolicy(nn.Module):
+class DeterministicPolicy(GreedyNet):
     """``observation [B, D]`` float32 -> the policy's deterministic action (module docstring), as a plain
     ``nn.Module`` over the checkpoint's network (no TensorDict, no TorchRL at run time)."""
 
     def __init__(self, ckpt: dict[str, Any]) -> None:
-        super().__init__()
-        actor, meta = load_policy(ckpt)
-        self.continuous = meta["action"] == "continuous" and meta.get("algo") not in Q_VALUE_ALGOS
-        net = actor.module[0].module  # the nn.Module inside the first TensorDictModule
-        # SAC: Sequential(ResidualMLP -> [loc, raw scale], NormalParamExtractor); only loc matters here
-        self.net = net[0] if self.continuous else net  # discrete: logits; DQN / D3QN: Q-values
-        self.obs_dim = int(meta["obs_dim"])
-
-    def forward(self, observation: torch.Tensor) -> torch.Tensor:
-        out = self.net(observation)
-        if self.continuous:
-            return torch.tanh(out[..., : out.shape[-1] // 2])  # TanhNormal's deterministic sample on [-1, 1]
-        return out.argmax(-1)
+        super().__init__(*load_policy(ckpt))
 
 
 def policy_constants(ckpt: dict[str, Any]) -> dict[str, Any]:

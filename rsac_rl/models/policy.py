@@ -11,7 +11,9 @@ from __future__ import annotations
 from typing import Any
 
 import torch
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
+from torch import nn
 from torchrl.data import Bounded, Categorical
 
 from rsac_rl.models.builders import make_discrete_actor, make_qnet, make_sac_actor
@@ -19,7 +21,7 @@ from rsac_rl.models.builders import make_discrete_actor, make_qnet, make_sac_act
 #: Algorithms whose evaluated policy is a greedy Q-value actor (the rest are SAC actors).
 Q_VALUE_ALGOS = ("dqn", "d3qn")
 
-__all__ = ["Q_VALUE_ALGOS", "build_policy", "policy_meta"]
+__all__ = ["Q_VALUE_ALGOS", "GreedyNet", "build_policy", "policy_meta"]
 
 
 def policy_meta(
@@ -59,3 +61,33 @@ def build_policy(meta: dict[str, Any]) -> TensorDictModuleBase:
         return make_sac_actor(meta["obs_dim"], spec, int(m["hidden"]), int(m["depth"]), bool(m["residual"]))
     spec = Categorical(n=int(meta["num_headings"]), shape=(), dtype=torch.int64)
     return make_discrete_actor(meta["obs_dim"], spec, int(m["hidden"]), int(m["depth"]), bool(m["residual"]))
+
+
+class GreedyNet(nn.Module):
+    """The deterministic action of an actor from :func:`build_policy`, as a plain ``nn.Module``
+    ``observation [B, D] float32 -> action``: SAC ``tanh(loc)`` (``[B, 2]`` in ``[-1, 1]``, TanhNormal's
+    deterministic sample), discrete SAC the most probable heading, DQN / D3QN the greedy heading (``[B]``
+    int64). It shares the actor's parameters (no copy), so it follows the actor as it trains; the same
+    actions as the actor under ``ExplorationType.DETERMINISTIC``, without TorchRL's distribution machinery.
+    Calling it on a TensorDict (:meth:`act`) writes ``action``.
+    """
+
+    def __init__(self, actor: TensorDictModuleBase, meta: dict[str, Any]) -> None:
+        super().__init__()
+        self.continuous = meta["action"] == "continuous" and meta.get("algo") not in Q_VALUE_ALGOS
+        net = actor.module[0].module  # the nn.Module inside the first TensorDictModule
+        # SAC: Sequential(ResidualMLP -> [loc, raw scale], NormalParamExtractor); only loc matters here
+        self.net = net[0] if self.continuous else net  # discrete: logits; DQN / D3QN: Q-values
+        self.obs_dim = int(meta["obs_dim"])
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        out = self.net(observation)
+        if self.continuous:
+            return torch.tanh(out[..., : out.shape[-1] // 2])
+        return out.argmax(-1)
+
+    @torch.no_grad()
+    def act(self, td: TensorDictBase) -> TensorDictBase:
+        """Write ``td["action"]`` from ``td["observation"]`` (a policy for rollouts)."""
+        td.set("action", self(td.get("observation")))
+        return td

@@ -15,7 +15,8 @@ __all__ = ["quick_eval"]
 
 
 def quick_eval(actor: Any, env_kw: dict[str, Any], target: Any, seed: int) -> dict[str, float]:
-    """One deterministic episode at the training target (random targets: 16 episodes in one batch).
+    """One deterministic episode at the training target (random targets: 16 episodes in one batch) of
+    ``actor`` (a TorchRL actor, or any callable that writes ``action``, e.g. ``GreedyNet(...).act``).
 
     The rollout stops once every robot still running is stuck (:data:`STUCK_WINDOW` steps without progress,
     scored as a time-out), so one stuck robot costs ~100 steps instead of the whole ``max_steps``.

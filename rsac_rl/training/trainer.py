@@ -39,6 +39,7 @@ from rsac_rl.envs import FieldEnv
 from rsac_rl.evaluation.checkpoint import atomic_save, load_policy
 from rsac_rl.evaluation.env_record import eval_env_record
 from rsac_rl.evaluation.evaluate import evaluate, write_eval_json
+from rsac_rl.models.policy import GreedyNet
 from rsac_rl.training.logger import RunLogger, episode_metrics
 from rsac_rl.training.online_labels import OnlineExpertLabels
 from rsac_rl.training.quick_eval import quick_eval
@@ -366,7 +367,8 @@ class Trainer:
     def checkpoint(self) -> None:
         """Quick deterministic eval, then ``last.pt``, ``best.pt`` (if it improved) and ``state.pt``."""
         s, t0 = self.state, time.perf_counter()
-        score = quick_eval(self.algo.actor, env_kwargs(self.cfg.env), to_plain(self.cfg.env.target), self.cfg.seed)
+        greedy = GreedyNet(self.algo.actor, self.algo.meta()).act  # the actor's deterministic actions, lean
+        score = quick_eval(greedy, env_kwargs(self.cfg.env), to_plain(self.cfg.env.target), self.cfg.seed)
         s.quick_eval_s += time.perf_counter() - t0
         self.logger.log({f"eval/{k}": v for k, v in score.items()} | {"time/quick_eval_s": s.quick_eval_s}, s.frames)
         record = self.policy_record(s.frames)
