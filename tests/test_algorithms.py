@@ -88,6 +88,25 @@ def test_parallel_pretraining_gives_the_sequential_networks(tmp_path):
         assert torch.equal(value, weights[True][key]), key
 
 
+def test_a_stopped_pretraining_loop_ends_at_the_next_step():
+    """fit_supervised checks its stop event before every step (how the critics' thread ends when the BC
+    thread fails or is interrupted): set after 3 steps, the loop makes exactly 3."""
+    import threading
+
+    from rsac_rl.algorithms.pretrain import fit_supervised
+
+    w, stop, calls = torch.nn.Parameter(torch.ones(4)), threading.Event(), []
+
+    def objective(idx: torch.Tensor) -> torch.Tensor:
+        calls.append(idx)
+        if len(calls) == 3:
+            stop.set()
+        return (w * idx.float()).pow(2).mean()
+
+    losses = fit_supervised([w], objective, 10, 50, 4, 0.1, 0, "t", progress=False, stop=stop)
+    assert len(losses) == len(calls) == 3
+
+
 def test_epsilon_annealed_per_batch():
     cfg = make_cfg("algo=dqn", "algo.eps_init=1.0", "algo.eps_end=0.1", "algo.eps_annealing_frames=1000")
     algo = make_algorithm(cfg.algo, cfg.model, 21, _discrete_spec(8), 8)

@@ -8,6 +8,7 @@ pre-trained too, on the discounted returns of the demonstrations, and the target
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Callable
 
 import torch
@@ -50,16 +51,19 @@ def fit_supervised(
     progress: bool = True,
     max_grad_norm: float | None = None,
     cosine: bool = False,
+    stop: threading.Event | None = None,
 ) -> list[float]:
     """``steps`` Adam steps on ``objective(idx)``, ``idx`` ``[batch_size]`` rows drawn uniformly from
     ``num_rows`` with a generator seeded by ``seed`` (optionally clipping the gradient norm; ``cosine``:
     the learning rate decays from ``lr`` to 0 on a cosine). Returns the per-step losses. The one loop behind
-    every expert pre-training (BC, MC critic, DQN margin)."""
+    every expert pre-training (BC, MC critic, DQN margin). ``stop`` (set by another thread) ends it early."""
     opt = adam(params, lr)  # multi-tensor Adam: the same numbers as torch's per-tensor loop, faster
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(steps, 1)) if cosine else None
     g = torch.Generator().manual_seed(seed)
     history: list[float] = []
     for _ in tqdm(range(steps), desc=desc, disable=not progress, leave=False):
+        if stop is not None and stop.is_set():
+            break
         val = objective(torch.randint(0, num_rows, (batch_size,), generator=g))
         opt.zero_grad(set_to_none=True)
         val.backward()
@@ -116,8 +120,10 @@ def pretrain_critic(
     seed: int = 0,
     progress: bool = True,
     cosine: bool = False,
+    stop: threading.Event | None = None,
 ) -> list[float]:
-    """Regress every critic's ``Q(s, a)`` on the Monte-Carlo ``returns`` ``[M]`` of flat demos ``[M]``."""
+    """Regress every critic's ``Q(s, a)`` on the Monte-Carlo ``returns`` ``[M]`` of flat demos ``[M]``
+    (``stop``: see :func:`fit_supervised`)."""
     params = list(loss.qvalue_network_params.flatten_keys().values())
     demos = demos.select(*loss.qvalue_network.in_keys, "action", strict=False)  # index only what Q reads
 
@@ -136,4 +142,5 @@ def pretrain_critic(
         "pretrain critic (MC)",
         progress,
         cosine=cosine,
+        stop=stop,
     )

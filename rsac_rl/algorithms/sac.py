@@ -10,6 +10,7 @@ into the input sample for prioritized replay.
 
 from __future__ import annotations
 
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -168,10 +169,12 @@ class SAC(Algorithm):
         sup = dict(continuous=self.continuous, cosine=a.pretrain_cosine)
         rounds = rounds if relabel is not None else 0
 
+        stop = threading.Event()  # the main thread failed or was interrupted: the critics' thread ends too
+
         def critic(demos: TensorDictBase) -> list[float]:  # MC regression on the complete episodes
             flat, g = demos.reshape(-1), mc_returns(demos, a.gamma).reshape(-1)
             keep = demos["episode_complete"].reshape(-1)
-            return pretrain_critic(self.loss, flat[keep], g[keep], steps, bs, lr, seed=seed, **sup)
+            return pretrain_critic(self.loss, flat[keep], g[keep], steps, bs, lr, seed=seed, stop=stop, **sup)
 
         # without DAgger rounds the critics' data is known now: they train on a second core while BC runs
         # (disjoint parameters and generators, so the same numbers as one after the other)
@@ -187,6 +190,9 @@ class SAC(Algorithm):
                 )
                 logs.append({f"pretrain/dagger_{r}_bc_loss": bc[-1], "expert/frames": demos.numel()})
             qc = qc_future.result() if qc_future is not None else critic(demos)
+        except BaseException:
+            stop.set()
+            raise
         finally:
             if pool is not None:
                 pool.shutdown(wait=True)
