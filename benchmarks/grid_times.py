@@ -1,0 +1,47 @@
+"""How long each experiment grid took: runs, wall time from the first run's start to the last run's end, and
+the runs' own train_wall_s (sum, median). Prints one JSON object.
+
+    python benchmarks/grid_times.py [SWEEP_DIR ...]   (default: every multirun/paper/* of make paper)
+
+A run's start is the mtime of its ``.hydra/overrides.yaml`` (written when the job starts); its end the mtime of
+its ``eval.json``. Runs without an ``eval.json`` are counted as unfinished. With two jobs in parallel the wall
+time is about half the sum of the runs' times.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+from pathlib import Path
+
+
+def grid_times(sweep: Path) -> dict[str, object]:
+    """The figures of one sweep dir (its run dirs one level below)."""
+    runs = sorted(p.parent.parent for p in sweep.glob("*/.hydra/overrides.yaml"))
+    done = [r for r in runs if (r / "eval.json").is_file()]
+    if not runs:
+        raise SystemExit(f"{sweep}: no run dirs (no */.hydra/overrides.yaml)")
+    starts = [(r / ".hydra" / "overrides.yaml").stat().st_mtime for r in runs]
+    ends = [(r / "eval.json").stat().st_mtime for r in done]
+    walls = [json.loads((r / "eval.json").read_text()).get("train_wall_s") for r in done]
+    walls = [w for w in walls if isinstance(w, int | float)]
+    return {
+        "runs": len(runs),
+        "finished": len(done),
+        "wall_min": round((max(ends) - min(starts)) / 60, 1) if ends else None,
+        "run_train_wall_s_sum": round(sum(walls), 1),
+        "run_train_wall_s_median": round(statistics.median(walls), 1) if walls else None,
+    }
+
+
+def main() -> None:
+    sweeps = [Path(a) for a in sys.argv[1:]] or sorted(p for p in Path("multirun/paper").glob("*") if p.is_dir())
+    out: dict[str, object] = {"benchmark": "grid_times", "grids": {}}
+    for sweep in sweeps:
+        out["grids"][sweep.name] = grid_times(sweep)  # type: ignore[index]
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
