@@ -3,9 +3,10 @@ the runs' own train_wall_s (sum, median). Prints one JSON object.
 
     python benchmarks/grid_times.py [SWEEP_DIR ...]   (default: every multirun/paper/* of make paper)
 
-A run's start is the mtime of its ``.hydra/overrides.yaml`` (written when the job starts); its end the mtime of
-its ``eval.json``. Runs without an ``eval.json`` are counted as unfinished. With two jobs in parallel the wall
-time is about half the sum of the runs' times.
+A run's start is the mtime of its ``.hydra/overrides.yaml`` (written when the job starts; a re-run or resumed
+grid rewrites it, so its wall time then counts from the last start); its end the mtime of its ``eval.json``.
+Run dirs are found at any depth below the sweep dir. Runs without an ``eval.json`` count as unfinished. With two
+jobs in parallel the wall time is about half the sum of the runs' times.
 """
 
 from __future__ import annotations
@@ -18,10 +19,10 @@ from pathlib import Path
 
 def grid_times(sweep: Path) -> dict[str, object]:
     """The figures of one sweep dir (its run dirs one level below)."""
-    runs = sorted(p.parent.parent for p in sweep.glob("*/.hydra/overrides.yaml"))
+    runs = sorted(p.parent.parent for p in sweep.glob("**/.hydra/overrides.yaml"))
     done = [r for r in runs if (r / "eval.json").is_file()]
     if not runs:
-        raise SystemExit(f"{sweep}: no run dirs (no */.hydra/overrides.yaml)")
+        return {"runs": 0, "note": "no run dirs (no .hydra/overrides.yaml below it)"}
     starts = [(r / ".hydra" / "overrides.yaml").stat().st_mtime for r in runs]
     ends = [(r / "eval.json").stat().st_mtime for r in done]
     walls = [json.loads((r / "eval.json").read_text()).get("train_wall_s") for r in done]

@@ -112,11 +112,26 @@ def test_greedy_net_acts_as_the_deterministic_actor_bit_for_bit(tmp_path, algo, 
     actor, meta = load_policy(_checkpoint(tmp_path, algo, action))
     greedy = GreedyNet(actor, meta)
     obs = torch.rand(1000, 37, generator=torch.Generator().manual_seed(0)) * 4 - 2
+    out = actor.module[0].module[0] if algo == "rsac" and action == "continuous" else None
+    if out is not None:  # saturated means (|loc| > 7: tanh rounds to 1, TorchRL clamps)
+        out = out.out
+        with torch.no_grad():
+            out.weight[:2].mul_(200.0)
+    if algo == "rsac" and action == "discrete":  # two logits one float step apart: their softmax ties
+        last = actor.module[0].module.out
+        with torch.no_grad():
+            last.weight.zero_()
+            last.bias.fill_(-3.0)
+            last.bias[0], last.bias[1] = 0.01, torch.nextafter(torch.tensor(0.01), torch.tensor(1.0))
     for _ in range(2):
         with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
             want = actor(TensorDict({"observation": obs}, [1000]))["action"]
         got = greedy.act(TensorDict({"observation": obs}, [1000]))["action"]
         assert got.dtype == want.dtype and torch.equal(got, want)
+        if out is not None:
+            assert (want.abs() > 0.99999).any()  # the clamp was exercised
+        if algo == "rsac" and action == "discrete" and _ == 0:  # the tie was exercised: logits' argmax is 1
+            assert (want == 0).all() and (greedy.net(obs).argmax(-1) == 1).all()
         with torch.no_grad():  # training moves the actor's weights: GreedyNet follows (shared parameters)
             for p in actor.parameters():
                 p.add_(0.1 * torch.randn_like(p))

@@ -86,8 +86,10 @@ def pretrain_actor(
     seed: int = 0,
     progress: bool = True,
     cosine: bool = False,
+    stop: threading.Event | None = None,
 ) -> list[float]:
-    """Behaviour cloning: ``steps`` Adam steps on :func:`bc_loss` over flat demos ``[M]``. Returns losses."""
+    """Behaviour cloning: ``steps`` Adam steps on :func:`bc_loss` over flat demos ``[M]``. Returns losses
+    (``stop``: see :func:`fit_supervised`)."""
     params = list(loss.actor_network_params.flatten_keys().values())
     demos = demos.select(*loss.actor_network.in_keys, "expert_action")  # index only what BC reads
 
@@ -95,7 +97,17 @@ def pretrain_actor(
         return bc_loss(loss, demos[idx], continuous).mean()
 
     return fit_supervised(
-        params, objective, demos.shape[0], steps, batch_size, lr, seed, "pretrain actor (BC)", progress, cosine=cosine
+        params,
+        objective,
+        demos.shape[0],
+        steps,
+        batch_size,
+        lr,
+        seed,
+        "pretrain actor (BC)",
+        progress,
+        cosine=cosine,
+        stop=stop,
     )
 
 

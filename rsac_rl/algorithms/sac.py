@@ -169,9 +169,11 @@ class SAC(Algorithm):
         sup = dict(continuous=self.continuous, cosine=a.pretrain_cosine)
         rounds = rounds if relabel is not None else 0
 
-        stop = threading.Event()  # the main thread failed or was interrupted: the critics' thread ends too
+        stop = threading.Event()  # one thread failed or was interrupted: the other ends at its next step
+        threads = torch.get_num_threads()
 
         def critic(demos: TensorDictBase) -> list[float]:  # MC regression on the complete episodes
+            torch.set_num_threads(threads)  # the run's intra-op threads (``threads``), in this thread too
             flat, g = demos.reshape(-1), mc_returns(demos, a.gamma).reshape(-1)
             keep = demos["episode_complete"].reshape(-1)
             return pretrain_critic(self.loss, flat[keep], g[keep], steps, bs, lr, seed=seed, stop=stop, **sup)
@@ -180,8 +182,10 @@ class SAC(Algorithm):
         # (disjoint parameters and generators, so the same numbers as one after the other)
         pool = ThreadPoolExecutor(1, "pretrain-critic") if a.pretrain_parallel and not rounds else None
         qc_future = pool.submit(critic, demos) if pool is not None else None
+        if qc_future is not None:
+            qc_future.add_done_callback(lambda f: f.exception() is not None and stop.set())
         try:
-            bc = pretrain_actor(self.loss, demos.reshape(-1), steps, bs, lr, seed=seed, **sup)
+            bc = pretrain_actor(self.loss, demos.reshape(-1), steps, bs, lr, seed=seed, stop=stop, **sup)
             logs: list[dict[str, float]] = []
             for r in range(rounds):
                 demos = torch.cat([demos, relabel(self.actor, r)], 0)  # type: ignore[misc]

@@ -65,9 +65,9 @@ def build_policy(meta: dict[str, Any]) -> TensorDictModuleBase:
 
 class GreedyNet(nn.Module):
     """The deterministic action of an actor from :func:`build_policy`, as a plain ``nn.Module``
-    ``observation [B, D] float32 -> action``: SAC ``tanh(loc)`` (``[B, 2]`` in ``[-1, 1]``, TanhNormal's
-    deterministic sample), discrete SAC the most probable heading, DQN / D3QN the greedy heading (``[B]``
-    int64). It shares the actor's parameters (no copy), so it follows the actor as it trains; the same
+    ``observation [B, D] float32 -> action``: SAC ``tanh(loc)`` clamped 1e-6 inside ``[-1, 1]`` (``[B, 2]``,
+    TanhNormal's deterministic sample), discrete SAC the most probable heading, DQN / D3QN the greedy heading
+    (``[B]`` int64). It shares the actor's parameters (no copy), so it follows the actor as it trains; the same
     actions as the actor under ``ExplorationType.DETERMINISTIC``, without TorchRL's distribution machinery.
     Calling it on a TensorDict (:meth:`act`) writes ``action``.
     """
@@ -75,6 +75,7 @@ class GreedyNet(nn.Module):
     def __init__(self, actor: TensorDictModuleBase, meta: dict[str, Any]) -> None:
         super().__init__()
         self.continuous = meta["action"] == "continuous" and meta.get("algo") not in Q_VALUE_ALGOS
+        self.categorical = meta.get("algo") not in Q_VALUE_ALGOS and not self.continuous  # discrete SAC
         net = actor.module[0].module  # the nn.Module inside the first TensorDictModule
         # SAC: Sequential(ResidualMLP -> [loc, raw scale], NormalParamExtractor); only loc matters here
         self.net = net[0] if self.continuous else net  # discrete: logits; DQN / D3QN: Q-values
@@ -82,8 +83,11 @@ class GreedyNet(nn.Module):
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         out = self.net(observation)
-        if self.continuous:
-            return torch.tanh(out[..., : out.shape[-1] // 2])
+        if self.continuous:  # TanhNormal's deterministic sample: TorchRL's safe tanh keeps 1e-6 from the bounds
+            lim = 1.0 - torch.finfo(out.dtype).resolution
+            return torch.tanh(out[..., : out.shape[-1] // 2]).clamp(-lim, lim)
+        if self.categorical:  # torch's Categorical.mode: the argmax of the normalised probabilities (ties too)
+            out = (out - out.logsumexp(-1, keepdim=True)).softmax(-1)
         return out.argmax(-1)
 
     @torch.no_grad()
