@@ -46,7 +46,7 @@ bench: $(STAMP)
 	done
 
 # the paper's grids (Tables 3-7), then issue 15's (expert quality; the ablation with the 8-heading expert and
-# among moving obstacles). Five seeds for all: make paper ARGS="seed=0,1,2,3,4" (~5 h on 2 cores)
+# among moving obstacles), 5 seeds each (195 runs, ~5 h on 2 cores; fewer seeds: make paper ARGS="seed=0,1")
 GRIDS := paper_static paper_dynamic compare nstep ablation expert_quality mechanisms_headings ablation_dynamic
 LAUNCH ?= hydra/launcher=joblib hydra.launcher.n_jobs=2
 

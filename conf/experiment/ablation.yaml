@@ -1,7 +1,7 @@
 # @package _global_
 # Table 7 / Figs. 15-16: Full vs w/o expert experience vs w/o residual-like network vs w/o multi-step TD,
-# static field, target (500, 500), 3 seeds. Each arm differs from Full by config keys only (conf/arm/).
-# Run: rsac-train -m +experiment=ablation   (12 jobs, about 3 min each here -> ~40 min; make ablation)
+# static field, target (500, 500), 5 seeds. Each arm differs from Full by config keys only (conf/arm/).
+# Run: rsac-train -m +experiment=ablation   (20 jobs, about 3 min each here -> ~30 min with two in parallel; make ablation)
 experiment: ablation   # tag: rsac-report groups runs by (experiment, arm); the arm tag comes from conf/arm/ (+arm=...)
 collector:
   total_frames: 12000
@@ -11,4 +11,4 @@ hydra:
   sweeper:
     params:
       +arm: full,no_expert,no_residual,no_multistep
-      seed: 0,1,2
+      seed: 0,1,2,3,4

@@ -1,6 +1,7 @@
 # @package _global_
-# Table 5 / Fig. 10: R-SAC on the paper's 7 targets, moving obstacles, 2 seeds.
-# Run: rsac-train -m +experiment=paper_dynamic   (14 jobs, about 3 min each here -> ~45 min)
+# Table 5 / Fig. 10: R-SAC on the paper's 7 targets, moving obstacles, 5 seeds.
+# Run: rsac-train -m +experiment=paper_dynamic hydra/launcher=joblib hydra.launcher.n_jobs=2
+#      (35 jobs, ~3.5 min each -> ~60 min with two in parallel)
 experiment: paper_dynamic   # tag: rsac-report groups runs by (experiment, arm)
 arm: ${algo.name}   # one arm (rsac); the swept env.target is a table row
 defaults:
@@ -15,4 +16,4 @@ hydra:
   sweeper:
     params:
       env.target: "[500,500],[600,600],[400,400],[600,100],[200,400],[300,500],[600,300]"
-      seed: 0,1
+      seed: 0,1,2,3,4

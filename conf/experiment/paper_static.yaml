@@ -1,6 +1,7 @@
 # @package _global_
-# Table 3 / Fig. 7: R-SAC on the paper's 7 targets, static obstacles, 2 seeds.
-# Run: rsac-train -m +experiment=paper_static   (14 jobs, about 3 min each here -> ~45 min)
+# Table 3 / Fig. 7: R-SAC on the paper's 7 targets, static obstacles, 5 seeds.
+# Run: rsac-train -m +experiment=paper_static hydra/launcher=joblib hydra.launcher.n_jobs=2
+#      (35 jobs, ~3.3 min each -> ~62 min with two in parallel; 74 min measured with ~12 min of pauses)
 experiment: paper_static   # tag: rsac-report groups runs by (experiment, arm)
 arm: ${algo.name}   # one arm (rsac); the swept env.target is a table row
 defaults:
@@ -13,4 +14,4 @@ hydra:
   sweeper:
     params:
       env.target: "[500,500],[600,600],[400,400],[600,100],[200,400],[300,500],[600,300]"
-      seed: 0,1
+      seed: 0,1,2,3,4
