@@ -45,9 +45,11 @@ bench: $(STAMP)
 	  echo "== $$b -> $$out"; $(BIN)/python $$b > $$out && cat $$out; \
 	done
 
-# the paper's grids (Tables 3-7), then issue 15's (expert quality; the ablation with the 8-heading expert and
-# among moving obstacles), 5 seeds each (195 runs, ~5 h on 2 cores; fewer seeds: make paper ARGS="seed=0,1")
-GRIDS := paper_static paper_dynamic compare nstep ablation expert_quality mechanisms_headings ablation_dynamic
+# the paper's grids (Tables 3-7), then issue 15's (expert quality; the ablation with the 8-heading expert, among
+# moving obstacles and without expert experience at 40k frames), 5 seeds each: 210 runs, of which 25 repeat an
+# earlier grid's config and are copied from it (reuse_runs), ~5 h on 2 cores; fewer seeds: make paper ARGS="seed=0,1"
+GRIDS := paper_static paper_dynamic compare nstep ablation expert_quality mechanisms_headings ablation_dynamic \
+	ablation_no_expert
 LAUNCH ?= hydra/launcher=joblib hydra.launcher.n_jobs=2
 
 sweep: $(STAMP)
@@ -60,7 +62,8 @@ ablation: $(STAMP)
 
 paper: $(STAMP)
 	for g in $(GRIDS); do \
-	  OMP_NUM_THREADS=1 $(BIN)/rsac-train -m +experiment=$$g $(LAUNCH) hydra.sweep.dir=multirun/paper/$$g $(ARGS) || exit 1; \
+	  OMP_NUM_THREADS=1 $(BIN)/rsac-train -m +experiment=$$g $(LAUNCH) hydra.sweep.dir=multirun/paper/$$g \
+	    reuse_runs=$(CURDIR)/multirun/paper $(ARGS) || exit 1; \
 	done
 	$(BIN)/rsac-report multirun/paper/* --out report
 

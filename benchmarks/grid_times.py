@@ -5,8 +5,10 @@ the runs' own train_wall_s (sum, median). Prints one JSON object.
 
 A run's start is the mtime of its ``.hydra/overrides.yaml`` (written when the job starts; a re-run or resumed
 grid rewrites it, so its wall time then counts from the last start); its end the mtime of its ``eval.json``.
-Run dirs are found at any depth below the sweep dir. Runs without an ``eval.json`` count as unfinished. With two
-jobs in parallel the wall time is about half the sum of the runs' times.
+Run dirs are found at any depth below the sweep dir. Runs without an ``eval.json`` count as unfinished; runs
+copied from an earlier grid (``reused.json``, ``reuse_runs``) count as ``reused`` and their ``train_wall_s`` (the
+source's) is left out of the sum and the median. With two jobs in parallel the wall time is about half the sum of
+the runs' times.
 """
 
 from __future__ import annotations
@@ -25,11 +27,13 @@ def grid_times(sweep: Path) -> dict[str, object]:
         return {"runs": 0, "note": "no run dirs (no .hydra/overrides.yaml below it)"}
     starts = [(r / ".hydra" / "overrides.yaml").stat().st_mtime for r in runs]
     ends = [(r / "eval.json").stat().st_mtime for r in done]
-    walls = [json.loads((r / "eval.json").read_text()).get("train_wall_s") for r in done]
+    reused = [r for r in done if (r / "reused.json").is_file()]
+    walls = [json.loads((r / "eval.json").read_text()).get("train_wall_s") for r in done if r not in reused]
     walls = [w for w in walls if isinstance(w, int | float)]
     return {
         "runs": len(runs),
         "finished": len(done),
+        "reused": len(reused),
         "wall_min": round((max(ends) - min(starts)) / 60, 1) if ends else None,
         "run_train_wall_s_sum": round(sum(walls), 1),
         "run_train_wall_s_median": round(statistics.median(walls), 1) if walls else None,

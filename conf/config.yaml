@@ -55,4 +55,6 @@ logger:
   log_interval: 1        # log train/* every this many collector batches
 
 resume: true             # re-running a command in the same run dir continues from checkpoints/state.pt
+reuse_runs: null         # a directory: a run whose config (tags aside) and code equal a finished run's below it
+                         # copies that run's outputs instead of training (rsac_rl/training/reuse.py; make paper)
 checkpoint_interval: 5   # rsac-train: save checkpoints/last.pt (and best.pt) every this many collector batches

@@ -249,6 +249,7 @@ class Config:
     checkpoint_interval: int = num(lo=0)
     experiment: str | None = MISSING
     arm: str | None = MISSING
+    reuse_runs: str | None = MISSING
 
 
 SCHEMAS = {"base_config": Config}

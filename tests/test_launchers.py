@@ -20,6 +20,7 @@ GRIDS = {
 SLOW_GRIDS = {
     "mechanisms_headings": ["+arm=full,no_residual", "seed=0"],
     "ablation_dynamic": ["+arm=no_residual,no_multistep", "seed=0", "eval.episodes=2"],
+    "ablation_no_expert": ["+arm=full,no_residual", "seed=0", "collector.init_random_frames=64"],
 }
 
 

@@ -34,6 +34,7 @@ IGNORED_KEYS: tuple[str, ...] = (
     "device",
     "threads",
     "resume",
+    "reuse_runs",
     "logger",
     "checkpoint_interval",
     "eval.plots",
