@@ -40,7 +40,11 @@ def test_fingerprints_of_make_papers_overlapping_grids():
     assert fingerprint("+experiment=nstep", "algo.n_step=10", "seed=3")["config"] != full["config"]
     assert fingerprint("+experiment=expert_quality", "expert.kind=exact", "seed=3")["config"] != full["config"]
     assert fingerprint("+experiment=ablation", "+arm=full", "seed=3", "threads=2")["config"] != full["config"]
-    assert set(full) == {"config", "code", "torch", "cpu"}
+    # an evaluation of the pre-trained policy is another output: not a copy of paper_static's run
+    assert fingerprint("+experiment=expert_quality", "expert.kind=exact", "seed=3") != fingerprint(
+        "+experiment=paper_static", "env.target=[500,500]", "seed=3"
+    )
+    assert set(full) == {"config", "files", "code", "torch", "packages", "cpu"}
 
 
 def test_a_run_of_the_same_config_and_code_is_copied_not_trained(tmp_path):
@@ -60,12 +64,21 @@ def test_a_run_of_the_same_config_and_code_is_copied_not_trained(tmp_path):
     assert not (a / "reused.json").exists()
     assert json.loads((b / "reused.json").read_text())["source"] == str(a.resolve())
     assert json.loads((b / "eval.json").read_text()) == json.loads((a / "eval.json").read_text())
-    assert (b / "fingerprint.json").read_text() == (a / "fingerprint.json").read_text()
+    record = json.loads((b / "reused.json").read_text())
+    assert record["fingerprint"] == json.loads((a / "fingerprint.json").read_text())
+    assert not (b / "fingerprint.json").exists()  # a copy is no source
     assert os.path.samefile(b / "checkpoints" / "last.pt", a / "checkpoints" / "last.pt")  # hard-linked
     curve = Path("logs", "train", "scalars", "eval", "success.csv")
     assert (b / curve).read_text() == (a / curve).read_text() and not os.path.samefile(b / curve, a / curve)
     assert "arm: full" in (b / ".hydra" / "config.yaml").read_text()  # its own tags
     assert "reusing" in (b / "train.log").read_text()
-    # another seed is another computation: trained
-    c = train("c", "+arm=full", "seed=1")
-    assert not (c / "reused.json").exists() and (c / "eval.json").is_file()
+    # re-running: the source resumes its own finished state (not replaced by its copy) and stays a source;
+    # the copy is returned as it is
+    fp = (a / "fingerprint.json").read_text()
+    train("a")
+    assert not (a / "reused.json").exists() and (a / "fingerprint.json").read_text() == fp
+    assert "not trained" in (train("b", "+arm=full") / "train.log").read_text()
+    # a copy whose config changed since is emptied and trained
+    b = train("b", "+arm=full", "eval.max_steps=90")
+    assert not (b / "reused.json").exists() and json.loads((b / "fingerprint.json").read_text()) != json.loads(fp)
+    assert not os.path.samefile(b / "checkpoints" / "last.pt", a / "checkpoints" / "last.pt")

@@ -42,32 +42,14 @@ def check_inputs(cfg: DictConfig) -> None:
         load_dataset(cfg.expert.dataset, obs_dim=train_env.obs_dim, action=train_env.action_mode)
 
 
-def _reused_or_trained(cfg: DictConfig, run_dir: Path) -> dict:
-    """The ``eval.json`` content of a run reused from ``cfg.reuse_runs`` (the same fingerprint), or of a
-    Trainer run; ``fingerprint.json`` is written first either way (:mod:`rsac_rl.training.reuse`)."""
-    import json
-
-    from rsac_rl.training.reuse import FINGERPRINT_FILE, REUSED_FILE, find_reusable_run, reuse_run, run_fingerprint
-    from rsac_rl.training.trainer import Trainer
-
-    fingerprint = run_fingerprint(cfg)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / FINGERPRINT_FILE).write_text(json.dumps(fingerprint, indent=1) + "\n")
-    if (run_dir / REUSED_FILE).is_file() and (run_dir / "eval.json").is_file():
-        log.info("this run dir holds a reused run already (%s): not trained", REUSED_FILE)
-        return json.loads((run_dir / "eval.json").read_text())
-    src = find_reusable_run(cfg.reuse_runs, fingerprint, exclude=run_dir) if cfg.get("reuse_runs") else None
-    if src is not None:
-        log.info("reusing %s (the same config, tags aside, and code): not trained", src)
-        return reuse_run(src, run_dir)
-    return Trainer(cfg, run_dir).run()
-
-
 def _train(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
 
+    from rsac_rl.training.reuse import reuse_or_train
+    from rsac_rl.training.trainer import Trainer
+
     run_dir = Path(HydraConfig.get().runtime.output_dir)
-    out = _reused_or_trained(cfg, run_dir)
+    out = reuse_or_train(cfg, run_dir, lambda: Trainer(cfg, run_dir).run())  # the Trainer only if not reused
     for key, row in out["targets"].items():
         log.info(
             "eval %s: success %.2f, path %.1f, optimal %.1f, ratio %s, spl %s",

@@ -8,10 +8,15 @@ outputs instead of training (checkpoints hard-linked where the file system allow
 ``reused.json`` names the source. Its ``.hydra/`` (with its own tags) and its ``train.log`` stay its own.
 
 The fingerprint (:func:`run_fingerprint`) hashes the resolved config without the tags and the run-control
-keys (``experiment``, ``arm``, ``reuse_runs``, ``resume``), the source of the ``rsac_rl`` package, the torch
-version and the CPU: the same config and code give the same numbers on one machine, not across machines
-(README, "Crashes, resume and determinism"), so a copy is what training again would have written. A run dir
-without ``fingerprint.json`` (older code) is never reused.
+keys (``experiment``, ``arm``, ``reuse_runs``, ``resume``), the files the config names (expert dataset,
+layout file), the source of the ``rsac_rl`` package, the versions of torch, torchrl, tensordict and numpy, and
+the CPU: the same config and code give the same numbers on one machine, not across machines (README,
+"Crashes, resume and determinism"), so a copy is what training again would have written.
+
+What counts as a source: a run trained here from its start to its end. ``fingerprint.json`` is written
+(atomically) after its last output, so a crashed or running run is no source; a run resumed from a mid-run
+``state.pt`` (robots mid-episode start fresh, so it is not bit for bit the uninterrupted run) gets none; copies
+(``reused.json``) are never sources; run dirs of older code have no ``fingerprint.json``.
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ import logging
 import os
 import platform
 import shutil
+from collections.abc import Callable
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -30,14 +37,16 @@ from omegaconf import DictConfig, OmegaConf
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FINGERPRINT_FILE", "REUSED_FILE", "find_reusable_run", "reuse_run", "run_fingerprint"]
+__all__ = ["FINGERPRINT_FILE", "REUSED_FILE", "find_reusable_run", "reuse_or_train", "reuse_run", "run_fingerprint"]
 
 FINGERPRINT_FILE = "fingerprint.json"
 REUSED_FILE = "reused.json"
 #: Config keys that tag or steer a run without changing what it computes.
 _RUN_CONTROL_KEYS = ("experiment", "arm", "reuse_runs", "resume")
 #: What a reusing run keeps of its own: Hydra's record of its config and overrides, and its log file.
-_OWN_FILES = (".hydra", "train.log", "eval.json", REUSED_FILE)
+_OWN_FILES = (".hydra", "train.log")
+#: Packages whose versions enter the fingerprint (besides torch).
+_PACKAGES = ("torchrl", "tensordict", "numpy")
 
 
 def _code_digest() -> str:
@@ -61,15 +70,33 @@ def _cpu() -> str:
     return platform.machine()
 
 
+def _named_files(cfg: DictConfig) -> dict[str, str]:
+    """sha256 of the files the config names (``expert.dataset``, a layout file as ``env.layout``)."""
+    paths = {"expert.dataset": cfg.get("expert", {}).get("dataset"), "env.layout": cfg.get("env", {}).get("layout")}
+    return {
+        key: hashlib.sha256(Path(p).read_bytes()).hexdigest()
+        for key, p in paths.items()
+        if isinstance(p, str) and Path(p).is_file()
+    }
+
+
 def run_fingerprint(cfg: DictConfig) -> dict[str, Any]:
-    """``{"config": sha256, "code": sha256, "torch": version, "cpu": model}`` of a run's config (module
-    docstring: the tags and run-control keys are left out of the config's hash)."""
+    """``{"config", "files", "code", "torch", "packages", "cpu"}`` of a run's config (module docstring: the
+    tags and run-control keys are left out of the config's hash)."""
     container = OmegaConf.to_container(cfg, resolve=True)
     assert isinstance(container, dict)
     for key in _RUN_CONTROL_KEYS:
         container.pop(key, None)
     config = hashlib.sha256(json.dumps(container, sort_keys=True, default=str).encode()).hexdigest()
-    return {"config": config, "code": _code_digest(), "torch": torch.__version__, "cpu": _cpu()}
+    packages = {name: metadata.version(name) for name in _PACKAGES}
+    return {
+        "config": config,
+        "files": _named_files(cfg),
+        "code": _code_digest(),
+        "torch": torch.__version__,
+        "packages": packages,
+        "cpu": _cpu(),
+    }
 
 
 def find_reusable_run(root: str | Path, fingerprint: dict[str, Any], exclude: Path) -> Path | None:
@@ -81,7 +108,7 @@ def find_reusable_run(root: str | Path, fingerprint: dict[str, Any], exclude: Pa
         return None
     for f in sorted(root.rglob(FINGERPRINT_FILE)):
         run = f.parent
-        if run.resolve() == exclude.resolve() or not (run / "eval.json").is_file():
+        if run.resolve() == exclude.resolve() or (run / REUSED_FILE).exists() or not (run / "eval.json").is_file():
             continue
         try:
             if json.loads(f.read_text()) == fingerprint:
@@ -92,31 +119,86 @@ def find_reusable_run(root: str | Path, fingerprint: dict[str, Any], exclude: Pa
 
 
 def _link_or_copy(src: str, dst: str) -> str:
-    """Hard-link checkpoints (``.pt``: large, only ever replaced by a rename, never written in place); copy
-    everything else."""
-    if src.endswith(".pt"):
+    """Hard-link the checkpoints (``checkpoints/*.pt``: large, and only ever replaced by a rename, never
+    written in place); copy everything else. A file already at ``dst`` (an interrupted copy) is replaced."""
+    if os.path.lexists(dst):
+        os.unlink(dst)
+    if Path(src).parent.name == "checkpoints" and src.endswith(".pt"):
         try:
             os.link(src, dst)
             return dst
         except OSError:
             pass
-    shutil.copy2(src, dst)
+    shutil.copyfile(src, dst)
     return dst
 
 
-def reuse_run(src: Path, dst: Path) -> dict[str, Any]:
-    """Copy the outputs of the finished run ``src`` into ``dst`` (checkpoints hard-linked where possible; ``eval.json``
-    copied last, so an interrupted copy is not a finished run) and write ``reused.json``. Returns the
-    ``eval.json`` content."""
+def _write_json(path: Path, content: dict[str, Any]) -> None:
+    """Write ``content`` to ``path`` atomically (a temp file, then a rename)."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(content, indent=1) + "\n")
+    os.replace(tmp, path)
+
+
+def _clear_outputs(run_dir: Path) -> None:
+    """Remove everything but the run's own :data:`_OWN_FILES` (a stale or half-made copy)."""
+    for item in run_dir.iterdir():
+        if item.name not in _OWN_FILES:
+            shutil.rmtree(item) if item.is_dir() else item.unlink()
+
+
+def reuse_run(src: Path, dst: Path, fingerprint: dict[str, Any]) -> dict[str, Any]:
+    """Copy the outputs of the finished run ``src`` into the empty-but-own-files run dir ``dst`` (checkpoints
+    hard-linked where possible), then write ``reused.json`` (source and fingerprint) last: without it the
+    copy is unfinished. Returns the ``eval.json`` content."""
     dst.mkdir(parents=True, exist_ok=True)
     for item in sorted(src.iterdir()):
-        if item.name in _OWN_FILES:
+        if item.name in (*_OWN_FILES, FINGERPRINT_FILE, REUSED_FILE) or item.name.endswith(".tmp"):
             continue
-        target = dst / item.name
         if item.is_dir():
-            shutil.copytree(item, target, dirs_exist_ok=True, copy_function=_link_or_copy)
-        elif not target.exists():
-            _link_or_copy(str(item), str(target))
-    (dst / REUSED_FILE).write_text(json.dumps({"source": str(src.resolve())}, indent=1) + "\n")
-    shutil.copy2(src / "eval.json", dst / "eval.json")
+            shutil.copytree(item, dst / item.name, dirs_exist_ok=True, copy_function=_link_or_copy)
+        else:
+            _link_or_copy(str(item), str(dst / item.name))
+    _write_json(dst / REUSED_FILE, {"source": str(src.resolve()), "fingerprint": fingerprint})
     return json.loads((dst / "eval.json").read_text())
+
+
+def reuse_or_train(cfg: DictConfig, run_dir: Path, train: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+    """The ``eval.json`` content of ``run_dir``'s run: copied from a source below ``cfg.reuse_runs`` with the
+    same fingerprint, or ``train()`` (the Trainer, which resumes from a ``state.pt`` there).
+
+    A run dir that holds a finished copy of the same fingerprint is returned as it is; one with a copy of
+    another fingerprint is emptied (its own ``.hydra`` and log kept) and starts over. A run
+    dir with its own training (``state.pt`` or ``eval.json``) is never replaced by a copy. After ``train()``,
+    ``fingerprint.json`` is written unless the run resumed from a ``state.pt`` whose run had another (or no)
+    fingerprint (module docstring: what counts as a source).
+    """
+    run_dir.mkdir(parents=True, exist_ok=True)
+    fingerprint = run_fingerprint(cfg)
+    reused = run_dir / REUSED_FILE
+    if reused.is_file():
+        try:
+            done = json.loads(reused.read_text()).get("fingerprint") == fingerprint
+        except (OSError, json.JSONDecodeError):
+            done = False
+        if done and (run_dir / "eval.json").is_file():
+            log.info("this run dir holds a finished copy of the same config already (%s): not trained", REUSED_FILE)
+            return json.loads((run_dir / "eval.json").read_text())
+        _clear_outputs(run_dir)
+    own = (run_dir / "checkpoints" / "state.pt").is_file() or (run_dir / "eval.json").is_file()
+    if not own and cfg.get("reuse_runs"):
+        src = find_reusable_run(cfg.reuse_runs, fingerprint, exclude=run_dir)
+        if src is not None:
+            log.info("reusing %s (the same config, tags aside, and code): not trained", src)
+            return reuse_run(src, run_dir, fingerprint)
+    fp_file = run_dir / FINGERPRINT_FILE
+    try:
+        before = json.loads(fp_file.read_text()) if fp_file.is_file() else None
+    except json.JSONDecodeError:
+        before = None
+    fp_file.unlink(missing_ok=True)
+    resumed = bool(cfg.get("resume", True)) and (run_dir / "checkpoints" / "state.pt").is_file()
+    out = train()
+    if not resumed or before == fingerprint:
+        _write_json(fp_file, fingerprint)
+    return out
