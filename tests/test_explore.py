@@ -325,7 +325,11 @@ def demo():
 
 def test_the_demo_run_is_a_real_run_that_reproduces_its_eval_json_and_rollouts(demo):
     """``load_subject(None)`` is the committed rsac-train run; re-scoring its last.pt as the trainer did (seed
-    + 7) gives its eval.json rows and its rollouts.pt episodes, so the trajectory tools read real data."""
+    + 7) gives its eval.json rows and its rollouts.pt episodes, so the trajectory tools read real data. The
+    committed run was made on one CPU: on another the BLAS kernels round differently (README, "Crashes, resume
+    and determinism"), so outcomes, counts and integer/bool tensors must be equal, the metrics' floats equal to
+    1e-4 and the trajectories' floats within 0.05 (1 % of a step: over 1,000 steps the policy's ulp-sized
+    differences moved a robot by up to 0.012 on the second machine)."""
     cfg = demo.run.config
     assert demo.meta["algo"] == "rsac" and demo.meta["model"]["hidden"] == cfg["model"]["hidden"]
     assert "demo run" in demo.describe()
@@ -339,13 +343,21 @@ def test_the_demo_run_is_a_real_run_that_reproduces_its_eval_json_and_rollouts(d
         seed=cfg["seed"] + 7,
         keep_rollouts=True,
     )
-    assert got["targets"] == saved
+    assert set(got["targets"]) == set(saved)
+    for key, row in saved.items():  # outcomes and counts exactly, float metrics to rounding
+        mine = got["targets"][key]
+        assert set(mine) == set(row), key
+        for k, v in row.items():
+            assert mine[k] == (pytest.approx(v, rel=1e-4, abs=1e-3) if isinstance(v, float) else v), (key, k)
     assert set(demo.evaluated) == set(saved) and set(saved["500,500"]) >= {"success_rate", "spl", "optimality_ratio"}
     for key, res in demo.evaluated.items():
         mine = got["rollouts"][key]
         assert set(res.keys()) == set(mine.keys()), key
         for k in res.keys():
-            assert torch.equal(res[k], mine[k]), (key, k)
+            if res[k].is_floating_point():
+                torch.testing.assert_close(mine[k], res[k], rtol=1e-4, atol=0.05, msg=f"{key} {k}")
+            else:
+                assert torch.equal(res[k], mine[k]), (key, k)
     assert 0 < sum(r["success_rate"] for r in saved.values()) < len(saved)  # reaches some targets, misses others
     assert len(episode_table(demo.evaluated["500,500"])) == 4
 
