@@ -88,6 +88,7 @@ def test_dagger_rollout_executes_the_learner_and_labels_with_the_expert() -> Non
     assert torch.allclose(clean["action"], clean["expert_action"])  # without behaviour: the expert acts
 
 
+@pytest.mark.slow  # ~130 s of the fast suite's ~10 min: make test-slow
 def test_goal_conditioned_learnability_and_unseen_layout_eval(tmp_path: Path) -> None:
     """One policy for random targets and fields: trained on random fields (+ BC/DAgger pre-training and a
     little RL), it reaches random targets on held-out fields and is scored on a layout file never trained on."""

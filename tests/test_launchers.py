@@ -10,14 +10,15 @@ from smoke import BIN, ENV, tiny
 TINY = tiny(collector__total_frames=128, algo__pretrain_steps=10, expert__frames=256)
 # two jobs per grid (command-line sweeps override the experiment's own sweep axes)
 GRIDS = {
-    "paper_static": ["env.target=[500,500],[600,600]", "seed=0"],
-    "paper_dynamic": ["env.target=[500,500],[600,600]", "seed=0", "eval.episodes=2"],
     "compare": ["algo=dqn,rsac", "env=static", "seed=0"],
-    "nstep": ["algo.n_step=1,5", "seed=0"],
     "ablation": ["+arm=full,no_multistep", "seed=0"],
 }
-#: issue 15's grids (behind make test-slow)
+#: the other grids (behind make test-slow; every make paper grid's config composes and validates in the fast
+#: tests/test_reuse.py::test_every_make_paper_grid_composes)
 SLOW_GRIDS = {
+    "paper_static": ["env.target=[500,500],[600,600]", "seed=0"],
+    "paper_dynamic": ["env.target=[500,500],[600,600]", "seed=0", "eval.episodes=2"],
+    "nstep": ["algo.n_step=1,5", "seed=0"],
     "mechanisms_headings": ["+arm=full,no_residual", "seed=0"],
     "ablation_dynamic": ["+arm=no_residual,no_multistep", "seed=0", "eval.episodes=2"],
     "ablation_no_expert": ["+arm=full,no_residual", "seed=0", "collector.init_random_frames=64"],
@@ -62,6 +63,7 @@ def _two_seed_multirun(tmp_path, *launcher: str) -> None:
     assert sorted(f.parent.name for f in sweep.glob("*/eval.json")) == ["0", "1"]
 
 
+@pytest.mark.slow  # ~25 s: make test-slow (the joblib grids above stay in the fast suite)
 def test_submitit_local_multirun(tmp_path):
     _two_seed_multirun(tmp_path, "hydra/launcher=submitit_local")
 

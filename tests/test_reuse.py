@@ -3,16 +3,18 @@ training; which of make paper's grids share runs."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from fixtures.budgets import tiny_overrides
 from hydra import compose, initialize_config_dir
 
-from rsac_rl.configs import conf_dir, register_configs
+from rsac_rl.configs import conf_dir, register_configs, validate
 from rsac_rl.training.reuse import run_fingerprint
 
 register_configs()
@@ -47,9 +49,48 @@ def test_fingerprints_of_make_papers_overlapping_grids():
     assert set(full) == {"config", "files", "code", "torch", "packages", "cpu"}
 
 
+def _paper_reuse():
+    """``benchmarks/paper_reuse.py`` as a module (make paper's grids and their jobs)."""
+    path = Path(__file__).parents[1] / "benchmarks" / "paper_reuse.py"
+    spec = importlib.util.spec_from_file_location("paper_reuse", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_every_make_paper_grid_composes():
+    """The first and last job of every grid of ``make paper`` compose and validate (the grids' smoke runs are
+    behind ``make test-slow``)."""
+    paper_reuse = _paper_reuse()
+    grids = paper_reuse.make_paper_grids()
+    assert len(grids) == 9 and grids[0] == "paper_static" and grids[-1] == "ablation_no_expert"
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        for grid in grids:
+            jobs = paper_reuse.grid_jobs(grid)
+            for overrides in (jobs[0], jobs[-1]):
+                cfg = compose("config", overrides=overrides)
+                validate(cfg)
+                assert cfg.experiment == grid and cfg.seed in (0, 4)
+
+
+@pytest.mark.slow  # composes all 210 jobs: ~40 s
+def test_25_of_make_papers_210_runs_are_repeats():
+    """The repeats README and Makefile name are what ``benchmarks/paper_reuse.py`` finds."""
+    paper_reuse = _paper_reuse()
+    seen, copies, runs = set(), 0, 0
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        for grid in paper_reuse.make_paper_grids():
+            for overrides in paper_reuse.grid_jobs(grid):
+                key = run_fingerprint(compose("config", overrides=overrides))["config"]
+                copies, runs = copies + (key in seen), runs + 1
+                seen.add(key)
+    assert (runs, copies) == (210, 25)
+
+
 def test_a_run_of_the_same_config_and_code_is_copied_not_trained(tmp_path):
     runs = tmp_path / "runs"
-    cmd = [str(Path(sys.executable).parent / "rsac-train"), *tiny_overrides(eval__max_steps=100)]
+    tiny = tiny_overrides(eval__max_steps=100, collector__total_frames=64, expert__frames=256, algo__pretrain_steps=10)
+    cmd = [str(Path(sys.executable).parent / "rsac-train"), *tiny]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "RL_WARNINGS": "0"}
 
     def train(name: str, *overrides: str) -> Path:

@@ -6,6 +6,7 @@ import json
 import subprocess
 from pathlib import Path
 
+import pytest
 import torch
 from omegaconf import OmegaConf
 from smoke import BIN, ENV, run_cli, score_checkpoint, tiny
@@ -89,6 +90,7 @@ def test_plain_sac_and_discrete_run(tmp_path):
     assert json.loads((tmp_path / "dsac" / "eval.json").read_text())["algo"] == "rsac"
 
 
+@pytest.mark.slow  # ~65 s: make test-slow
 def test_learnability_plain_sac_reaches_target_on_simple_field(tmp_path):
     """Pure RL (no expert, no n-step, no PER): SAC learns to go around one obstacle in < 1 min here."""
     layout = Path(__file__).parent / "data" / "simple_field.yaml"

@@ -21,6 +21,7 @@ What counts as a source: a run trained here from its start to its end. ``fingerp
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import logging
@@ -49,6 +50,7 @@ _OWN_FILES = (".hydra", "train.log")
 _PACKAGES = ("torchrl", "tensordict", "numpy")
 
 
+@functools.cache
 def _code_digest() -> str:
     """sha256 over the ``rsac_rl`` package's Python sources (path and content of each file, sorted)."""
     root = Path(__file__).resolve().parents[1]
@@ -59,6 +61,7 @@ def _code_digest() -> str:
     return h.hexdigest()
 
 
+@functools.cache
 def _cpu() -> str:
     """The CPU model (``/proc/cpuinfo``; the architecture where that file is missing)."""
     try:
