@@ -270,7 +270,10 @@ def test_random_points_are_free_and_reachable(gen):
     assert plan.ok.float().mean() >= 0.99
 
 
-@pytest.mark.parametrize("gen", NEW)
+@pytest.mark.parametrize(
+    "gen",
+    [g if g != "compound" else pytest.param(g, marks=pytest.mark.slow) for g in NEW],  # compound: ~21 s
+)
 def test_expert_reaches_random_targets(gen):
     """The exact expert on random start/target pairs of fields of each new generator: no collision, and
     (measured, 200 pairs, seed 3) success 1.0 on all three; 96 pairs here."""
