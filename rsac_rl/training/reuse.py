@@ -36,6 +36,8 @@ from typing import Any
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from rsac_rl.training.state import STATE_FILE
+
 log = logging.getLogger(__name__)
 
 __all__ = ["FINGERPRINT_FILE", "REUSED_FILE", "find_reusable_run", "reuse_or_train", "reuse_run", "run_fingerprint"]
@@ -102,6 +104,14 @@ def run_fingerprint(cfg: DictConfig) -> dict[str, Any]:
     }
 
 
+def _read_json(path: Path) -> dict[str, Any] | None:
+    """The content of a JSON file, or None when it is missing or unreadable."""
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
 def find_reusable_run(root: str | Path, fingerprint: dict[str, Any], exclude: Path) -> Path | None:
     """The first finished run dir below ``root`` (sorted by path) whose ``fingerprint.json`` equals
     ``fingerprint``, other than ``exclude``; None when there is none (or ``root`` does not exist)."""
@@ -113,11 +123,8 @@ def find_reusable_run(root: str | Path, fingerprint: dict[str, Any], exclude: Pa
         run = f.parent
         if run.resolve() == exclude.resolve() or (run / REUSED_FILE).exists() or not (run / "eval.json").is_file():
             continue
-        try:
-            if json.loads(f.read_text()) == fingerprint:
-                return run
-        except (OSError, json.JSONDecodeError):
-            continue
+        if _read_json(f) == fingerprint:
+            return run
     return None
 
 
@@ -178,29 +185,22 @@ def reuse_or_train(cfg: DictConfig, run_dir: Path, train: Callable[[], dict[str,
     """
     run_dir.mkdir(parents=True, exist_ok=True)
     fingerprint = run_fingerprint(cfg)
-    reused = run_dir / REUSED_FILE
-    if reused.is_file():
-        try:
-            done = json.loads(reused.read_text()).get("fingerprint") == fingerprint
-        except (OSError, json.JSONDecodeError):
-            done = False
+    if (run_dir / REUSED_FILE).is_file():
+        done = (_read_json(run_dir / REUSED_FILE) or {}).get("fingerprint") == fingerprint
         if done and (run_dir / "eval.json").is_file():
             log.info("this run dir holds a finished copy of the same config already (%s): not trained", REUSED_FILE)
             return json.loads((run_dir / "eval.json").read_text())
         _clear_outputs(run_dir)
-    own = (run_dir / "checkpoints" / "state.pt").is_file() or (run_dir / "eval.json").is_file()
-    if not own and cfg.get("reuse_runs"):
+    has_state = (run_dir / "checkpoints" / STATE_FILE).is_file()
+    if not (has_state or (run_dir / "eval.json").is_file()) and cfg.get("reuse_runs"):
         src = find_reusable_run(cfg.reuse_runs, fingerprint, exclude=run_dir)
         if src is not None:
             log.info("reusing %s (the same config, tags aside, and code): not trained", src)
             return reuse_run(src, run_dir, fingerprint)
     fp_file = run_dir / FINGERPRINT_FILE
-    try:
-        before = json.loads(fp_file.read_text()) if fp_file.is_file() else None
-    except json.JSONDecodeError:
-        before = None
+    before = _read_json(fp_file)
     fp_file.unlink(missing_ok=True)
-    resumed = bool(cfg.get("resume", True)) and (run_dir / "checkpoints" / "state.pt").is_file()
+    resumed = bool(cfg.get("resume", True)) and has_state
     out = train()
     if not resumed or before == fingerprint:
         _write_json(fp_file, fingerprint)
