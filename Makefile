@@ -15,7 +15,12 @@ $(BIN)/python:
 
 $(STAMP): pyproject.toml setup.py | $(BIN)/python
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev]'
+	$(BIN)/pip install --quiet --no-compile -e '.[dev]'
+	@# byte-compile on both cores (pip's own pass is serial and took ~90 of ~200 s): without .pyc files every
+	@# process under PYTHONDONTWRITEBYTECODE compiles torch again (~18 s per import instead of ~6); third-party
+	@# test folders are skipped, and a file that does not compile on this Python (torch ships 3.12-only
+	@# helpers) is left to import time, as pip leaves it
+	@$(BIN)/python -m compileall -q -j 0 -x '/tests?/' $(VENV)/lib rsac_rl > /dev/null || true
 	@touch $(STAMP)
 
 install: $(STAMP)

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
+from smoke import run_cli
 
 from rsac_rl import paper
 from rsac_rl.configs import ConfigError, conf_dir, validate
@@ -30,8 +28,6 @@ from rsac_rl.planning.expert import EXPERT_KINDS, EnvBoundExpert, ExpertPolicy, 
 from rsac_rl.planning.reactive import BugExpert
 
 ROOT = Path(__file__).resolve().parents[1]
-BIN = Path(sys.executable).parent
-ENV = {**os.environ, "RL_WARNINGS": "0", "RL_LOGGING_LEVEL": "WARNING"}
 
 
 def test_continuous_expert_reaches_all_paper_targets_near_optimally():
@@ -87,8 +83,8 @@ def test_dataset_roundtrip_and_validation(tmp_path):
 
 def test_rsac_eval_cli_expert(tmp_path):
     out = tmp_path / "run"
-    cmd = [str(BIN / "rsac-eval"), "policy=expert", "env.target=[400,400]", f"hydra.run.dir={out}"]
-    subprocess.run(cmd, check=True, env=ENV, cwd=tmp_path, capture_output=True)
+    p = run_cli("rsac-eval", out, "policy=expert", "env.target=[400,400]", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr[-3000:]
     data = json.loads((out / "eval.json").read_text())
     row = data["targets"]["400,400"]
     for key in (
@@ -107,15 +103,13 @@ def test_rsac_eval_cli_expert(tmp_path):
 
 
 def test_rsac_eval_cli_bad_input(tmp_path):
-    cmd = [str(BIN / "rsac-eval"), "policy=expert", "env.target=[275,175]", f"hydra.run.dir={tmp_path / 'r'}"]
-    p = subprocess.run(cmd, env=ENV, cwd=tmp_path, capture_output=True, text=True)
+    p = run_cli("rsac-eval", tmp_path / "r", "policy=expert", "env.target=[275,175]", cwd=tmp_path)
     assert p.returncode == 2
     assert "env.target" in p.stderr + p.stdout and "Traceback" not in p.stderr
 
 
 def test_rsac_eval_cli_missing_checkpoint(tmp_path):
-    cmd = [str(BIN / "rsac-eval"), f"checkpoint={tmp_path / 'nope.pt'}", f"hydra.run.dir={tmp_path / 'r'}"]
-    p = subprocess.run(cmd, env=ENV, cwd=tmp_path, capture_output=True, text=True)
+    p = run_cli("rsac-eval", tmp_path / "r", f"checkpoint={tmp_path / 'nope.pt'}", cwd=tmp_path)
     assert p.returncode == 2
     errors = [line for line in (p.stderr + p.stdout).splitlines() if "ERROR" in line]
     assert len(errors) == 1 and "does not exist" in errors[0] and "Traceback" not in p.stderr
@@ -124,8 +118,8 @@ def test_rsac_eval_cli_missing_checkpoint(tmp_path):
 
 def test_rsac_expert_cli(tmp_path):
     out = tmp_path / "run"
-    cmd = [str(BIN / "rsac-expert"), "expert.frames=512", "expert.num_envs=32", f"hydra.run.dir={out}"]
-    subprocess.run(cmd, check=True, env=ENV, cwd=tmp_path, capture_output=True)
+    p = run_cli("rsac-expert", out, "expert.frames=512", "expert.num_envs=32", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr[-3000:]
     ds = load_dataset(out / "expert_dataset", obs_dim=37, action="continuous")
     assert ds.batch_size == torch.Size([32, 16])
     assert json.loads((out / "expert_dataset" / "dataset.json").read_text())["frames"] == 512
@@ -250,9 +244,8 @@ def test_bug_demonstrations_and_eval_cli(tmp_path):
     assert torch.equal(bug(td)["expert_action"], data["expert_action"][:, 0])  # the labels are the bug expert's
     assert torch.equal(data["action"], data["expert_action"])  # no DART noise: executed = label
     out = tmp_path / "run"
-    cmd = [str(BIN / "rsac-eval"), "policy=expert", "expert.kind=bug", "env.target=[400,400]", f"hydra.run.dir={out}"]
-    cmd += ["eval.plots=false"]
-    subprocess.run(cmd, check=True, env=ENV, cwd=tmp_path, capture_output=True)
+    p = run_cli("rsac-eval", out, "policy=expert", "expert.kind=bug", "env.target=[400,400]", "eval.plots=false")
+    assert p.returncode == 0, p.stderr[-3000:]
     ev = json.loads((out / "eval.json").read_text())
     assert ev["policy"] == "expert:bug"
     assert ev["targets"]["400,400"]["optimality_ratio"] == pytest.approx(

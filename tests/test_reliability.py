@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
-from smoke import BIN, ENV, tiny
+from smoke import BIN, ENV, run_cli, tiny
 
 from rsac_rl.training.state import truncate_csv_logs
 
@@ -92,9 +92,7 @@ def test_truncate_csv_logs(tmp_path):
 )
 def test_bad_values_rejected_with_exit_2(tmp_path, override, key):
     run = tmp_path / "bad"
-    p = subprocess.run(
-        [str(BIN / "rsac-train"), override, f"hydra.run.dir={run}"], env=ENV, capture_output=True, text=True
-    )
+    p = run_cli("rsac-train", run, override)
     assert p.returncode == 2, (override, p.stderr[-2000:])
     assert key in p.stderr + p.stdout and "Traceback" not in p.stderr
     assert not (run / "eval.json").exists() and not (run / "checkpoints").exists()

@@ -6,9 +6,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +13,7 @@ import numpy as np
 import pytest
 import torch
 from fixtures.budgets import run_tiny_sweep
+from fixtures.inprocess import run_in_process
 from omegaconf import OmegaConf
 from tensordict import TensorDict
 
@@ -637,11 +635,7 @@ def test_report_from_a_real_tiny_multirun(tmp_path):
     sweep = run_tiny_sweep(tmp_path / "sweep", "+experiment=nstep", "seed=0", "algo.n_step=1,5")
     assert len(find_runs(sweep)) == 2
     assert "arm: n_step=${algo.n_step}" in (sweep / "0" / ".hydra" / "config.yaml").read_text()  # unresolved
-    exe = Path(sys.executable).parent
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.run(
-        [str(exe / "rsac-report"), str(sweep)], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120
-    )
+    proc = run_in_process("rsac-report", [str(sweep)], cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert proc.stdout.strip().endswith("report.md")
     data = report_json(sweep)

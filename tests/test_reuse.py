@@ -6,13 +6,12 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from fixtures.budgets import tiny_overrides
 from hydra import compose, initialize_config_dir
+from smoke import run_cli
 
 from rsac_rl.configs import conf_dir, register_configs, validate
 from rsac_rl.training.reuse import run_fingerprint
@@ -90,13 +89,10 @@ def test_25_of_make_papers_210_runs_are_repeats():
 def test_a_run_of_the_same_config_and_code_is_copied_not_trained(tmp_path):
     runs = tmp_path / "runs"
     tiny = tiny_overrides(eval__max_steps=100, collector__total_frames=64, expert__frames=256, algo__pretrain_steps=10)
-    cmd = [str(Path(sys.executable).parent / "rsac-train"), *tiny]
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "RL_WARNINGS": "0"}
 
     def train(name: str, *overrides: str) -> Path:
         run = runs / name
-        args = [*cmd, *overrides, f"reuse_runs={runs}", f"hydra.run.dir={run}"]
-        p = subprocess.run(args, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=600)
+        p = run_cli("rsac-train", run, *tiny, *overrides, f"reuse_runs={runs}", cwd=tmp_path)
         assert p.returncode == 0, p.stderr[-3000:]
         return run
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import torch
 from omegaconf import OmegaConf
-from smoke import BIN, ENV, run_cli, score_checkpoint, tiny
+from smoke import run_cli, score_checkpoint, tiny
 
 from rsac_rl.configs import env_kwargs
 from rsac_rl.evaluation.checkpoint import load_policy
@@ -19,8 +19,7 @@ TINY = tiny(checkpoint_interval=2)
 
 
 def run_train(tmp_path: Path, *overrides: str) -> subprocess.CompletedProcess:
-    cmd = [str(BIN / "rsac-train"), *TINY, *overrides, f"hydra.run.dir={tmp_path}"]
-    return subprocess.run(cmd, env=ENV, cwd=tmp_path.parent, capture_output=True, text=True, timeout=600)
+    return run_cli("rsac-train", tmp_path, *TINY, *overrides, cwd=tmp_path.parent)
 
 
 def test_cli_smoke_writes_all_outputs(tmp_path):
