@@ -282,11 +282,7 @@ def test_algo_configs_compose_and_validate() -> None:
 @pytest.mark.parametrize(
     "algo, extra",
     [
-        pytest.param(  # ~20 s; plain DQN's CLI run is also in the fast compare grid smoke (tests/test_launchers.py)
-            "dqn",
-            ["algo.hard_update_interval=5", "algo.expert_pretrain=true", "algo.expert_ratio=0.25"],
-            marks=pytest.mark.slow,
-        ),
+        ("dqn", ["algo.hard_update_interval=5", "algo.expert_pretrain=true", "algo.expert_ratio=0.25"]),
         ("d3qn", ["algo.prioritized=true", "algo.n_step=3"]),
     ],
 )

@@ -422,7 +422,6 @@ def test_stuck_recovery_hands_stuck_rows_to_the_fallback():
     assert rec.summary() == {"recoveries": 1, "recovery_steps": 7}
 
 
-@pytest.mark.slow  # ~25 s: make test-slow (recovery inside the shield stays in the fast suite)
 def test_rsac_eval_recovery_by_expert(tmp_path):
     """policy=random wanders; once stuck, the exact planner takes over and reaches the target."""
     over = ("policy=random", "eval.shield=true", "eval.recovery=true", "eval.episodes=4", "eval.plots=false")

@@ -81,7 +81,6 @@ def test_cli_rejects_bad_config_before_work(tmp_path):
         assert not (tmp_path / "bad" / "eval.json").exists()
 
 
-@pytest.mark.slow  # ~30 s: make test-slow (discrete SAC's learner step and R-SAC's CLI run stay in the fast suite)
 def test_plain_sac_and_discrete_run(tmp_path):
     p = run_train(tmp_path / "sac", "algo=sac")
     assert p.returncode == 0, p.stderr[-3000:]
