@@ -153,6 +153,7 @@ class SACConfig(AlgoConfig):
     pretrain_lr: float | None = num(lo=0)
     pretrain_cosine: bool = MISSING
     pretrain_parallel: bool = True  # critics' MC pre-training in a second thread while the actor's BC runs
+    parallel_update: bool = True  # continuous SAC: the critics' half of each RL update in a second thread
     bc_weight: float = num(lo=0, lo_incl=True)
     bc_online: bool = MISSING
     alpha_init: float = num(lo=0)

@@ -183,3 +183,53 @@ def test_updater_torch_compile_matches_eager() -> None:
         assert torch.allclose(m_e["loss"], m_c["loss"], atol=1e-4)
     for k, v in loss_e.qvalue_network_params.flatten_keys().items():
         assert torch.allclose(v, loss_c.qvalue_network_params.flatten_keys()[k], atol=1e-4)
+
+
+def _training_sample(seed: int) -> TensorDict:
+    """A continuous sample as an R-SAC RL batch carries it: IS weights, n-step counts, expert rows / labels."""
+    s = _sample(False)
+    g = torch.Generator().manual_seed(seed)
+    s["observation"] = torch.randn(B, OBS, generator=g)
+    s["priority_weight"] = torch.rand(B, generator=g) + 0.5
+    s["steps_to_next_obs"] = torch.randint(1, 6, (B, 1), generator=g)
+    s["is_expert"] = s["bc_label"] = torch.rand(B, 1, generator=g) < 0.5
+    s["expert_action"] = torch.rand(B, 2, generator=g) * 2 - 1
+    return s
+
+
+@pytest.mark.parametrize("vmap", [True, False], ids=["vmap", "loop"])
+def test_parallel_update_gives_the_sequential_numbers_bit_for_bit(vmap: bool) -> None:
+    """``algo.parallel_update``: the critics' half in a second thread changes no number (BC term, PER weights,
+    n-step discounts and gradient clipping included), over enough steps for any race to show."""
+    runs = []
+    for parallel in (False, True):
+        loss, target_updater = _build(False, deactivate_vmap=not vmap)
+        loss.bc_weight = 0.4
+        keys = ["loss_actor", "loss_qvalue", "loss_alpha", "loss_bc"]
+        up = Updater(
+            loss, make_optimizer(loss, 1e-2), target_updater, loss_keys=keys, max_grad_norm=1.0, parallel=parallel
+        )
+        metrics, errors = [], []
+        for i in range(25):
+            torch.manual_seed(100 + i)  # the same draws for both
+            sample = _training_sample(i)
+            metrics.append(up(sample))
+            errors.append(sample["td_error"])
+        runs.append((loss, metrics, errors))
+    (loss_s, m_s, e_s), (loss_p, m_p, e_p) = runs
+    assert m_s[-1]["loss_bc"] > 0 and set(m_s[-1].keys()) == set(m_p[-1].keys())
+    for a, b in zip(m_s, m_p, strict=True):
+        assert all(torch.equal(a[k], b[k]) for k in a.keys()), (a, b)
+    assert all(torch.equal(a, b) for a, b in zip(e_s, e_p, strict=True))
+    for (k, a), (_, b) in zip(loss_s.state_dict().items(), loss_p.state_dict().items(), strict=True):
+        assert torch.equal(a, b), k  # online and target nets, temperature
+    assert set(loss_p.state_dict()) == set(loss_s.state_dict())  # the actor side's critic copy is not saved
+
+
+def test_parallel_update_is_for_continuous_sac_only() -> None:
+    loss, target_updater = _build(True)
+    with pytest.raises(ValueError, match="continuous"):
+        Updater(loss, make_optimizer(loss, 1e-3), target_updater, parallel=True)
+    loss, target_updater = _build(False)
+    with pytest.raises(ValueError, match="compile"):
+        Updater(loss, make_optimizer(loss, 1e-3), target_updater, parallel=True, compile=True)

@@ -207,6 +207,33 @@ def test_paper_lengths_batched_and_with_clearance():
         assert _path_is_free(res.waypoints, PAPER_OBS, grow=5.0)
 
 
+def test_copies_of_one_field_share_one_corner_graph(monkeypatch):
+    """A static field's robots gathered by a mask (``obstacles[todo]``: equal copies, not an expanded view)
+    are planned on one corner graph, with the lengths and waypoints of each robot planned alone."""
+    import rsac_rl.planning.visgraph as visgraph
+
+    calls = []
+    real = visgraph.corner_graph
+    monkeypatch.setattr(visgraph, "corner_graph", lambda bx, *a: calls.append(bx.lo.shape[0]) or real(bx, *a))
+    rng = random.Random(5)
+    starts = [_random_free_point(rng, PAPER_OBS, 5.0) for _ in range(300)]
+    start = torch.tensor(starts, dtype=torch.float64)
+    target = torch.tensor([[500.0, 500.0]] * 300, dtype=torch.float64)
+    copies = torch.tensor(PAPER_OBS, dtype=torch.float64).repeat(300, 1, 1)
+    plan = plan_batch(start, target, copies, W, H, clearance=5.0)
+    assert calls == [1]  # one graph for 300 robots (it was one per robot and chunk)
+    for i in range(0, 300, 37):
+        alone = plan_batch(start[i : i + 1], target[i : i + 1], copies[i : i + 1], W, H, clearance=5.0)
+        assert torch.equal(alone.length, plan.length[i : i + 1]) and torch.equal(
+            alone.next_waypoint, plan.next_waypoint[i : i + 1]
+        )
+    calls.clear()
+    other = copies.clone()
+    other[7, 0, 0] += 1.0  # one robot in another field: graphs per robot again
+    plan_batch(start, target, other, W, H, clearance=5.0)
+    assert sum(calls) == 300
+
+
 def test_float32_matches_float64():
     rng = random.Random(3)
     obs = torch.stack([random_layout(s).obstacle_tensor(torch.float64) for s in range(64)])

@@ -153,8 +153,15 @@ class SAC(Algorithm):
         self.loss.bc_weight = a.bc_weight if labelled else 0.0  # the BC term of the actor loss (sac_bc.py)
         keys = ["loss_actor", "loss_qvalue", "loss_alpha"] + (["loss_bc"] if self.loss.bc_weight > 0 else [])
         optimizer = make_optimizer(self.loss, a.lr, fused=a.fused)
+        parallel = a.parallel_update and self.continuous and not a.compile  # discrete SAC steps in one thread
         return Updater(
-            self.loss, optimizer, self.target_updater, loss_keys=keys, max_grad_norm=a.grad_clip, compile=a.compile
+            self.loss,
+            optimizer,
+            self.target_updater,
+            loss_keys=keys,
+            max_grad_norm=a.grad_clip,
+            compile=a.compile,
+            parallel=parallel,
         )
 
     def pretrain(

@@ -15,12 +15,16 @@ loss reports (``alpha``, ``entropy`` for SAC), ``td_error`` = mean ``|td_error|`
 ``torch.compile`` (one graph, no graph break; AOTAutograd compiles its backward too), while backward, the
 fused optimizer and the target update stay eager (``Tensor.backward`` and the fused Adam kernel would break
 a whole-step graph anyway); the first ``compile_warmup`` calls run eagerly so that lazily-created state (Adam moments,
-SACLoss' target-entropy buffer, cached parameter views) exists before tracing.
+SACLoss' target-entropy buffer, cached parameter views) exists before tracing. With ``parallel=True`` (continuous
+SAC) the loss' forward and backward run as two halves on two threads
+(:func:`~rsac_rl.algorithms.sac_parallel.parallel_forward_backward`: the same gradients, bit for bit), after
+one ordinary first call.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import torch
@@ -75,6 +79,8 @@ class Updater:
         compile_warmup: number of eager calls before the compiled step is used (>= 1 recommended).
         td_error_fn: maps the loss' per-sample ``td_error`` to ``|TD error|`` for the logged metric
             (``None``: as written; DQNLoss writes ``(Q - y)**2``).
+        parallel: the critics' half of each step in a second thread (continuous SAC's
+            :class:`~rsac_rl.algorithms.sac_bc.BCSACLoss` only; not with ``compile``).
 
     Shape contract: ``sample`` is a TensorDict with batch size ``[B]`` holding the loss' in_keys (and
     ``priority_weight [B]`` when it comes from a prioritized buffer: TorchRL losses then weight the loss
@@ -94,6 +100,7 @@ class Updater:
         compile_mode: str | None = None,
         compile_warmup: int = 1,
         td_error_fn: Callable[[torch.Tensor], torch.Tensor] | None = None,
+        parallel: bool = False,
     ) -> None:
         self.loss_module = loss_module
         self.optimizer = optimizer
@@ -109,6 +116,15 @@ class Updater:
         self._compiled: Callable[[TensorDictBase], tuple[torch.Tensor, TensorDictBase]] | None = None
         if compile:  # the loss forward (AOTAutograd compiles its backward too); optimizer and targets stay eager
             self._compiled = torch.compile(self._objective, mode=compile_mode)
+        self._pool: ThreadPoolExecutor | None = None
+        if parallel:
+            from rsac_rl.algorithms.sac_parallel import check_parallel_loss
+
+            if compile:
+                raise ValueError("parallel updates and compile do not go together (pick one)")
+            check_parallel_loss(loss_module)
+            threads = torch.get_num_threads()  # the run's intra-op threads, in the worker thread too
+            self._pool = ThreadPoolExecutor(1, "sac-critics", initializer=torch.set_num_threads, initargs=(threads,))
 
     @property
     def compiled(self) -> bool:
@@ -125,9 +141,22 @@ class Updater:
             total = total + out[key]
         return total, out
 
+    def _forward_backward_parallel(self, sample: TensorDictBase) -> tuple[torch.Tensor, TensorDictBase]:
+        from rsac_rl.algorithms.sac_parallel import parallel_forward_backward
+
+        assert self._pool is not None and self.loss_keys is not None
+        out = parallel_forward_backward(self.loss_module, sample, self._pool)  # type: ignore[arg-type]
+        total = out[self.loss_keys[0]]
+        for key in self.loss_keys[1:]:
+            total = total + out[key]
+        return total, out
+
     def _step(self, sample: TensorDictBase, objective: Callable | None = None) -> TensorDictBase:
-        total, out = (objective or self._objective)(sample)
-        total.backward()
+        if self._pool is not None and self._calls > 1:  # after one ordinary call (lazy caches exist)
+            total, out = self._forward_backward_parallel(sample)
+        else:
+            total, out = (objective or self._objective)(sample)
+            total.backward()
         metrics: dict[str, Any] = {}
         if self.max_grad_norm is not None:
             metrics["grad_norm"] = torch.nn.utils.clip_grad_norm_(self._params, self.max_grad_norm).detach()

@@ -186,8 +186,8 @@ def plan_batch(
     b = start.shape[0]
     if obstacles.ndim == 2 or (obstacles.ndim == 1 and obstacles.numel() == 0):
         obstacles = obstacles.reshape(-1, 4).unsqueeze(0)
-    elif obstacles.ndim == 3 and obstacles.shape[0] == b and b > 1 and obstacles.stride(0) == 0:
-        obstacles = obstacles[:1]  # expanded from one set: share the corner graph
+    elif obstacles.ndim == 3 and obstacles.shape[0] == b and b > 1 and _one_set(obstacles):
+        obstacles = obstacles[:1]  # every robot in the same field: one corner graph for all
     if obstacles.ndim != 3 or obstacles.shape[0] not in (1, b) or obstacles.shape[-1] != 4:
         raise ValueError(f"obstacles must be [B, K, 4] or [K, 4] with B = {b}, got {list(obstacles.shape)}")
     tol = tolerance(dtype, width, height)
@@ -215,6 +215,12 @@ def plan_batch(
         return BatchPlan(*out[0])
     length, nxt, ok = (torch.cat(v) for v in zip(*out, strict=True))
     return BatchPlan(length, nxt, ok)
+
+
+def _one_set(obstacles: torch.Tensor) -> bool:
+    """Whether ``[B, K, 4]`` obstacle rows are all one set (expanded from one, or equal copies: a static
+    field's robots, gathered by a mask)."""
+    return obstacles.stride(0) == 0 or bool((obstacles == obstacles[:1]).all())
 
 
 def _dijkstra(
