@@ -8,6 +8,9 @@ Continuous SAC (2-D Tanh-Gaussian action) and discrete SAC (8 actions). "ours" i
 update written in pure torch on the same ``ResidualMLP`` networks (two critic modules, one backward,
 critic weights detached in the actor loss, ``torch._foreach_lerp_`` target update). Both run eagerly and
 under ``torch.compile`` (mode default, the first call eager and the compile warm-up timed separately).
+``ours_eager_parallel`` and the in-loop default are ``algo.parallel_update=true`` (the critics' half of each
+update in a second thread, the same numbers); ``in_loop_one_thread`` is the same loop in one thread. The plain
+reference runs in one thread.
 
 Timings interleave the variants in chunks and report medians (this box is shared and noisy). The default
 is ONE intra-op thread: with two OpenMP threads on the shared 2-vCPU box, updates intermittently slow
@@ -87,7 +90,7 @@ def make_batches(discrete: bool, seed: int = 0, training_keys: bool = False) -> 
 
 # ----------------------------------------------------------------------------------------------------------
 # ours: TorchRL losses + rsac_rl.algorithms.Updater
-def make_ours(discrete: bool, compile: bool) -> Updater:
+def make_ours(discrete: bool, compile: bool, parallel: bool = False) -> Updater:
     torch.manual_seed(0)
     if discrete:
         spec = Categorical(N_ACT)
@@ -100,7 +103,7 @@ def make_ours(discrete: bool, compile: bool) -> Updater:
         critic = make_sac_critic(OBS, spec, HIDDEN, DEPTH, True)
         loss, target = make_sac_loss(actor, critic, spec, GAMMA, tau=TAU)
     optimizer = make_optimizer(loss, LR, fused=True)  # as the config default algo.fused=true
-    return Updater(loss, optimizer, target, compile=compile, compile_warmup=1)
+    return Updater(loss, optimizer, target, compile=compile, compile_warmup=1, parallel=parallel)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -343,7 +346,10 @@ def main() -> None:
         },  # fmt: skip
         "unit": "updates/s (median over interleaved chunks)",
     }
-    result["in_loop"] = in_loop(args.in_loop_frames, args.chunks, args.chunk_updates)
+    result["in_loop"] = in_loop(args.in_loop_frames, args.chunks, args.chunk_updates)  # algo.parallel_update=true
+    result["in_loop_one_thread"] = in_loop(
+        args.in_loop_frames, args.chunks, args.chunk_updates, "algo.parallel_update=false"
+    )
     result["in_loop_multi_tensor_adam"] = in_loop(
         args.in_loop_frames, args.chunks, args.chunk_updates, "algo.fused=false"
     )
@@ -358,6 +364,8 @@ def main() -> None:
             compile = mode == "compile"
             ours = make_ours(discrete, compile)
             variants[f"ours_{mode}"] = ours
+            if not discrete and not compile:  # algo.parallel_update: the critics' half in a second thread
+                variants["ours_eager_parallel"] = make_ours(discrete, False, parallel=True)
             if not compile or args.compile_plain:
                 variants[f"plain_{mode}"] = plain_fn(PlainSAC(discrete), compile)
         for name, fn in variants.items():  # warm-up (includes the compile of compiled variants)
@@ -380,6 +388,10 @@ def main() -> None:
         for mode in modes:
             if f"plain_{mode}" in med:
                 entry[f"ratio_time_ours_over_plain_{mode}"] = round(med[f"ours_{mode}"] / med[f"plain_{mode}"], 3)
+        if "ours_eager_parallel" in med:
+            entry["ratio_time_ours_parallel_over_plain_eager"] = round(
+                med["ours_eager_parallel"] / med["plain_eager"], 3
+            )
         if "compile" in modes:
             entry["ratio_time_ours_compile_over_plain_eager"] = round(med["ours_compile"] / med["plain_eager"], 3)
             entry["compile_warmup_s"] = {k: warm[k]["second_call_s"] for k in variants if k.endswith("_compile")}
