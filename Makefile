@@ -55,7 +55,9 @@ bench: $(STAMP)
 # earlier grid's config and are copied from it (reuse_runs), ~5 h on 2 cores; fewer seeds: make paper ARGS="seed=0,1"
 GRIDS := paper_static paper_dynamic compare nstep ablation expert_quality mechanisms_headings ablation_dynamic \
 	ablation_no_expert
-LAUNCH ?= hydra/launcher=joblib hydra.launcher.n_jobs=2
+# two jobs fill both cores: each run's update in one thread (algo.parallel_update=false: same numbers, ~4.5 %
+# less wall time for a pair of jobs than with two threads each, benchmarks/results/parallel_update_grid_fb792ec.json)
+LAUNCH ?= hydra/launcher=joblib hydra.launcher.n_jobs=2 algo.parallel_update=false
 
 sweep: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/rsac-train -m +experiment=nstep $(LAUNCH) hydra.sweep.dir=multirun/nstep $(ARGS)

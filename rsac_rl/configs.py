@@ -142,6 +142,7 @@ class AlgoConfig:
     fused: bool = MISSING
     compile: bool = MISSING
     prefetch: int | None = num(lo=0)
+    parallel_update: bool = True  # continuous SAC: each update's critic half in a second thread (others: one)
     shield: bool = False  # collection policy (random warm-up frames too) wears the safety shield
 
 
@@ -153,7 +154,6 @@ class SACConfig(AlgoConfig):
     pretrain_lr: float | None = num(lo=0)
     pretrain_cosine: bool = MISSING
     pretrain_parallel: bool = True  # critics' MC pre-training in a second thread while the actor's BC runs
-    parallel_update: bool = True  # continuous SAC: the critics' half of each RL update in a second thread
     bc_weight: float = num(lo=0, lo_incl=True)
     bc_online: bool = MISSING
     alpha_init: float = num(lo=0)
