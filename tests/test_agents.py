@@ -197,25 +197,29 @@ def _training_sample(seed: int) -> TensorDict:
     return s
 
 
-@pytest.mark.parametrize("vmap", [True, False], ids=["vmap", "loop"])
-def test_parallel_update_gives_the_sequential_numbers_bit_for_bit(vmap: bool) -> None:
+@pytest.mark.parametrize(
+    ("vmap", "keys"),
+    [(True, ("loss_actor", "loss_qvalue", "loss_alpha", "loss_bc")), (False, None)],
+    ids=["vmap-bc_trained", "loop-default_keys"],  # default keys: loss_bc is logged, not trained
+)
+def test_parallel_update_gives_the_sequential_numbers_bit_for_bit(vmap: bool, keys) -> None:
     """``algo.parallel_update``: the critics' half in a second thread changes no number (BC term, PER weights,
-    n-step discounts and gradient clipping included), over enough steps for any race to show."""
+    n-step discounts and gradient clipping included), over enough steps for any race or extra draw to show."""
     runs = []
     for parallel in (False, True):
         loss, target_updater = _build(False, deactivate_vmap=not vmap)
         loss.bc_weight = 0.4
-        keys = ["loss_actor", "loss_qvalue", "loss_alpha", "loss_bc"]
         up = Updater(
             loss, make_optimizer(loss, 1e-2), target_updater, loss_keys=keys, max_grad_norm=1.0, parallel=parallel
         )
         metrics, errors = [], []
+        torch.manual_seed(100)  # once: a draw more or less in a step would shift every later one
         for i in range(25):
-            torch.manual_seed(100 + i)  # the same draws for both
             sample = _training_sample(i)
             metrics.append(up(sample))
             errors.append(sample["td_error"])
         runs.append((loss, metrics, errors))
+        up.close()
     (loss_s, m_s, e_s), (loss_p, m_p, e_p) = runs
     assert m_s[-1]["loss_bc"] > 0 and set(m_s[-1].keys()) == set(m_p[-1].keys())
     for a, b in zip(m_s, m_p, strict=True):
@@ -233,3 +237,19 @@ def test_parallel_update_is_for_continuous_sac_only() -> None:
     loss, target_updater = _build(False)
     with pytest.raises(ValueError, match="compile"):
         Updater(loss, make_optimizer(loss, 1e-3), target_updater, parallel=True, compile=True)
+
+
+def test_a_failing_parallel_half_leaves_no_gradients() -> None:
+    """An error in either half comes out after both ended, with the gradients cleared (no half step later)."""
+    loss, target_updater = _build(False)
+    up = Updater(loss, make_optimizer(loss, 1e-3), target_updater, parallel=True)
+    up(_training_sample(0))  # the first call is the ordinary one
+    bad = _training_sample(1).exclude("steps_to_next_obs")
+    bad["next", "reward"] = torch.zeros(B, 3)  # the critics' target fails (shape), after the actor's backward
+    with pytest.raises(RuntimeError):
+        up(bad)
+    assert all(p.grad is None for p in loss.parameters())
+    up(_training_sample(2))  # and the next update runs
+    up.close()
+    up.close()  # idempotent; later updates in one thread
+    assert torch.isfinite(up(_training_sample(3))["loss"])

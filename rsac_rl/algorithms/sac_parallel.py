@@ -24,7 +24,8 @@ halves overlap on two cores; the Python around them does not.
 from __future__ import annotations
 
 import copy
-from concurrent.futures import Executor
+from collections.abc import Collection
+from concurrent.futures import Executor, wait
 from typing import Any
 
 import torch
@@ -44,6 +45,10 @@ def check_parallel_loss(loss: Any) -> None:
         raise ValueError(f"algo.parallel_update needs continuous (R-)SAC's loss, not {type(loss).__name__}")
     if loss._version != 2 or loss.skip_done_states:
         raise ValueError("algo.parallel_update supports SACLoss v2 without skip_done_states")
+    if loss.reduction == "none":
+        raise ValueError("algo.parallel_update needs a reduced loss (reduction 'mean' or 'sum')")
+    if loss.vmap_randomness != "error":  # random critics would draw in the worker, beside the main thread
+        raise ValueError("algo.parallel_update needs critics without random modules (dropout, noisy layers)")
 
 
 def _actor_side_critics(loss: BCSACLoss) -> Any:
@@ -73,9 +78,10 @@ def _draw_actions(loss: BCSACLoss, td: TensorDictBase) -> tuple[TensorDictBase, 
 
 
 def _critic_half(
-    loss: BCSACLoss, td: TensorDictBase, next_td: TensorDictBase, alpha: torch.Tensor
+    loss: BCSACLoss, td: TensorDictBase, next_td: TensorDictBase, alpha: torch.Tensor, backward: bool
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """``SACLoss.qvalue_v2_loss`` on the drawn ``a'``, then its backward: ``(loss_qvalue, td_error [B])``."""
+    """``SACLoss.qvalue_v2_loss`` on the drawn ``a'``, then (``backward``) its backward:
+    ``(loss_qvalue, td_error [B])``."""
     keys = loss.tensor_keys
     weights = loss._maybe_get_priority_weight(td)
     with torch.no_grad():
@@ -91,7 +97,8 @@ def _critic_half(
     pred = pred.get(keys.state_action_value).squeeze(-1)
     loss_q = distance_loss(pred, target.expand_as(pred), loss_function=loss.loss_function).sum(0)
     loss_q = loss._reduce_loss(loss_q, tensordict=td, weights=weights)
-    loss_q.backward()
+    if backward:
+        loss_q.backward()
     return loss_q.detach(), (pred.detach() - target).abs().max(0)[0]
 
 
@@ -103,8 +110,10 @@ def _actor_half(
     action: torch.Tensor,
     log_prob: torch.Tensor,
     alpha: torch.Tensor,
+    loss_keys: Collection[str],
 ) -> dict[str, torch.Tensor]:
-    """``BCSACLoss.actor_loss`` and the temperature loss on the drawn ``a``, then their backward."""
+    """``BCSACLoss.actor_loss`` and the temperature loss on the drawn ``a``, then the backward of those of them
+    in ``loss_keys``."""
     keys = loss.tensor_keys
     weights = loss._maybe_get_priority_weight(td)
     td_q = td.select(*loss.qvalue_network.in_keys, strict=False)
@@ -118,28 +127,34 @@ def _actor_half(
     out = {"loss_actor": loss_actor, "loss_alpha": loss_alpha}
     if loss._bc is not None:
         out["loss_bc"], loss._bc = loss._bc, None
-    total = out["loss_actor"]
-    for key in ("loss_alpha", "loss_bc"):
-        if key in out:
-            total = total + out[key]
-    total.backward()
+    summed = [out[k] for k in ("loss_actor", "loss_alpha", "loss_bc") if k in out and k in loss_keys]
+    if summed:
+        total = summed[0]
+        for term in summed[1:]:
+            total = total + term
+        total.backward()
     out = {k: v.detach() for k, v in out.items()}
     out["entropy"] = -log_prob.detach().mean()
     return out
 
 
-def parallel_forward_backward(loss: BCSACLoss, td: TensorDictBase, pool: Executor) -> TensorDictBase:
+def parallel_forward_backward(
+    loss: BCSACLoss, td: TensorDictBase, pool: Executor, loss_keys: Collection[str]
+) -> TensorDictBase:
     """Forward and backward of ``loss`` on ``td [B]`` with the critics' half on ``pool`` (one worker thread):
-    gradients accumulate into the parameters as ``sum(loss(td)).backward()`` would, ``td["td_error"]`` is
-    written, and the returned TensorDict holds ``loss.forward``'s entries (detached)."""
+    gradients accumulate into the parameters as ``sum(out[k] for k in loss_keys).backward()`` would (``out =
+    loss(td)``), ``td["td_error"]`` is written, and the returned TensorDict holds ``out``'s entries (detached).
+    If either half raises, both have ended when the exception (the actor half's first) comes out."""
     alpha = loss._alpha  # read once: both halves use the same value (it clamps log_alpha in place)
     critics = _actor_side_critics(loss)  # made (on the first call) before the worker uses the critic module
     next_td, dist, action, log_prob = _draw_actions(loss, td)
-    critic_future = pool.submit(_critic_half, loss, td, next_td, alpha)
+    critic_future = pool.submit(_critic_half, loss, td, next_td, alpha, "loss_qvalue" in loss_keys)
     try:
-        out = _actor_half(loss, critics, td, dist, action, log_prob, alpha)
-    finally:
-        loss_q, td_error = critic_future.result()  # joined even if the actor's half failed
+        out = _actor_half(loss, critics, td, dist, action, log_prob, alpha, loss_keys)
+    except BaseException:
+        wait([critic_future])  # the worker is done with the parameters before the caller sees the error
+        raise
+    loss_q, td_error = critic_future.result()
     td.set(loss.tensor_keys.priority, td_error)
     out.update(loss_qvalue=loss_q, alpha=alpha)
     return TensorDict(out, batch_size=[])

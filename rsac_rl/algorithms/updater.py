@@ -145,18 +145,22 @@ class Updater:
         from rsac_rl.algorithms.sac_parallel import parallel_forward_backward
 
         assert self._pool is not None and self.loss_keys is not None
-        out = parallel_forward_backward(self.loss_module, sample, self._pool)  # type: ignore[arg-type]
+        out = parallel_forward_backward(self.loss_module, sample, self._pool, self.loss_keys)  # type: ignore[arg-type]
         total = out[self.loss_keys[0]]
         for key in self.loss_keys[1:]:
             total = total + out[key]
         return total, out
 
     def _step(self, sample: TensorDictBase, objective: Callable | None = None) -> TensorDictBase:
-        if self._pool is not None and self._calls > 1:  # after one ordinary call (lazy caches exist)
-            total, out = self._forward_backward_parallel(sample)
-        else:
-            total, out = (objective or self._objective)(sample)
-            total.backward()
+        try:
+            if self._pool is not None and self._calls > 1:  # after one ordinary call (lazy caches exist)
+                total, out = self._forward_backward_parallel(sample)
+            else:
+                total, out = (objective or self._objective)(sample)
+                total.backward()
+        except BaseException:
+            self.optimizer.zero_grad(set_to_none=True)  # no half-accumulated gradients left for the next step
+            raise
         metrics: dict[str, Any] = {}
         if self.max_grad_norm is not None:
             metrics["grad_norm"] = torch.nn.utils.clip_grad_norm_(self._params, self.max_grad_norm).detach()
@@ -187,6 +191,12 @@ class Updater:
         return self._step(sample)
 
     __call__ = update
+
+    def close(self) -> None:
+        """End the worker thread of ``parallel=True`` (a later update runs in one thread). Idempotent."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
 
     def _set_loss_keys(self, sample: TensorDictBase) -> None:
         out_keys = getattr(self.loss_module, "out_keys", None)

@@ -194,17 +194,20 @@ class Trainer:
         collector.set_seed(self.cfg.seed + self.state.frames)
         pbar = tqdm(total=total, initial=self.state.frames, desc="train", unit="frame")
         batches = iter(collector)
-        while True:
-            t0 = time.perf_counter()
-            data = next(batches, None)
-            self.state.collect_s += time.perf_counter() - t0
-            if data is None:
-                break
-            self._learner_iteration(data)
-            pbar.update(data.numel())
-            collector.update_policy_weights_()
-        pbar.close()
-        collector.shutdown()
+        try:
+            while True:
+                t0 = time.perf_counter()
+                data = next(batches, None)
+                self.state.collect_s += time.perf_counter() - t0
+                if data is None:
+                    break
+                self._learner_iteration(data)
+                pbar.update(data.numel())
+                collector.update_policy_weights_()
+        finally:
+            pbar.close()
+            collector.shutdown()
+            self.updater.close()  # algo.parallel_update's worker thread
 
     def final_eval(self) -> dict[str, Any]:
         """Phase 4: the evaluator on the eval env (``eval.env`` overrides); writes eval.json, plots, rollouts
