@@ -107,7 +107,7 @@ def test_goal_conditioned_learnability_and_unseen_layout_eval(tmp_path: Path) ->
         "collector.total_frames=512",
         "eval.random_episodes=100",
     ]
-    p = run_cli("rsac-train", run, *overrides, timeout=900)
+    p = run_cli("rsac-train", run, *overrides)
     assert p.returncode == 0, p.stderr[-3000:]
     ev = json.loads((run / "eval.json").read_text())
     assert ev["layouts"] == {"train": [0, 100000], "eval": [1000000, 1010000], "overlap": None}

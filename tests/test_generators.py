@@ -209,7 +209,7 @@ def test_schema_choices_and_unknown_name(tmp_path):
     assert f.metadata["choices"] == GENERATORS and f.default == "rects"
     with pytest.raises(ValueError, match="generator must be one of rects, touching"):
         RandomLayoutSpec(generator="nope")
-    p = run_cli("rsac-train", tmp_path / "r", "env.random_layout.generator=nope", timeout=120)
+    p = run_cli("rsac-train", tmp_path / "r", "env.random_layout.generator=nope")
     assert p.returncode != 0
     out = p.stdout + p.stderr
     assert "env.random_layout.generator='nope' is invalid" in out and "compound" in out and "Traceback" not in out
