@@ -35,6 +35,7 @@ from torchrl.objectives.sac import compute_rsample_log_prob
 from torchrl.objectives.utils import _vmap_func, distance_loss
 
 from rsac_rl.algorithms.sac_bc import BCSACLoss
+from rsac_rl.algorithms.updater import sum_terms
 
 __all__ = ["check_parallel_loss", "parallel_forward_backward"]
 
@@ -129,10 +130,7 @@ def _actor_half(
         out["loss_bc"], loss._bc = loss._bc, None
     summed = [out[k] for k in ("loss_actor", "loss_alpha", "loss_bc") if k in out and k in loss_keys]
     if summed:
-        total = summed[0]
-        for term in summed[1:]:
-            total = total + term
-        total.backward()
+        sum_terms(summed).backward()
     out = {k: v.detach() for k, v in out.items()}
     out["entropy"] = -log_prob.detach().mean()
     return out

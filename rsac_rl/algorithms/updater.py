@@ -32,7 +32,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import LossModule, SoftUpdate
 from torchrl.objectives.utils import TargetNetUpdater
 
-__all__ = ["ForeachSoftUpdate", "Updater", "adam"]
+__all__ = ["ForeachSoftUpdate", "Updater", "adam", "sum_terms"]
 
 
 def adam(params: Any, lr: float, *, eps: float = 1e-8, fused: bool | None = None, **kw: Any) -> torch.optim.Adam:
@@ -40,6 +40,14 @@ def adam(params: Any, lr: float, *, eps: float = 1e-8, fused: bool | None = None
     implementation; on CPU torch's default is a per-tensor Python loop."""
     impl = {"fused": True} if fused else {"foreach": True}
     return torch.optim.Adam(params, lr=lr, eps=eps, **impl, **kw)
+
+
+def sum_terms(terms: Sequence[torch.Tensor]) -> torch.Tensor:
+    """``terms[0] + terms[1] + ...`` left to right (the order fixes the float sum; at least one term)."""
+    total = terms[0]
+    for term in terms[1:]:
+        total = total + term
+    return total
 
 
 class ForeachSoftUpdate(SoftUpdate):
@@ -134,22 +142,15 @@ class Updater:
     def _objective(self, sample: TensorDictBase) -> tuple[torch.Tensor, TensorDictBase]:
         """The loss terms of ``sample`` and their sum (the part ``compile=True`` compiles)."""
         out = self.loss_module(sample)
-        keys = self.loss_keys
-        assert keys is not None
-        total = out[keys[0]]
-        for key in keys[1:]:
-            total = total + out[key]
-        return total, out
+        assert self.loss_keys is not None
+        return sum_terms([out[k] for k in self.loss_keys]), out
 
     def _forward_backward_parallel(self, sample: TensorDictBase) -> tuple[torch.Tensor, TensorDictBase]:
         from rsac_rl.algorithms.sac_parallel import parallel_forward_backward
 
         assert self._pool is not None and self.loss_keys is not None
         out = parallel_forward_backward(self.loss_module, sample, self._pool, self.loss_keys)  # type: ignore[arg-type]
-        total = out[self.loss_keys[0]]
-        for key in self.loss_keys[1:]:
-            total = total + out[key]
-        return total, out
+        return sum_terms([out[k] for k in self.loss_keys]), out
 
     def _step(self, sample: TensorDictBase, objective: Callable | None = None) -> TensorDictBase:
         try:
