@@ -13,8 +13,8 @@ import torch
 #: Displacement components smaller than this are treated as exactly zero (cos(pi/2) is 6e-17, not 0).
 AXIS_EPS = 1e-9
 _INF = torch.tensor(float("inf"))
-#: Ray casts over at least this many (robot, obstacle) pairs group the rays by direction signs.
-_GROUPED_MIN = 256
+#: Eager ray casts over at least this many (robot, obstacle) pairs cast only the near pairs.
+_NEAR_MIN = 256
 
 
 def segment_entry_time(p0: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor, tol: float = 0.0) -> torch.Tensor:
@@ -60,15 +60,19 @@ def entry_time(p: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor, tol: float
 
 
 def _slab(p: torch.Tensor, d: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Entry and exit times of ``p + t d`` through the open slab ``(lo, hi)`` on one axis (any shapes)."""
-    moving = d.abs() > AXIS_EPS
-    safe = torch.where(moving, d, 1.0)
-    t1 = (lo - p) / safe
-    t2 = (hi - p) / safe
-    inside = (p > lo) & (p < hi)
-    t_lo = torch.where(moving, torch.minimum(t1, t2), torch.where(inside, -float("inf"), float("inf")))
-    t_hi = torch.where(moving, torch.maximum(t1, t2), torch.where(inside, float("inf"), -float("inf")))
-    return t_lo, t_hi
+    """Entry and exit times of ``p + t d`` through the open slab ``(lo, hi)`` on one axis (any shapes).
+
+    Branch-free (no ``where``: on the CPU a ``where`` costs ~10x a ``minimum``): a component with
+    ``|d| <= AXIS_EPS`` is set to zero, so ``(lo - p) / d`` is ``-inf`` and ``(hi - p) / d`` ``+inf`` for a
+    ``p`` inside the open slab (the whole line is inside), both ``+inf`` or both ``-inf`` outside it, and NaN
+    on a face. The last two give no hit in :func:`entry_time_xy` (an entry time of ``inf``, an exit before
+    ``0``, or NaN, which compares false), which is what the masked form (``(inf, -inf)`` off the slab) gives:
+    the entry times are the same, bit for bit.
+    """
+    d = d * (d.abs() > AXIS_EPS)
+    t1 = (lo - p) / d
+    t2 = (hi - p) / d
+    return torch.minimum(t1, t2), torch.maximum(t1, t2)
 
 
 def _entry_time_planar(p: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
@@ -80,12 +84,19 @@ def _entry_time_planar(p: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor) ->
 
 def entry_time_xy(*planes: torch.Tensor) -> torch.Tensor:
     """:func:`entry_time` (``tol=0``) from broadcastable planes ``px, py, dx, dy, x, y, w, h``."""
+    enter, hit = entry_xy(*planes)
+    return torch.where(hit, enter, float("inf"))
+
+
+def entry_xy(*planes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`entry_time_xy` before its last ``where``: ``(enter, hit)``, the entry time wherever ``hit``
+    (bool) holds; callers that need only whether a segment enters take ``hit``."""
     px, py, dx, dy, bx, by, bw, bh = planes
     lo_x, hi_x = _slab(px, dx, bx, bx + bw)
     lo_y, hi_y = _slab(py, dy, by, by + bh)
     enter = torch.maximum(lo_x, lo_y).clamp(min=0.0)
     leave = torch.minimum(hi_x, hi_y).clamp(max=1.0)
-    return torch.where(enter < leave, enter, float("inf"))
+    return enter, enter < leave
 
 
 def points_in_boxes(p: torch.Tensor, boxes: torch.Tensor, margin: float = 0.0) -> torch.Tensor:
@@ -126,6 +137,7 @@ class RayTable(NamedTuple):
     unorder: torch.Tensor
     groups: tuple[tuple[int, int, bool, bool], ...]
     identity: bool
+    wall_planes: torch.Tensor  # ``[3, 2, R]``: ``bound``, ``inv`` and ``0`` (moving axis) or ``inf`` per axis
     inv_planes: torch.Tensor | None = None  # ``inv_full`` transposed, ``[2, R]`` contiguous
 
 
@@ -152,7 +164,10 @@ def ray_table(directions: torch.Tensor, width: float, height: float) -> RayTable
     unorder[order_t] = torch.arange(len(order), device=u.device)
     identity = order == list(range(len(order)))
     planes = inv_full.t().contiguous()
-    return RayTable(inv, moving, bound, inv_full, inv_full[order_t], order_t, unorder, tuple(groups), identity, planes)
+    off = torch.where(moving, 0.0, float("inf"))
+    walls = torch.stack([bound.t(), inv.t(), off.t()]).contiguous()
+    grouped = inv_full[order_t]
+    return RayTable(inv, moving, bound, inv_full, grouped, order_t, unorder, tuple(groups), identity, walls, planes)
 
 
 def ray_cast(
@@ -181,42 +196,66 @@ def ray_cast(
 def ray_cast_table(p: torch.Tensor, table: RayTable, boxes: torch.Tensor, max_range: float) -> torch.Tensor:
     """:func:`ray_cast` with the ray constants precomputed by :func:`ray_table` (``p`` ``[N, 2]``, ``boxes``
     ``[N, K, 4]``; returns ``[N, R]``)."""
+    if boxes.shape[-2] and p.shape[0] * boxes.shape[-2] >= _NEAR_MIN and not torch.compiler.is_compiling():
+        return _ray_cast_near(p, table, boxes, max_range)
     # walls: the ray leaves [0, W] x [0, H] at t = (bound - p) / u along each moving axis
     t_wall = torch.where(table.moving, (table.bound - p.unsqueeze(1)) * table.inv, _INF).amin(-1)
     t_wall = t_wall.clamp(min=0.0)  # [N, R]
     if boxes.shape[-2] == 0:
         return t_wall.clamp(max=max_range)
-    # obstacles: slab method per axis on [N, R, K] tensors. A ray enters a slab at its near face (the low
-    # face where 1/u >= 0) and leaves at the far one, so the rays are grouped by the signs of 1/u. An axis
-    # the ray does not move along has 1/u = +-inf, so its slab times are +-inf (outside the slab: no hit)
-    # or NaN (exactly on a slab boundary, i.e. grazing an edge: NaN compares false, so no hit)
+    # obstacles: slab method per axis on [N, R, K] tensors. An axis the ray does not move along has
+    # 1/u = +-inf, so its slab times are +-inf (outside the slab: no hit) or NaN (exactly on a slab
+    # boundary, i.e. grazing an edge: NaN compares false, so no hit)
     lo = boxes[..., :2] - p.unsqueeze(1)  # [N, K, 2]
     hi = lo + boxes[..., 2:]
     if torch.compiler.is_compiling() and table.inv_planes is not None:
         return torch.minimum(t_wall, _slab_hits_planar(lo, hi, table.inv_planes)).clamp(max=max_range)
-    if torch.compiler.is_compiling() or p.shape[0] * boxes.shape[-2] < _GROUPED_MIN:
-        # compiled (one fused loop) or few robots: fewer, larger ops beat fewer elements
-        return torch.minimum(t_wall, _slab_hits(lo, hi, table.inv_full)).clamp(max=max_range)
-    lo, hi = lo.unsqueeze(1), hi.unsqueeze(1)  # [N, 1, K, 2]
+    # compiled (one fused loop) or few robots: fewer, larger ops beat fewer elements
+    return torch.minimum(t_wall, _slab_hits(lo, hi, table.inv_full)).clamp(max=max_range)
+
+
+def _ray_cast_near(p: torch.Tensor, table: RayTable, boxes: torch.Tensor, max_range: float) -> torch.Tensor:
+    """The eager :func:`ray_cast_table` for many (robot, obstacle) pairs: the same readings, bit for bit.
+
+    A box whose Chebyshev distance from the origin exceeds ``max_range`` cannot be hit within range (a unit
+    ray travels at least that far along one axis to reach it), so only the pairs nearer than
+    ``max_range + 1`` (a margin far above float round-off) are ray-cast, on ``[R, M]`` planes with the pairs
+    innermost; the first hit per robot and ray is a ``scatter_reduce`` into the walls' times. In the paper's
+    field ~17 % of the pairs are near; with everything on contiguous planes this is ~4x the dense form.
+    """
+    n, k = boxes.shape[:2]
+    pt = p.t().contiguous()  # [2, N]
+    bound, w_inv, off = table.wall_planes[..., None]  # [2, R, 1] each
+    t_wall = torch.minimum((bound[0] - pt[0]) * w_inv[0] + off[0], (bound[1] - pt[1]) * w_inv[1] + off[1])
+    t_wall = t_wall.clamp_(min=0.0)  # [R, N]: + inf on an axis the ray does not move along
+    qx, qy = pt[0].repeat_interleave(k), pt[1].repeat_interleave(k)  # [N * K]
+    bx, by, bw, bh = boxes.reshape(n * k, 4).t()
+    lo_x, lo_y = bx - qx, by - qy
+    hi_x, hi_y = lo_x + bw, lo_y + bh
+    gap = torch.maximum(torch.maximum(lo_x, -hi_x), torch.maximum(lo_y, -hi_y))
+    pair = (gap < max_range + 1.0).nonzero().squeeze(1)  # [M] indices into N * K
+    lo_x, lo_y, hi_x, hi_y = torch.stack([lo_x, lo_y, hi_x, hi_y]).index_select(1, pair)  # [M] each
     parts = []
-    for start, stop, x_lo, y_lo in table.groups:
+    for start, stop, x_lo, y_lo in table.groups:  # the slab method per sign group, as in _slab_hits
         inv = table.inv_grouped[start:stop]
-        ix, iy = inv[None, :, None, 0], inv[None, :, None, 1]  # [1, r, 1]
-        near_x, far_x = (lo, hi) if x_lo else (hi, lo)
-        near_y, far_y = (lo, hi) if y_lo else (hi, lo)
-        t_lo = torch.maximum(near_x[..., 0] * ix, near_y[..., 1] * iy).clamp_(min=0.0)  # [N, r, K]
-        t_hi = torch.minimum(far_x[..., 0] * ix, far_y[..., 1] * iy)
-        parts.append(torch.where(t_lo < t_hi, t_lo, _INF).amin(-1))  # [N, r]
-    t_box = parts[0] if len(parts) == 1 else torch.cat(parts, -1)
+        ix, iy = inv[:, 0, None], inv[:, 1, None]  # [r, 1]
+        near_x, far_x = (lo_x, hi_x) if x_lo else (hi_x, lo_x)
+        near_y, far_y = (lo_y, hi_y) if y_lo else (hi_y, lo_y)
+        t_lo = torch.maximum(near_x * ix, near_y * iy).clamp_(min=0.0)  # [r, M]
+        t_hi = torch.minimum(far_x * ix, far_y * iy)
+        parts.append(torch.where(t_lo < t_hi, t_lo, _INF))
+    t_box = parts[0] if len(parts) == 1 else torch.cat(parts, 0)  # [R, M], rays in table.order
     if not table.identity:
-        t_box = t_box[:, table.unorder]
-    return torch.minimum(t_wall, t_box).clamp(max=max_range)
+        t_box = t_box[table.unorder]
+    out = t_wall.t().contiguous()  # [N, R]
+    rows = (pair // k)[:, None].expand(-1, out.shape[1])
+    return out.scatter_reduce_(0, rows, t_box.t().contiguous(), "amin").clamp_(max=max_range)
 
 
 def _slab_hits(lo: torch.Tensor, hi: torch.Tensor, inv: torch.Tensor) -> torch.Tensor:
     """First box hit ``[N, R]`` along rays ``1/u = inv`` ``[R, 2]`` from faces ``lo, hi`` ``[N, K, 2]``
     (relative to the origins), by per-axis min/max of the slab times on ``[N, R, K]`` (same values as the
-    grouped form of :func:`ray_cast_table`)."""
+    near-pair form of :func:`ray_cast_table`)."""
     lo, hi = lo.unsqueeze(1), hi.unsqueeze(1)  # [N, 1, K, 2]
     ix, iy = inv[None, :, None, 0], inv[None, :, None, 1]  # [1, R, 1]
     tx1, tx2 = lo[..., 0] * ix, hi[..., 0] * ix  # [N, R, K]

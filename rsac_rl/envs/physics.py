@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import torch
 
-from rsac_rl.envs.geometry import RayTable, entry_time, entry_time_xy, inflate, ray_cast_table, segment_goal_time
+from rsac_rl.envs.geometry import RayTable, entry_time_xy, entry_xy, inflate, ray_cast_table, segment_goal_time
 
 __all__ = ["check_action", "displacement", "observation", "physics_step"]
 
@@ -67,25 +67,74 @@ def _move_obstacles(
         t_hit ``[N]`` (first entry time of the segment, ``inf``: none), the moved xywh ``[N, K, 4]`` and
         their inflated boxes ``[N, K, 4]``.
     """
-    # on flat x and y planes [N * K] (the same arithmetic per element as on [N, K, 2] tensors, in fewer ops;
-    # flat, so a compiled kernel vectorises over all N * K pairs instead of K = 8 at a time)
+    # on flat, contiguous planes [N * K]: the same arithmetic per element as on [N, K, 2] tensors, in fewer
+    # ops (on the CPU an op on a strided or broadcast [N, K] operand costs ~5x one on a contiguous plane, and
+    # a compiled kernel vectorises over all N * K pairs instead of K = 8 at a time)
     n, k = theta.shape
     ang = theta.reshape(-1) * (2 * math.pi)
-    x, y, w, h = xywh.reshape(n * k, 4).unbind(-1)
+    x, y, w, h = _planes(xywh)
     vx = torch.minimum((x + ang.cos() * g.obstacle_speed).clamp(min=0.0), field[0] - w) - x
     vy = torch.minimum((y + ang.sin() * g.obstacle_speed).clamp(min=0.0), field[1] - h) - y
-    # cancel moves whose swept area covers the robot or the target: in the obstacle's frame the
-    # point moves by -v, so this is the same swept test the robot's own step gets
-    r = g.robot_radius + 1e-3
+    points = (c.repeat_interleave(k) for c in (*p0.unbind(-1), *target.unbind(-1), *d.unbind(-1)))
+    planes = (*points, vx, vy, x, y, w, h, *(_planes(boxes) if boxes is not xywh else (x, y, w, h)))
+    if torch.compiler.is_compiling():  # one fused loop over all pairs
+        vx, vy, t_pair = _pair_step(*planes, robot_radius=g.robot_radius)
+        t_hit = t_pair.reshape(n, k).amin(-1)
+    else:  # eager: only the pairs close enough to interact, the others move freely and are not hit
+        pair = _near_pairs(*planes[:12], robot_radius=g.robot_radius, step_length=g.step_length)
+        vx_p, vy_p, t_pair = _pair_step(*(c.index_select(0, pair) for c in planes), robot_radius=g.robot_radius)
+        vx, vy = vx.index_put((pair,), vx_p), vy.index_put((pair,), vy_p)
+        t_hit = torch.full((n,), float("inf"), device=p0.device).scatter_reduce_(0, pair // k, t_pair, "amin")
+    new = xywh.clone()
+    new[..., 0].add_(vx.view(n, k))
+    new[..., 1].add_(vy.view(n, k))
+    return t_hit, new, inflate(new, g.robot_radius)
+
+
+def _near_pairs(*planes: torch.Tensor, robot_radius: float, step_length: float) -> torch.Tensor:
+    """Indices ``[M]`` of the (robot, obstacle) pairs whose obstacle can block its move or be hit, from the
+    planes ``px, py, tx, ty, dx, dy, vx, vy, x, y, w, h``: a pair farther apart (Chebyshev distance, with
+    a margin of one unit, far above float round-off) than the obstacle's and the robot's moves reach can
+    neither touch (so :func:`_pair_step` gives it the free move and no hit, and skipping it is exact)."""
+    px, py, tx, ty, _, _, vx, vy, x, y, w, h = planes
+    r = robot_radius + 1.0
+    reach = torch.maximum(vx.abs(), vy.abs())
+    box = (x - r, y - r, x + w + r, y + h + r)
+    near = (_gap(px, py, *box) < reach + step_length) | (_gap(tx, ty, *box) < reach)
+    return near.nonzero().squeeze(1)
+
+
+def _gap(px: torch.Tensor, py: torch.Tensor, *box: torch.Tensor) -> torch.Tensor:
+    """Chebyshev distance from points to boxes ``(lo_x, lo_y, hi_x, hi_y)`` (all planes; <= 0 inside)."""
+    lo_x, lo_y, hi_x, hi_y = box
+    return torch.maximum(torch.maximum(lo_x - px, px - hi_x), torch.maximum(lo_y - py, py - hi_y))
+
+
+def _pair_step(*planes: torch.Tensor, robot_radius: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """One element per (robot, obstacle) pair, from the planes ``px, py, tx, ty, dx, dy, vx, vy`` (robot,
+    target, robot's and obstacle's moves), ``x, y, w, h`` (the obstacle) and ``bx, by, bw, bh`` (inflated):
+    the obstacle's move with those set to zero whose swept area covers the robot or the target (in the
+    obstacle's frame the point moves by ``-v``: the swept test the robot's own step gets), and the entry
+    time of the robot's segment in the obstacle's frame (``inf``: none). Returns ``(vx, vy, t)``."""
+    px, py, tx, ty, dx, dy, vx, vy, x, y, w, h, bx, by, bw, bh = planes
+    r = robot_radius + 1e-3
     grown = (x - r, y - r, w + 2 * r, h + 2 * r)
-    px, py, tx, ty = (c.repeat_interleave(k) for c in (*p0.unbind(-1), *target.unbind(-1)))  # [N * K]
-    blocked = entry_time_xy(px, py, -vx, -vy, *grown).isfinite()
-    blocked |= entry_time_xy(tx, ty, -vx, -vy, *grown).isfinite()
+    blocked = entry_xy(px, py, -vx, -vy, *grown)[1] | entry_xy(tx, ty, -vx, -vy, *grown)[1]
     vx, vy = torch.where(blocked, 0.0, vx), torch.where(blocked, 0.0, vy)
-    dx, dy = (c.repeat_interleave(k) for c in d.unbind(-1))
-    t_hit = entry_time_xy(px, py, dx - vx, dy - vy, *boxes.reshape(n * k, 4).unbind(-1)).reshape(n, k).amin(-1)
-    xywh = torch.stack([x + vx, y + vy, w, h], -1).reshape(n, k, 4)
-    return t_hit, xywh, inflate(xywh, g.robot_radius)
+    return vx, vy, entry_time_xy(px, py, dx - vx, dy - vy, bx, by, bw, bh)
+
+
+def _planes(boxes: torch.Tensor) -> torch.Tensor:
+    """``[N, K, 4]`` rectangles as one contiguous ``[4, N * K]`` tensor (unpacks to x, y, w, h planes)."""
+    return boxes.permute(2, 0, 1).reshape(4, -1).contiguous()
+
+
+def _static_hits(p0: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
+    """First entry time ``[N]`` of the segments ``p0 + t d`` (``[N, 2]``) into any of the boxes
+    ``[N, K, 4]`` (``inf``: none), on flat planes as in :func:`_move_obstacles`."""
+    n, k = boxes.shape[:2]
+    px, py, dx, dy = (c.repeat_interleave(k) for c in (*p0.unbind(-1), *d.unbind(-1)))
+    return entry_time_xy(px, py, dx, dy, *_planes(boxes)).reshape(n, k).amin(-1)
 
 
 def check_action(action: torch.Tensor, n: int, num_headings: int | None) -> None:
@@ -151,7 +200,7 @@ def physics_step(
     if theta is not None and K:
         t_hit, xywh, boxes = _move_obstacles(p0, d, xywh, boxes, target, theta, field, g)
     elif K:
-        t_hit = entry_time(p0.unsqueeze(1), d.unsqueeze(1), boxes).amin(-1)
+        t_hit = _static_hits(p0, d, boxes)
     else:
         t_hit = torch.full(p0.shape[:-1], float("inf"), dtype=p0.dtype, device=p0.device)
     t_goal = segment_goal_time(p0, d, target, g.goal_radius)

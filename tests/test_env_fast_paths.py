@@ -1,0 +1,117 @@
+"""The eager env's fast paths (near-pair culling of the lidar and of the moving obstacles, branch-free slab
+times) give the readings and moves of the all-pairs form bit for bit, on cases built to touch faces and
+corners, block obstacle moves and hit obstacles."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from rsac_rl.envs import FieldEnv
+from rsac_rl.envs import geometry, physics
+from rsac_rl.envs.geometry import entry_time, inflate, ray_cast_table
+
+
+def _crowded_state(n: int, seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``n`` robots of the paper's field, a third of them exactly on an obstacle's face or corner, a third
+    one step from one, the rest anywhere; targets next to another obstacle; displacements of length <= 5."""
+    g = torch.Generator().manual_seed(seed)
+    env = FieldEnv(num_envs=n, dynamic=True)
+    xywh = env._s["obstacles"].clone()
+    k = torch.randint(0, xywh.shape[1], (n,), generator=g)
+    box = xywh[torch.arange(n), k]  # [n, 4]
+    u = torch.rand(n, 2, generator=g)
+    on_face = box[:, :2] + box[:, 2:] * torch.where(u < 0.5, torch.zeros_like(u), torch.ones_like(u))
+    along = box[:, :2] + box[:, 2:] * torch.rand(n, 2, generator=g)
+    pick = torch.rand(n, generator=g) < 0.5
+    face_pt = torch.where(pick[:, None], on_face, torch.stack([on_face[:, 0], along[:, 1]], -1))
+    near_pt = face_pt + (torch.rand(n, 2, generator=g) * 2 - 1) * 5
+    anywhere = torch.rand(n, 2, generator=g) * 600
+    third = torch.arange(n) % 3
+    pos = torch.where((third == 0)[:, None], face_pt, torch.where((third == 1)[:, None], near_pt, anywhere))
+    pos = pos.clamp(0, 600)
+    other = xywh[torch.arange(n), (k + 1) % xywh.shape[1]]  # targets beside another obstacle
+    target = (other[:, :2] - 1.5).clamp(0, 600)
+    ang = torch.rand(n, generator=g) * 2 * math.pi
+    disp = torch.stack([ang.cos(), ang.sin()], -1) * 5 * torch.rand(n, 1, generator=g)
+    axis = torch.rand(n, generator=g) < 0.2  # some moves exactly along an axis
+    disp = torch.where(axis[:, None], disp * torch.tensor([1.0, 0.0]), disp)
+    return pos, target, xywh, disp
+
+
+@pytest.fixture
+def all_pairs(monkeypatch):
+    """Run the compiled step's all-pairs branches eagerly (what ``torch.compile`` takes)."""
+
+    def use(flag: bool) -> None:
+        monkeypatch.setattr(torch.compiler, "is_compiling", lambda: flag)
+
+    return use
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_near_pair_lidar_equals_all_pairs(seed, all_pairs):
+    pos, _, xywh, _ = _crowded_state(600, seed)
+    env = FieldEnv(num_envs=1, lidar_rays=16)
+    boxes = inflate(xywh, 0.0)
+    fast = ray_cast_table(pos, env._tables.rays, boxes, 100.0)
+    chunks = [ray_cast_table(pos[i : i + 16], env._tables.rays, boxes[i : i + 16], 100.0) for i in range(0, 600, 16)]
+    assert torch.equal(fast, torch.cat(chunks))  # 16 robots x 8 boxes: the dense form
+    all_pairs(True)
+    assert torch.equal(fast, ray_cast_table(pos, env._tables.rays, boxes, 100.0))  # the compiled form
+    assert (fast < 100).float().mean() > 0.2  # obstacles and walls in range: the test can fail
+
+
+@pytest.mark.parametrize("radius", [0.0, 3.0])
+def test_near_pair_obstacle_moves_equal_all_pairs(radius, all_pairs):
+    pos, target, xywh, disp = _crowded_state(900, 2)
+    g = physics._Geometry(600.0, 600.0, 5.0, 5.0, radius, 2.0, 100.0)
+    theta = torch.rand(900, xywh.shape[1], generator=torch.Generator().manual_seed(9))
+    field = torch.tensor([600.0, 600.0])
+    boxes = inflate(xywh, radius)
+    fast = physics._move_obstacles(pos, disp, xywh, boxes, target, theta, field, g)
+    all_pairs(True)
+    slow = physics._move_obstacles(pos, disp, xywh, boxes, target, theta, field, g)
+    for a, b in zip(fast, slow, strict=True):
+        assert torch.equal(a, b)
+    t_hit, moved, _ = fast
+    assert t_hit.isfinite().sum() > 20  # robots that hit an obstacle
+    far = target.new_full(target.shape, 1e4)  # robot and target out of every obstacle's way
+    free = physics._move_obstacles(far, disp, xywh, boxes, far, theta, field, g)[1]
+    still = lambda m: int((m[..., :2] == xywh[..., :2]).all(-1).sum())  # noqa: E731
+    assert still(moved) > still(free) + 20  # moves cancelled for the robot's or the target's sake
+
+
+def test_branch_free_slab_times_equal_the_masked_form():
+    """``entry_time`` (tol=0, branch-free slabs) against the masked slab form (tol > 0 path with tol tiny
+    is another formula, so the reference is written out here) on segments along faces, through corners,
+    of zero and sub-AXIS_EPS length."""
+    g = torch.Generator().manual_seed(4)
+    box = torch.tensor([[10.0, 10.0, 20.0, 10.0]])
+    pts = torch.tensor([[10.0, 15.0], [30.0, 20.0], [5.0, 10.0], [20.0, 15.0], [10.0, 10.0], [0.0, 0.0]])
+    dirs = torch.tensor([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [-1.0, 0.0], [1e-10, 1.0], [0.0, 0.0], [3.0, -2e-10]])
+    p = pts[:, None, :].expand(-1, len(dirs), -1).reshape(-1, 2)
+    d = (dirs[None] * 10).expand(len(pts), -1, -1).reshape(-1, 2)
+    p = torch.cat([p, torch.rand(500, 2, generator=g) * 40])
+    d = torch.cat([d, (torch.rand(500, 2, generator=g) * 2 - 1) * 15])
+    got = entry_time(p[:, None], d[:, None], box.expand(len(p), 1, 4))[:, 0]
+
+    def masked(p1, d1, lo, hi):
+        moving = d1.abs() > geometry.AXIS_EPS
+        safe = torch.where(moving, d1, torch.ones_like(d1))
+        t1, t2 = (lo - p1) / safe, (hi - p1) / safe
+        inside = (p1 > lo) & (p1 < hi)
+        inf = torch.full_like(t1, math.inf)
+        t_lo = torch.where(moving, torch.minimum(t1, t2), torch.where(inside, -inf, inf))
+        t_hi = torch.where(moving, torch.maximum(t1, t2), torch.where(inside, inf, -inf))
+        return t_lo, t_hi
+
+    lx, hx = masked(p[:, 0], d[:, 0], box[0, 0], box[0, 0] + box[0, 2])
+    ly, hy = masked(p[:, 1], d[:, 1], box[0, 1], box[0, 1] + box[0, 3])
+    enter = torch.maximum(lx, ly).clamp(min=0.0)
+    leave = torch.minimum(hx, hy).clamp(max=1.0)
+    want = torch.where(enter < leave, enter, math.inf)
+    assert torch.equal(got, want)
+    assert want.isfinite().sum() > 50 and (~want.isfinite()).sum() > 50
