@@ -9,8 +9,7 @@ import math
 import pytest
 import torch
 
-from rsac_rl.envs import FieldEnv
-from rsac_rl.envs import geometry, physics
+from rsac_rl.envs import FieldEnv, geometry, physics
 from rsac_rl.envs.geometry import entry_time, inflate, ray_cast_table
 
 
