@@ -114,3 +114,32 @@ def test_branch_free_slab_times_equal_the_masked_form():
     want = torch.where(enter < leave, enter, math.inf)
     assert torch.equal(got, want)
     assert want.isfinite().sum() > 50 and (~want.isfinite()).sum() > 50
+
+
+def test_episode_pool_hands_out_rows_in_order_and_keeps_leftovers():
+    from rsac_rl.envs.episodes import EpisodePool
+
+    drawn: list[int] = []
+    counter = iter(range(10_000))
+
+    def draw(m: int) -> dict[str, torch.Tensor]:
+        drawn.append(m)
+        return {"i": torch.tensor([next(counter) for _ in range(m)]), "x": torch.zeros(m, 2).expand(m, 2)}
+
+    pool = EpisodePool(draw, size=5)
+    got = [pool.take(m)["i"].tolist() for m in (3, 1, 2, 7)]
+    assert got == [[0, 1, 2], [3], [4, 5], [6, 7, 8, 9, 10, 11, 12]]  # 5 left 1, refill of 5; then of 7
+    assert drawn == [5, 5, 7]
+    pool.clear()
+    assert pool.take(1)["i"].tolist() == [17]  # leftovers dropped after a re-seed
+    with pytest.raises(ValueError):
+        EpisodePool(draw, size=0)
+
+
+def test_a_reseeded_env_resets_to_the_same_random_episodes():
+    env = FieldEnv(num_envs=4, start="random", target="random", dynamic=True, layout="random", seed=0)
+    first = [env.reset()["position"].clone() for _ in range(40)]  # 160 episodes: past the first pool of 64
+    env.set_seed(0)
+    again = [env.reset()["position"].clone() for _ in range(40)]
+    assert all(torch.equal(a, b) for a, b in zip(first, again, strict=True))
+    assert len({tuple(p.flatten().tolist()) for p in first}) == 40  # and they differ from reset to reset

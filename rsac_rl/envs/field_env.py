@@ -19,18 +19,21 @@ from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from rsac_rl.configs import EnvConfig, check_section
+from rsac_rl.envs.episodes import EpisodePool
 from rsac_rl.envs.geometry import inflate, points_in_boxes, ray_cast_table, ray_table
 from rsac_rl.envs.layouts import Layout, RandomLayoutSpec, as_point, load_layout
 from rsac_rl.envs.physics import _clean_unit, _Geometry, check_action, observation
 from rsac_rl.envs.reward import RewardConfig
 from rsac_rl.envs.sampling import LayoutCache, sample_free_points
+from rsac_rl.envs.specs import field_specs
 from rsac_rl.envs.step import COMPILE_OPTIONS, STATE_KEYS, StepConfig, StepTables, env_step
 
 ACTION_MODES = ("continuous", "discrete")
+#: New episodes are drawn at least this many at a time (:class:`~rsac_rl.envs.episodes.EpisodePool`).
+_POOL_MIN = 64
 #: The keys a reset writes (the public state, the observation and the done flags).
 _RESET_KEYS = (*STATE_KEYS[:-2], "observation", "done", "terminated", "truncated")
 
@@ -194,6 +197,7 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         self._cfg = StepConfig(geom, self.reward_cfg, int(self.max_steps), discrete, self.dynamic and K > 0)
         self._check_headings = self.num_headings if discrete else None
         self._layout_cache = None if self.layout is not None else LayoutCache(self.layout_spec, self.layout_seeds)
+        self._pool = EpisodePool(self._draw_episodes, max(_POOL_MIN, 2 * N))
         # the state (rsac_rl.envs.step): tensors are replaced, never written in place once emitted
         zeros = dict(device=dev)
         flag = dict(dtype=torch.bool, device=dev)
@@ -241,32 +245,8 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
-        N, K = self.num_envs, self.num_obstacles
-        flag = dict(n=2, dtype=torch.bool)
-        self.observation_spec = Composite(
-            observation=Unbounded(shape=(N, self.obs_dim), dtype=torch.float32),
-            position=Unbounded(shape=(N, 2), dtype=torch.float32),
-            target=Unbounded(shape=(N, 2), dtype=torch.float32),
-            obstacles=Unbounded(shape=(N, K, 4), dtype=torch.float32),
-            path_length=Unbounded(shape=(N, 1), dtype=torch.float32),
-            steps=Unbounded(shape=(N, 1), dtype=torch.int64),
-            layout_seed=Unbounded(shape=(N, 1), dtype=torch.int64),
-            success=Categorical(shape=(N, 1), **flag),
-            collision=Categorical(shape=(N, 1), **flag),
-            out_of_field=Categorical(shape=(N, 1), **flag),
-            shape=(N,),
-        )
-        if self.action_mode == "continuous":
-            self.action_spec = Bounded(low=-1.0, high=1.0, shape=(N, 2), dtype=torch.float32)
-        else:
-            self.action_spec = Categorical(n=self.num_headings, shape=(N,), dtype=torch.int64)
-        self.reward_spec = Unbounded(shape=(N, 1), dtype=torch.float32)
-        self.done_spec = Composite(
-            done=Categorical(shape=(N, 1), **flag),
-            terminated=Categorical(shape=(N, 1), **flag),
-            truncated=Categorical(shape=(N, 1), **flag),
-            shape=(N,),
-        )
+        specs = field_specs(self.num_envs, self.num_obstacles, self.obs_dim, self.action_mode, self.num_headings)
+        self.observation_spec, self.action_spec, self.reward_spec, self.done_spec = specs
 
     # ------------------------------------------------------------------ helpers
     def _check_fixed_point(self, pt: tuple[float, float] | None, name: str) -> None:
@@ -294,34 +274,42 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
             self.edge_target_prob,
         )
 
-    def _reset_rows(self, idx: torch.Tensor) -> None:
-        """Start new episodes for the robots ``idx`` ``[M]`` (a new state dict; the old one is untouched)."""
-        M, dev = idx.numel(), self.device
-        s = {k: v.clone() for k, v in self._s.items()}  # copy-on-write: earlier outputs share the old tensors
+    def _draw_episodes(self, m: int) -> dict[str, torch.Tensor]:
+        """``m`` new episodes (for :class:`~rsac_rl.envs.episodes.EpisodePool`): ``position``, ``target``
+        ``[m, 2]``, ``dist`` ``[m]``, ``lidar`` ``[m, R]`` and, for random or moving fields, ``obstacles``
+        ``[m, K, 4]`` (and ``layout_seed`` ``[m, 1]`` for random fields)."""
+        dev, K = self.device, self.num_obstacles
+        rows: dict[str, torch.Tensor] = {}
         if self._layout_cache is not None:
             lo, hi = self.layout_seeds
-            seeds = torch.randint(lo, hi, (M,), generator=self.rng, device=dev)
-            s["layout_seed"][idx] = seeds.unsqueeze(-1)
-            s["obstacles"][idx] = self._layout_cache.obstacles(seeds).to(dev)
-        elif self.dynamic:
-            s["obstacles"][idx] = self.layout.obstacle_tensor().to(dev)  # type: ignore[union-attr]
-        boxes = s["obstacles"][idx]
+            seeds = torch.randint(lo, hi, (m,), generator=self.rng, device=dev)
+            rows["layout_seed"] = seeds.unsqueeze(-1)
+            rows["obstacles"] = self._layout_cache.obstacles(seeds).to(dev)
+            boxes = rows["obstacles"]
+        else:
+            boxes = self.layout.obstacle_tensor().to(dev).reshape(1, K, 4).expand(m, K, 4)  # type: ignore[union-attr]
+            if self.dynamic:
+                rows["obstacles"] = boxes
         start = self._free_points(boxes, None) if self._start is None else torch.tensor(self._start, device=dev)
-        start = start.expand(M, 2)
+        start = start.expand(m, 2)
         tgt = self._free_points(boxes, start) if self._target is None else torch.tensor(self._target, device=dev)
-        tgt = tgt.expand(M, 2)
-        s["position"][idx] = start
-        s["target"][idx] = tgt
-        s["dist"][idx] = (tgt - start).norm(dim=-1)
+        tgt = tgt.expand(m, 2)
+        rows |= {"position": start, "target": tgt, "dist": (tgt - start).norm(dim=-1)}
+        if self.lidar_rays:
+            rows["lidar"] = ray_cast_table(
+                start, self._tables.rays, inflate(boxes, self.robot_radius), self.lidar_range
+            )
+        return rows
+
+    def _reset_rows(self, idx: torch.Tensor) -> None:
+        """Start new episodes for the robots ``idx`` ``[M]`` (a new state dict; the old one is untouched)."""
+        s = {k: v.clone() for k, v in self._s.items()}  # copy-on-write: earlier outputs share the old tensors
+        for k, v in self._pool.take(idx.numel()).items():
+            s[k][idx] = v
         s["path_length"][idx] = 0.0
         s["steps"][idx] = 0
         for k in ("success", "collision", "out_of_field"):
             s[k][idx] = False
-        if self.lidar_rays:
-            pos = s["position"][idx]
-            s["lidar"][idx] = ray_cast_table(
-                pos, self._tables.rays, inflate(boxes, self.robot_radius), self.lidar_range
-            )
         self._s = s
 
     def _reset_outputs(self) -> dict[str, torch.Tensor]:
@@ -382,6 +370,7 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
 
     def _set_seed(self, seed: int | None) -> None:
         self.rng.manual_seed(0 if seed is None else int(seed))
+        self._pool.clear()
 
     # ------------------------------------------------------------------ conveniences
     def heading_vectors(self) -> torch.Tensor:
