@@ -128,10 +128,11 @@ def test_episode_pool_hands_out_rows_in_order_and_keeps_leftovers():
 
     pool = EpisodePool(draw, size=5)
     got = [pool.take(m)["i"].tolist() for m in (3, 1, 2, 7)]
-    assert got == [[0, 1, 2], [3], [4, 5], [6, 7, 8, 9, 10, 11, 12]]  # 5 left 1, refill of 5; then of 7
-    assert drawn == [5, 5, 7]
+    assert got == [[0, 1, 2], [3], [4, 5], [6, 7, 8, 9, 10, 11, 12]]
+    assert drawn == [3, 5, 7]  # the first take draws what it needs; refills keep the leftovers first
     pool.clear()
-    assert pool.take(1)["i"].tolist() == [17]  # leftovers dropped after a re-seed
+    assert pool.take(1)["i"].tolist() == [15]  # leftovers dropped after a re-seed
+    assert drawn[-1] == 1
     with pytest.raises(ValueError):
         EpisodePool(draw, size=0)
 

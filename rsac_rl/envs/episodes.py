@@ -19,7 +19,8 @@ __all__ = ["EpisodePool"]
 
 
 class EpisodePool:
-    """First states of future episodes, at least ``size`` drawn at a time by ``draw``.
+    """First states of future episodes, ``size`` drawn at a time by ``draw`` (the first batch: as many as
+    the first :meth:`take` asks for).
 
     Args:
         draw: ``draw(m)`` returns ``m`` new episodes as a dict of ``[m, ...]`` tensors (the env's generator).
@@ -41,9 +42,13 @@ class EpisodePool:
         return 0 if self._rows is None else next(iter(self._rows.values())).shape[0] - self._next
 
     def take(self, m: int) -> dict[str, torch.Tensor]:
-        """The next ``m`` episodes, ``[m, ...]`` per key (drawing ``max(size, m)`` more first if fewer are left)."""
+        """The next ``m`` episodes, ``[m, ...]`` per key. If fewer are left, ``max(size, m)`` more are drawn
+        first — or exactly ``m`` by the first take after construction or :meth:`clear`, so the first reset
+        of a (re-)seeded env draws what a reset of ``m`` robots drew without a pool (an evaluation's
+        episodes, for one, are the same as before pools)."""
         if self._available() < m:
-            new = {k: v.contiguous() for k, v in self._draw(max(self.size, m)).items()}
+            count = m if self._rows is None else max(self.size, m)
+            new = {k: v.contiguous() for k, v in self._draw(count).items()}
             if self._rows is not None:
                 new = {k: torch.cat([v[self._next :], new[k]]) for k, v in self._rows.items()}
             self._rows, self._next = new, 0
