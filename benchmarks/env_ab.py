@@ -4,7 +4,7 @@ On a shared, noisy machine two benchmark runs minutes apart can differ by 2x; he
 ``--turn`` seconds, ``--rounds`` times, so load changes hit both alike. The old commit's ``rsac_rl`` package is
 extracted with ``git archive`` and imported under another name.
 
-    python benchmarks/env_ab.py 68909ad [--robots 4096] [--compile] [--rounds 10] [--turn 0.6]
+    python benchmarks/env_ab.py [COMMIT, default 68909ad] [--robots 4096] [--compile] [--rounds 10] [--turn 0.6]
 """
 
 from __future__ import annotations
@@ -24,6 +24,8 @@ from pathlib import Path
 import torch
 
 KW = dict(dynamic=True, start="random", target="random", lidar_rays=16)
+#: The default old commit (``make bench``): the last one before the near-pair culling and the episode pool.
+BEFORE_FAST_PATHS = "68909ad"
 
 
 def old_package(commit: str) -> str:
@@ -40,7 +42,7 @@ def old_package(commit: str) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("commit")
+    ap.add_argument("commit", nargs="?", default=BEFORE_FAST_PATHS)
     ap.add_argument("--robots", type=int, default=4096)
     ap.add_argument("--compile", action="store_true")
     ap.add_argument("--rounds", type=int, default=10)
