@@ -31,6 +31,8 @@ def _crowded_state(n: int, seed: int) -> tuple[torch.Tensor, torch.Tensor, torch
     third = torch.arange(n) % 3
     pos = torch.where((third == 0)[:, None], face_pt, torch.where((third == 1)[:, None], near_pt, anywhere))
     pos = pos.clamp(0, 600)
+    pos[::7, 0] = 0.0  # some on the walls x = 0 and y = 0 (wall distances of zero, whose sign is kept)
+    pos[3::7, 1] = 0.0
     other = xywh[torch.arange(n), (k + 1) % xywh.shape[1]]  # targets beside another obstacle
     target = (other[:, :2] - 1.5).clamp(0, 600)
     ang = torch.rand(n, generator=g) * 2 * math.pi
@@ -57,9 +59,11 @@ def test_near_pair_lidar_equals_all_pairs(seed, all_pairs):
     boxes = inflate(xywh, 0.0)
     fast = ray_cast_table(pos, env._tables.rays, boxes, 100.0)
     chunks = [ray_cast_table(pos[i : i + 16], env._tables.rays, boxes[i : i + 16], 100.0) for i in range(0, 600, 16)]
-    assert torch.equal(fast, torch.cat(chunks))  # 16 robots x 8 boxes: the dense form
+    bits = lambda t: t.view(torch.int32)  # noqa: E731  (torch.equal calls -0.0 and 0.0 equal)
+    assert torch.equal(bits(fast), bits(torch.cat(chunks)))  # 16 robots x 8 boxes: the dense form
     all_pairs(True)
-    assert torch.equal(fast, ray_cast_table(pos, env._tables.rays, boxes, 100.0))  # the compiled form
+    assert torch.equal(bits(fast), bits(ray_cast_table(pos, env._tables.rays, boxes, 100.0)))  # the compiled form
+    assert (fast == 0).sum() > 50  # readings of zero at the walls
     assert (fast < 100).float().mean() > 0.2  # obstacles and walls in range: the test can fail
 
 
@@ -81,6 +85,10 @@ def test_near_pair_obstacle_moves_equal_all_pairs(radius, all_pairs):
     free = physics._move_obstacles(far, disp, xywh, boxes, far, theta, field, g)[1]
     still = lambda m: int((m[..., :2] == xywh[..., :2]).all(-1).sum())  # noqa: E731
     assert still(moved) > still(free) + 20  # moves cancelled for the robot's or the target's sake
+    all_pairs(False)  # the eager, culled path keeps the inputs' dtype
+    double = [t.double() for t in (pos, disp, xywh, boxes, target, theta, field)]
+    fast64 = physics._move_obstacles(*double[:6], double[6], g)
+    assert all(t.dtype == torch.float64 for t in fast64)
 
 
 def test_branch_free_slab_times_equal_the_masked_form():
@@ -124,9 +132,14 @@ def test_episode_pool_hands_out_rows_in_order_and_keeps_leftovers():
 
     def draw(m: int) -> dict[str, torch.Tensor]:
         drawn.append(m)
-        return {"i": torch.tensor([next(counter) for _ in range(m)]), "x": torch.zeros(m, 2).expand(m, 2)}
+        return {
+            "i": torch.tensor([next(counter) for _ in range(m)], dtype=torch.long),
+            "x": torch.zeros(1, 2).expand(m, 2),
+        }
 
     pool = EpisodePool(draw, size=5)
+    assert pool.take(0)["i"].numel() == 0 and drawn == [0]  # nothing kept: the first real take draws exactly
+    drawn.clear()
     got = [pool.take(m)["i"].tolist() for m in (3, 1, 2, 7)]
     assert got == [[0, 1, 2], [3], [4, 5], [6, 7, 8, 9, 10, 11, 12]]
     assert drawn == [3, 5, 7]  # the first take draws what it needs; refills keep the leftovers first
@@ -135,6 +148,18 @@ def test_episode_pool_hands_out_rows_in_order_and_keeps_leftovers():
     assert drawn[-1] == 1
     with pytest.raises(ValueError):
         EpisodePool(draw, size=0)
+
+
+def test_a_vector_env_reset_of_no_robot_after_seeding():
+    import gymnasium
+    import numpy as np
+
+    import rsac_rl  # noqa: F401
+
+    venv = gymnasium.make_vec("rsac_rl/AgriField-v0", num_envs=4, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    obs, _ = venv.reset(seed=1, options={"reset_mask": np.zeros(4, dtype=bool)})
+    assert obs.shape == (4, 37)
 
 
 def test_a_reseeded_env_resets_to_the_same_random_episodes():

@@ -4,9 +4,9 @@ robots to.
 A reset of ``M`` robots used to sample ``M`` fields, starts, targets and lidar readings with ~100 small
 tensor ops whatever ``M`` (a few robots finish each step), which cost a batched env about a quarter of its
 step. :class:`EpisodePool` draws them for many episodes in one vectorised call and hands out rows in order,
-so a reset is a few copies. The episodes come from the env's own generator in pool-sized batches: a seeded
-env draws the same episodes whatever else runs, and which robot gets which depends only on the order in
-which robots finish (lowest index first).
+so a reset is a few copies. The episodes come from the env's own generator (which also draws the moving
+obstacles' directions) in pool-sized batches, so what a seeded env draws depends on its seed and on its
+sequence of steps and resets, as before; robots take the rows in the order they finish (lowest index first).
 """
 
 from __future__ import annotations
@@ -46,6 +46,8 @@ class EpisodePool:
         first — or exactly ``m`` by the first take after construction or :meth:`clear`, so the first reset
         of a (re-)seeded env draws what a reset of ``m`` robots drew without a pool (an evaluation's
         episodes, for one, are the same as before pools)."""
+        if m == 0 and self._rows is None:  # nothing to hand out, and the first real take still draws exactly
+            return self._draw(0)
         if self._available() < m:
             count = m if self._rows is None else max(self.size, m)
             new = {k: v.contiguous() for k, v in self._draw(count).items()}

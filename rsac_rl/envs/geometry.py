@@ -137,7 +137,7 @@ class RayTable(NamedTuple):
     unorder: torch.Tensor
     groups: tuple[tuple[int, int, bool, bool], ...]
     identity: bool
-    wall_planes: torch.Tensor  # ``[3, 2, R]``: ``bound``, ``inv`` and ``0`` (moving axis) or ``inf`` per axis
+    wall_planes: torch.Tensor  # ``[3, 2, R]``: ``bound``, ``inv`` and ``-0.0`` (moving axis) or ``inf``
     inv_planes: torch.Tensor | None = None  # ``inv_full`` transposed, ``[2, R]`` contiguous
 
 
@@ -164,7 +164,7 @@ def ray_table(directions: torch.Tensor, width: float, height: float) -> RayTable
     unorder[order_t] = torch.arange(len(order), device=u.device)
     identity = order == list(range(len(order)))
     planes = inv_full.t().contiguous()
-    off = torch.where(moving, 0.0, float("inf"))
+    off = torch.where(moving, -0.0, float("inf"))  # x + (-0.0) is x, bit for bit (x + 0.0 turns -0.0 into 0.0)
     walls = torch.stack([bound.t(), inv.t(), off.t()]).contiguous()
     grouped = inv_full[order_t]
     return RayTable(inv, moving, bound, inv_full, grouped, order_t, unorder, tuple(groups), identity, walls, planes)
@@ -196,7 +196,8 @@ def ray_cast(
 def ray_cast_table(p: torch.Tensor, table: RayTable, boxes: torch.Tensor, max_range: float) -> torch.Tensor:
     """:func:`ray_cast` with the ray constants precomputed by :func:`ray_table` (``p`` ``[N, 2]``, ``boxes``
     ``[N, K, 4]``; returns ``[N, R]``)."""
-    if boxes.shape[-2] and p.shape[0] * boxes.shape[-2] >= _NEAR_MIN and not torch.compiler.is_compiling():
+    near = p.device.type == "cpu" and not torch.compiler.is_compiling()  # (on a GPU nonzero() would sync)
+    if near and boxes.shape[-2] and p.shape[0] * boxes.shape[-2] >= _NEAR_MIN:
         return _ray_cast_near(p, table, boxes, max_range)
     # walls: the ray leaves [0, W] x [0, H] at t = (bound - p) / u along each moving axis
     t_wall = torch.where(table.moving, (table.bound - p.unsqueeze(1)) * table.inv, _INF).amin(-1)
@@ -210,7 +211,7 @@ def ray_cast_table(p: torch.Tensor, table: RayTable, boxes: torch.Tensor, max_ra
     hi = lo + boxes[..., 2:]
     if torch.compiler.is_compiling() and table.inv_planes is not None:
         return torch.minimum(t_wall, _slab_hits_planar(lo, hi, table.inv_planes)).clamp(max=max_range)
-    # compiled (one fused loop) or few robots: fewer, larger ops beat fewer elements
+    # few robots (eager) or compiled without the planar table: fewer, larger ops beat fewer elements
     return torch.minimum(t_wall, _slab_hits(lo, hi, table.inv_full)).clamp(max=max_range)
 
 

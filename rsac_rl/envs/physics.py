@@ -77,14 +77,14 @@ def _move_obstacles(
     vy = torch.minimum((y + ang.sin() * g.obstacle_speed).clamp(min=0.0), field[1] - h) - y
     points = (c.repeat_interleave(k) for c in (*p0.unbind(-1), *target.unbind(-1), *d.unbind(-1)))
     planes = (*points, vx, vy, x, y, w, h, *(_planes(boxes) if boxes is not xywh else (x, y, w, h)))
-    if torch.compiler.is_compiling():  # one fused loop over all pairs
+    if torch.compiler.is_compiling() or p0.device.type != "cpu":  # all pairs (one fused loop; no GPU sync)
         vx, vy, t_pair = _pair_step(*planes, robot_radius=g.robot_radius)
         t_hit = t_pair.reshape(n, k).amin(-1)
-    else:  # eager: only the pairs close enough to interact, the others move freely and are not hit
+    else:  # eager on the CPU: only the pairs close enough to interact; the others move freely and are not hit
         pair = _near_pairs(*planes[:12], robot_radius=g.robot_radius, step_length=g.step_length)
         vx_p, vy_p, t_pair = _pair_step(*(c.index_select(0, pair) for c in planes), robot_radius=g.robot_radius)
         vx, vy = vx.index_put((pair,), vx_p), vy.index_put((pair,), vy_p)
-        t_hit = torch.full((n,), float("inf"), device=p0.device).scatter_reduce_(0, pair // k, t_pair, "amin")
+        t_hit = p0.new_full((n,), float("inf")).scatter_reduce_(0, pair // k, t_pair, "amin")
     new = xywh.clone()
     new[..., 0].add_(vx.view(n, k))
     new[..., 1].add_(vy.view(n, k))
