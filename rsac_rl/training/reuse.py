@@ -36,6 +36,7 @@ from typing import Any
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from rsac_rl.evaluation.checkpoint import atomic_write
 from rsac_rl.training.state import STATE_FILE
 
 log = logging.getLogger(__name__)
@@ -144,10 +145,8 @@ def _link_or_copy(src: str, dst: str) -> str:
 
 
 def _write_json(path: Path, content: dict[str, Any]) -> None:
-    """Write ``content`` to ``path`` atomically (a temp file, then a rename)."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(content, indent=1) + "\n")
-    os.replace(tmp, path)
+    """Write ``content`` to ``path`` atomically (:func:`~rsac_rl.evaluation.checkpoint.atomic_write`)."""
+    atomic_write(path, lambda f: f.write((json.dumps(content, indent=1) + "\n").encode()))
 
 
 def _clear_outputs(run_dir: Path) -> None:
