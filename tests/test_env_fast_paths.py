@@ -169,3 +169,27 @@ def test_a_reseeded_env_resets_to_the_same_random_episodes():
     again = [env.reset()["position"].clone() for _ in range(40)]
     assert all(torch.equal(a, b) for a, b in zip(first, again, strict=True))
     assert len({tuple(p.flatten().tolist()) for p in first}) == 40  # and they differ from reset to reset
+
+
+def test_plain_step_and_maybe_reset_gives_torchrls_tensordicts():
+    """FieldEnv's lean ``step_and_maybe_reset`` against TorchRL's own (``EnvBase.step_and_maybe_reset``):
+    the same keys and values under ``"next"`` and in the reset TensorDict, over resets, with extra root keys."""
+    from torchrl.envs import EnvBase
+
+    kw = dict(num_envs=16, dynamic=True, start="random", target="random", max_steps=12, seed=4)
+    envs = [FieldEnv(**kw), FieldEnv(**kw)]
+    tds = [env.reset() for env in envs]
+    g = torch.Generator().manual_seed(0)
+    finished = 0
+    for _ in range(30):
+        action = torch.rand(16, 2, generator=g) * 2 - 1
+        for td in tds:
+            td["action"], td["policy_extra"] = action.clone(), action.sum(-1, keepdim=True)
+        lean, tds[0] = envs[0].step_and_maybe_reset(tds[0])
+        ref, tds[1] = EnvBase.step_and_maybe_reset(envs[1], tds[1])
+        for a, b in ((lean, ref), (tds[0], tds[1])):
+            assert set(a.keys(True, True)) == set(b.keys(True, True))
+            for k in b.keys(True, True):
+                assert torch.equal(a[k], b[k]), k
+        finished += int(lean["next", "done"].sum())
+    assert finished >= 16  # every robot was reset at least once (max_steps 12)

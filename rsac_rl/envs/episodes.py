@@ -12,10 +12,17 @@ sequence of steps and resets, as before; robots take the rows in the order they 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import torch
 
-__all__ = ["EpisodePool"]
+from rsac_rl.envs.geometry import inflate, ray_cast_table
+from rsac_rl.envs.sampling import sample_free_points
+
+if TYPE_CHECKING:
+    from rsac_rl.envs.field_env import FieldEnv
+
+__all__ = ["EpisodePool", "draw_episodes"]
 
 
 class EpisodePool:
@@ -56,3 +63,34 @@ class EpisodePool:
             self._rows, self._next = new, 0
         start, self._next = self._next, self._next + m
         return {k: v[start : self._next] for k, v in self._rows.items()}  # type: ignore[union-attr]
+
+
+def draw_episodes(env: FieldEnv, m: int) -> dict[str, torch.Tensor]:
+    """``m`` new episodes of ``env``, from its generator: ``position``, ``target`` ``[m, 2]`` (fixed, or free
+    points sampled by :func:`~rsac_rl.envs.sampling.sample_free_points`), ``dist`` ``[m]``, ``lidar``
+    ``[m, R]`` and, for random or moving fields, ``obstacles`` ``[m, K, 4]`` (and ``layout_seed`` ``[m, 1]``
+    for random fields)."""
+    dev, K = env.device, env.num_obstacles
+    rows: dict[str, torch.Tensor] = {}
+    if env._layout_cache is not None:
+        lo, hi = env.layout_seeds
+        seeds = torch.randint(lo, hi, (m,), generator=env.rng, device=dev)
+        rows["layout_seed"] = seeds.unsqueeze(-1)
+        rows["obstacles"] = boxes = env._layout_cache.obstacles(seeds).to(dev)
+    else:
+        boxes = env.layout.obstacle_tensor().to(dev).reshape(1, K, 4).expand(m, K, 4)  # type: ignore[union-attr]
+        if env.dynamic:
+            rows["obstacles"] = boxes
+    gap = max(env.min_target_distance, 2 * env.goal_radius)
+
+    def free(avoid: torch.Tensor | None) -> torch.Tensor:
+        return sample_free_points(boxes, avoid, env._field, env.rng, env.robot_radius, gap, env.edge_target_prob)
+
+    fixed_start, fixed_target = env._start, env._target
+    start = (free(None) if fixed_start is None else torch.tensor(fixed_start, device=dev)).expand(m, 2)
+    tgt = (free(start) if fixed_target is None else torch.tensor(fixed_target, device=dev)).expand(m, 2)
+    rows |= {"position": start, "target": tgt, "dist": (tgt - start).norm(dim=-1)}
+    if env.lidar_rays:
+        grown = inflate(boxes, env.robot_radius)
+        rows["lidar"] = ray_cast_table(start, env._tables.rays, grown, env.lidar_range)
+    return rows

@@ -22,12 +22,12 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
 from rsac_rl.configs import EnvConfig, check_section
-from rsac_rl.envs.episodes import EpisodePool
-from rsac_rl.envs.geometry import inflate, points_in_boxes, ray_cast_table, ray_table
+from rsac_rl.envs.episodes import EpisodePool, draw_episodes
+from rsac_rl.envs.geometry import inflate, points_in_boxes, ray_table
 from rsac_rl.envs.layouts import Layout, RandomLayoutSpec, as_point, load_layout
 from rsac_rl.envs.physics import _clean_unit, _Geometry, check_action, observation
 from rsac_rl.envs.reward import RewardConfig
-from rsac_rl.envs.sampling import LayoutCache, sample_free_points
+from rsac_rl.envs.sampling import LayoutCache
 from rsac_rl.envs.specs import field_specs
 from rsac_rl.envs.step import COMPILE_OPTIONS, STATE_KEYS, StepConfig, StepTables, env_step
 
@@ -262,44 +262,9 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
                 k = int(inside.nonzero()[0])
                 raise ValueError(f"{name}={list(pt)} lies inside obstacle {k} {list(self.layout.obstacles[k])}")
 
-    def _free_points(self, boxes: torch.Tensor, avoid: torch.Tensor | None) -> torch.Tensor:
-        """Random free starts (``avoid`` None) or targets ``[M, 2]`` for the fields ``boxes`` ``[M, K, 4]``."""
-        return sample_free_points(
-            boxes,
-            avoid,
-            self._field,
-            self.rng,
-            self.robot_radius,
-            max(self.min_target_distance, 2 * self.goal_radius),
-            self.edge_target_prob,
-        )
-
     def _draw_episodes(self, m: int) -> dict[str, torch.Tensor]:
-        """``m`` new episodes (for :class:`~rsac_rl.envs.episodes.EpisodePool`): ``position``, ``target``
-        ``[m, 2]``, ``dist`` ``[m]``, ``lidar`` ``[m, R]`` and, for random or moving fields, ``obstacles``
-        ``[m, K, 4]`` (and ``layout_seed`` ``[m, 1]`` for random fields)."""
-        dev, K = self.device, self.num_obstacles
-        rows: dict[str, torch.Tensor] = {}
-        if self._layout_cache is not None:
-            lo, hi = self.layout_seeds
-            seeds = torch.randint(lo, hi, (m,), generator=self.rng, device=dev)
-            rows["layout_seed"] = seeds.unsqueeze(-1)
-            rows["obstacles"] = self._layout_cache.obstacles(seeds).to(dev)
-            boxes = rows["obstacles"]
-        else:
-            boxes = self.layout.obstacle_tensor().to(dev).reshape(1, K, 4).expand(m, K, 4)  # type: ignore[union-attr]
-            if self.dynamic:
-                rows["obstacles"] = boxes
-        start = self._free_points(boxes, None) if self._start is None else torch.tensor(self._start, device=dev)
-        start = start.expand(m, 2)
-        tgt = self._free_points(boxes, start) if self._target is None else torch.tensor(self._target, device=dev)
-        tgt = tgt.expand(m, 2)
-        rows |= {"position": start, "target": tgt, "dist": (tgt - start).norm(dim=-1)}
-        if self.lidar_rays:
-            rows["lidar"] = ray_cast_table(
-                start, self._tables.rays, inflate(boxes, self.robot_radius), self.lidar_range
-            )
-        return rows
+        """``m`` new episodes for the pool (:func:`~rsac_rl.envs.episodes.draw_episodes`)."""
+        return draw_episodes(self, m)
 
     def _reset_rows(self, idx: torch.Tensor) -> None:
         """Start new episodes for the robots ``idx`` ``[M]`` (a new state dict; the old one is untouched)."""
@@ -338,6 +303,26 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         for k, v in new.items():
             tensordict._set_str(k, v, validated=True, inplace=False, non_blocking=False)
         return tensordict
+
+    def step_and_maybe_reset(self, tensordict: TensorDictBase) -> tuple[TensorDictBase, TensorDictBase]:
+        """TorchRL's ``step_and_maybe_reset``, the same TensorDicts with less machinery around the step: its
+        ``step`` checks and completes outputs this env always gives whole (reward shape, done keys), so in the
+        plain case (no partial ``_step``, no preset ``"next"``, no hooks, no type checks, no TorchRL-compiled
+        step) the step's outputs go straight under ``"next"``; anything else takes TorchRL's path."""
+        plain = (
+            tensordict.batch_size == self.batch_size
+            and tensordict.device == self.device
+            and not self.run_type_checks
+            and self._post_step_mdp_hooks is None
+            and not self.__dict__.get("_torchrl_native_autoreset", False)
+            and "_compiled_step_and_maybe_reset" not in self.__dict__
+            and "_step" not in tensordict.keys()
+            and "next" not in tensordict.keys()
+        )
+        if not plain:
+            return super().step_and_maybe_reset(tensordict)
+        tensordict.set("next", self._step(tensordict))
+        return tensordict, self.maybe_reset(self._step_mdp(tensordict))
 
     def _advance(self, action: torch.Tensor, checked: bool = False) -> dict[str, torch.Tensor]:
         """Validate ``action`` (unless the caller has: ``checked``), step every robot and return the public
