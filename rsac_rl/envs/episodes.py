@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import torch
 
 from rsac_rl.envs.geometry import inflate, ray_cast_table
+from rsac_rl.envs.physics import observation
 from rsac_rl.envs.sampling import sample_free_points
 
 if TYPE_CHECKING:
@@ -69,7 +70,7 @@ def draw_episodes(env: FieldEnv, m: int) -> dict[str, torch.Tensor]:
     """``m`` new episodes of ``env``, from its generator: ``position``, ``target`` ``[m, 2]`` (fixed, or free
     points sampled by :func:`~rsac_rl.envs.sampling.sample_free_points`), ``dist`` ``[m]``, ``lidar``
     ``[m, R]`` and, for random or moving fields, ``obstacles`` ``[m, K, 4]`` (and ``layout_seed`` ``[m, 1]``
-    for random fields)."""
+    for random fields), and the first observation ``observation`` ``[m, 5 + 2R]``."""
     dev, K = env.device, env.num_obstacles
     rows: dict[str, torch.Tensor] = {}
     if env._layout_cache is not None:
@@ -90,7 +91,9 @@ def draw_episodes(env: FieldEnv, m: int) -> dict[str, torch.Tensor]:
     start = (free(None) if fixed_start is None else torch.tensor(fixed_start, device=dev)).expand(m, 2)
     tgt = (free(start) if fixed_target is None else torch.tensor(fixed_target, device=dev)).expand(m, 2)
     rows |= {"position": start, "target": tgt, "dist": (tgt - start).norm(dim=-1)}
+    lidar = start.new_zeros(m, 0)
     if env.lidar_rays:
         grown = inflate(boxes, env.robot_radius)
-        rows["lidar"] = ray_cast_table(start, env._tables.rays, grown, env.lidar_range)
+        rows["lidar"] = lidar = ray_cast_table(start, env._tables.rays, grown, env.lidar_range)
+    rows["observation"] = observation(start, tgt, lidar, lidar, env._field, env._geom)
     return rows

@@ -266,16 +266,22 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         """``m`` new episodes for the pool (:func:`~rsac_rl.envs.episodes.draw_episodes`)."""
         return draw_episodes(self, m)
 
-    def _reset_rows(self, idx: torch.Tensor) -> None:
-        """Start new episodes for the robots ``idx`` ``[M]`` (a new state dict; the old one is untouched)."""
-        s = {k: v.clone() for k, v in self._s.items()}  # copy-on-write: earlier outputs share the old tensors
-        for k, v in self._pool.take(idx.numel()).items():
-            s[k][idx] = v
+    def _reset_rows(self, idx: torch.Tensor) -> torch.Tensor:
+        """Start new episodes for the robots ``idx`` ``[M]`` (a new state dict; the old one is untouched);
+        returns their first observations ``[M, 5 + 2R]``."""
+        rows = self._pool.take(idx.numel())
+        written = {*rows, "path_length", "steps", "success", "collision", "out_of_field"}
+        # copy-on-write: earlier outputs share the old tensors
+        s = {k: v.clone() if k in written else v for k, v in self._s.items()}
+        for k, v in rows.items():
+            if k != "observation":
+                s[k][idx] = v
         s["path_length"][idx] = 0.0
         s["steps"][idx] = 0
         for k in ("success", "collision", "out_of_field"):
             s[k][idx] = False
         self._s = s
+        return rows["observation"]
 
     def _reset_outputs(self) -> dict[str, torch.Tensor]:
         """The reset outputs of every robot (the public state, its observation and False done flags)."""
@@ -295,10 +301,9 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         if done is None or any(k not in tensordict.keys() for k in _RESET_KEYS):
             return super().maybe_reset(tensordict)
         idx = done.reshape(self.num_envs).nonzero().squeeze(-1)
-        self._reset_rows(idx)
-        s, obs, lidar = self._s, tensordict._get_str("observation", None).clone(), self._s["lidar"][idx]
-        obs[idx] = observation(s["position"][idx], s["target"][idx], lidar, lidar, self._field, self._geom)
-        new = {k: s[k] for k in STATE_KEYS[:-2]} | {"observation": obs}
+        obs = tensordict._get_str("observation", None).clone()
+        obs[idx] = self._reset_rows(idx)
+        new = {k: self._s[k] for k in STATE_KEYS[:-2]} | {"observation": obs}
         new |= {k: torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device) for k in _RESET_KEYS[-3:]}
         for k, v in new.items():
             tensordict._set_str(k, v, validated=True, inplace=False, non_blocking=False)
