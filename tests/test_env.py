@@ -283,7 +283,7 @@ def test_property_no_robot_inside_obstacle_or_outside_field(seed, dynamic, speed
 
 
 def test_compiled_step_equals_the_eager_step():
-    """FieldEnv(compile=True) (the whole pure step in one torch.compile graph, COMPILE_OPTIONS) steps like the
+    """FieldEnv(compile=True) (the whole pure step compiled by AOTInductor, COMPILE_OPTIONS) steps like the
     eager env: same flags and resets, states within float32 round-off, over moving obstacles and partial resets."""
     kw = dict(num_envs=64, dynamic=True, start="random", target="random", lidar_rays=16, max_steps=40, seed=3)
     envs = [FieldEnv(**kw), FieldEnv(**kw, compile=True)]

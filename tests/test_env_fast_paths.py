@@ -193,3 +193,36 @@ def test_plain_step_and_maybe_reset_gives_torchrls_tensordicts():
                 assert torch.equal(a[k], b[k]), k
         finished += int(lean["next", "done"].sum())
     assert finished >= 16  # every robot was reset at least once (max_steps 12)
+
+
+def test_the_aot_compiled_step_gives_torch_compiles_numbers_and_falls_back(monkeypatch):
+    """``FieldEnv(compile=True)`` steps through an AOTInductor package (rsac_rl.envs.aot.batched_step): the same
+    bits as ``torch.compile(env_step, options=COMPILE_OPTIONS)``; if AOTInductor fails, torch.compile is used."""
+    from rsac_rl.envs import field_env
+    from rsac_rl.envs.step import COMPILE_OPTIONS, OUTPUT_KEYS, STATE_KEYS, env_step
+
+    env = FieldEnv(num_envs=32, dynamic=True, start="random", target="random", compile=True, seed=2)
+    env.reset()
+    reference = torch.compile(env_step, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
+    g = torch.Generator().manual_seed(1)
+    state = env._s
+    for _ in range(5):
+        action, theta = torch.rand(32, 2, generator=g) * 2 - 1, torch.rand(32, 8, generator=g)
+        (a_new, a_out), (b_new, b_out) = (
+            f(state, action, theta, env._tables, env._cfg) for f in (env._step_fn, reference)
+        )
+        for k in STATE_KEYS:
+            assert torch.equal(a_new[k], b_new[k]), k
+        for k in OUTPUT_KEYS:
+            assert torch.equal(a_out[k], b_out[k]), k
+        state = a_new
+
+    def broken(*a, **k):
+        raise RuntimeError("no C++ compiler")
+
+    monkeypatch.setattr(field_env, "batched_step", broken)
+    fallback = FieldEnv(num_envs=4, compile=True)
+    assert fallback.compiled and getattr(fallback._step_fn, "_torchdynamo_orig_callable", None) is env_step
+    td = fallback.reset()
+    td["action"] = torch.zeros(4, 2)
+    assert fallback.step(td)["next", "observation"].shape == (4, 37)

@@ -113,7 +113,7 @@ def test_compiled_env_outputs_stay_valid_and_sync_back(compiled_env):
 
 def test_compiled_env_without_the_private_boxed_call_gives_the_same_steps(compiled_env, monkeypatch):
     """``loader.boxed_run`` is not public API: without it the package's own call is used, same outputs."""
-    import rsac_rl.envs.gym_env as gym_env
+    from rsac_rl.envs import aot
 
     load = torch._inductor.aoti_load_package
 
@@ -124,7 +124,7 @@ def test_compiled_env_without_the_private_boxed_call_gives_the_same_steps(compil
         def __call__(self, *xs):
             return self.runner(*xs)
 
-    monkeypatch.setattr(gym_env, "_COMPILED", {})
+    monkeypatch.setattr(aot, "_COMPILED", {})
     monkeypatch.setattr(torch._inductor, "aoti_load_package", Public)
     public = gymnasium.make("rsac_rl/AgriField-v0", compile=True, **KW).unwrapped
     a, _ = public.reset(seed=4)

@@ -16,7 +16,7 @@ action: continuous       # continuous (SAC) | discrete (discrete SAC, DQN, D3QN)
 num_headings: 8          # discrete headings at 2*pi*k/K
 lidar_rays: 16           # range readings around the robot
 lidar_range: 100.0       # readings are capped at (and normalised by) this range
-compile: false           # torch.compile the env's step (worth it for thousands of robots; ~20-30 s compile)
+compile: false           # compile the env's step (AOTInductor, cached on disk; worth it for thousands of robots; ~20-30 s once)
 min_target_distance: 50.0  # random targets lie at least this far from the start
 edge_target_prob: 0.0    # share of random targets placed on the field boundary (e.g. (600, 600))
 layout_seeds: [0, 10000] # field seeds drawn by layout=random ([low, high))

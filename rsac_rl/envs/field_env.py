@@ -12,6 +12,7 @@ dict, resets by mask and cheap output TensorDicts.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict
@@ -22,6 +23,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
 from rsac_rl.configs import EnvConfig, check_section
+from rsac_rl.envs.aot import batched_step
 from rsac_rl.envs.episodes import EpisodePool, draw_episodes
 from rsac_rl.envs.geometry import inflate, points_in_boxes, ray_table
 from rsac_rl.envs.layouts import Layout, RandomLayoutSpec, as_point, load_layout
@@ -31,6 +33,7 @@ from rsac_rl.envs.sampling import LayoutCache
 from rsac_rl.envs.specs import field_specs
 from rsac_rl.envs.step import COMPILE_OPTIONS, STATE_KEYS, StepConfig, StepTables, env_step
 
+log = logging.getLogger(__name__)
 ACTION_MODES = ("continuous", "discrete")
 #: New episodes are drawn at least this many at a time (:class:`~rsac_rl.envs.episodes.EpisodePool`).
 _POOL_MIN = 64
@@ -77,7 +80,8 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         edge_target_prob: share of random targets placed on the field's boundary (edges and corners, such as
             (600, 600)), which uniform sampling almost never produces.
         seed: seed of the env's own generator (the global torch RNG is never touched).
-        compile: run the step's tensor math through ``torch.compile`` (faster for thousands of robots).
+        compile: run the step's tensor math compiled (an AOTInductor package, built once per shape in ~20-30 s
+            and kept on disk; ``torch.compile`` if that fails): faster for thousands of robots.
 
     TensorDict contract (``N = num_envs``, ``K`` obstacles, ``R = lidar_rays``):
         inputs: ``action`` ``[N, 2]`` float (continuous) or ``[N]`` int64 (discrete).
@@ -221,14 +225,26 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         self._use_compiled_step(compile)
 
     def _use_compiled_step(self, compile: bool) -> None:
-        """Step with ``torch.compile(env_step)`` (one graph) or eagerly."""
+        """Step with the compiled ``env_step`` (one graph, :meth:`_compiled_step`) or eagerly."""
         # the compiled step fuses ~150 tensor ops into a few loops, at the price of a one-off compilation of
-        # ~30-60 s; worth it for large batches
+        # ~20-30 s (then loaded from disk); worth it for large batches
         self.compiled = compile
-        step = env_step
+        self._step_fn = env_step
         if compile:
-            step = torch.compile(env_step, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
-        self._step_fn = step
+            self._step_fn = self._compiled_step()
+
+    def _compiled_step(self) -> Any:
+        """The step compiled ahead of time by AOTInductor (:func:`rsac_rl.envs.aot.batched_step`: the same
+        numbers as ``torch.compile``, without dynamo's ~0.3 ms per call), or ``torch.compile``'d if that fails
+        (e.g. no C++ compiler for AOTInductor's package)."""
+        n, k = self.num_envs, self.num_obstacles
+        action = torch.zeros(n, 2) if self.action_mode == "continuous" else torch.zeros(n, dtype=torch.long)
+        theta = torch.zeros(n, k, device=self.device) if self._cfg.moving else None
+        try:
+            return batched_step(self._s, action.to(self.device), theta, self._tables, self._cfg)
+        except Exception as e:  # noqa: BLE001
+            log.warning("AOTInductor compilation failed (%s: %s); using torch.compile", type(e).__name__, e)
+            return torch.compile(env_step, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
 
     # state views kept for tests and notebooks: [N, 2] positions, [N, R] lidar, [N] layout seeds
     @property

@@ -18,19 +18,15 @@ later processes with the same config load it in a fraction of a second.
 
 from __future__ import annotations
 
-import functools
-import hashlib
 import logging
-import os
-import sys
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
 
+from rsac_rl.envs import aot
 from rsac_rl.envs.field_env import FieldEnv
 from rsac_rl.envs.step import StepConfig, StepTables, env_step
 
@@ -57,9 +53,6 @@ _SLOTS = (
 )
 _HEAD = 11  # reward .. out_of_field
 _FLAGS = ("terminated", "truncated", "success", "collision", "out_of_field")
-
-# one AOTInductor runner per (config, shapes) and process: a compilation takes ~15 s
-_COMPILED: dict[tuple, Callable[[list[torch.Tensor]], list[torch.Tensor]]] = {}
 
 
 def _sizes(K: int, R: int) -> list[int]:
@@ -106,50 +99,11 @@ class _FlatStep(torch.nn.Module):
         return flatten_state(new, out)
 
 
-def _package_path(key: tuple, tables: StepTables) -> Path:
-    """Where the AOTInductor package of ``key`` is kept: inductor's cache folder, under a name hashing the
-    key, the constant tables baked into it, torch's version and the source of the modules that define the
-    step (an edit there compiles a new package)."""
-    from torch._inductor.runtime.cache_dir_utils import cache_dir
-
-    from rsac_rl.envs import geometry, physics, reward, step
-
-    h = hashlib.sha256(f"{key!r} {torch.__version__}".encode())
-    for t in (*tables.rays, tables.field, tables.headings):
-        h.update(t.cpu().numpy().tobytes() if isinstance(t, torch.Tensor) else repr(t).encode())
-    for mod in (geometry, physics, reward, step, sys.modules[__name__]):
-        h.update(Path(mod.__file__ or "").read_bytes())
-    return Path(cache_dir()) / "rsac_rl_aoti" / f"one_robot_step_{h.hexdigest()[:24]}.pt2"
-
-
 def _aot_compiled(step: _FlatStep, args: tuple[torch.Tensor, ...], key: tuple) -> Callable:
-    """``step`` compiled by AOTInductor: a boxed ``list -> list`` call, cached per process and on disk
-    (a compilation takes ~15-20 s, loading a package ~0.05 s)."""
-    if key in _COMPILED:
-        return _COMPILED[key]
-    path = _package_path(key, step.tables)
-    try:
-        runner = torch._inductor.aoti_load_package(str(path))
-    except Exception:  # absent, partial or from an incompatible build: compile it (again)
-        log.info("compiling the one-robot step with AOTInductor into %s (~15-20 s, once)", path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with torch.no_grad():
-            program = torch.export.export(step, args)
-            tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.pt2")
-            torch._inductor.aoti_compile_and_package(program, package_path=str(tmp))
-        os.replace(tmp, path)  # atomic: a concurrent process reads a whole package or none
-        runner = torch._inductor.aoti_load_package(str(path))
-    # the loader's boxed_run skips the package wrapper's per-call pytree (de)serialisation (~20 us); it is
-    # not public API, so a torch without it gets the package's own call (same outputs, slower)
-    boxed = getattr(getattr(runner, "loader", None), "boxed_run", None)
-    _COMPILED[key] = boxed if boxed is not None else functools.partial(_call_package, runner)
-    return _COMPILED[key]
-
-
-def _call_package(runner: Callable, xs: list[torch.Tensor]) -> list[torch.Tensor]:
-    """The boxed call through the package's public ``__call__`` (a tensor or a tuple of them)."""
-    out = runner(*xs)
-    return list(out) if isinstance(out, list | tuple) else [out]
+    """``step`` compiled by AOTInductor (:func:`rsac_rl.envs.aot.aot_compiled`; ~15-20 s once, then from disk)."""
+    constants = (*step.tables.rays, step.tables.field, step.tables.headings)
+    path = aot.package_path("one_robot_step", key, constants, sources=(__name__,))
+    return aot.aot_compiled(step, args, key, path)
 
 
 class AgriFieldGymEnv(gym.Env):

@@ -1,0 +1,125 @@
+"""Ahead-of-time compiled steps: AOTInductor packages of a step module, built once and kept on disk.
+
+A ``torch.compile``'d function pays dynamo's entry and guards on every call (~0.3 ms for the batched step's ~25
+tensors, ~35 us for one robot); an AOTInductor package is called through its C++ runner with a flat list of
+tensors. Packages live in inductor's cache folder (``rsac_rl_aoti/``) under a name that hashes the key, the
+constant tables baked into them, torch's version and the source of the modules that define the step, so an
+edit compiles a new one and later processes load it in a fraction of a second.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import logging
+import os
+import sys
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from rsac_rl.envs.step import COMPILE_OPTIONS, OUTPUT_KEYS, STATE_KEYS, StepConfig, StepTables, env_step
+
+log = logging.getLogger(__name__)
+
+__all__ = ["BatchedStep", "aot_compiled", "batched_step", "package_path"]
+
+# one runner per key and process
+_COMPILED: dict[tuple, Callable[[list[torch.Tensor]], list[torch.Tensor]]] = {}
+
+
+def package_path(name: str, key: tuple, constants: Iterable[Any], sources: Iterable[str] = ()) -> Path:
+    """Where the package ``name`` of ``key`` is kept (see the module docstring); ``sources``: the names of
+    further modules whose source defines the step."""
+    from torch._inductor.runtime.cache_dir_utils import cache_dir
+
+    from rsac_rl.envs import aot, geometry, physics, reward, step
+
+    h = hashlib.sha256(f"{key!r} {torch.__version__}".encode())
+    for t in constants:
+        h.update(t.cpu().numpy().tobytes() if isinstance(t, torch.Tensor) else repr(t).encode())
+    for mod in (geometry, physics, reward, step, aot, *(sys.modules[m] for m in sources)):
+        h.update(Path(mod.__file__ or "").read_bytes())
+    return Path(cache_dir()) / "rsac_rl_aoti" / f"{name}_{h.hexdigest()[:24]}.pt2"
+
+
+def aot_compiled(
+    module: torch.nn.Module,
+    args: tuple[torch.Tensor, ...],
+    key: tuple,
+    path: Path,
+    options: dict[str, Any] | None = None,
+) -> Callable[[list[torch.Tensor]], list[torch.Tensor]]:
+    """``module`` exported with ``args`` and compiled by AOTInductor (inductor ``options``): a boxed
+    ``list -> list`` call, cached per process (``key``) and on disk (``path``)."""
+    if key in _COMPILED:
+        return _COMPILED[key]
+    try:
+        runner = torch._inductor.aoti_load_package(str(path))
+    except Exception:  # absent, partial or from an incompatible build: compile it (again)
+        log.info("compiling %s with AOTInductor into %s (~15-30 s, once)", type(module).__name__, path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with torch.no_grad():
+            program = torch.export.export(module, args)
+            tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.pt2")
+            torch._inductor.aoti_compile_and_package(
+                program, package_path=str(tmp), inductor_configs=dict(options or {})
+            )
+        os.replace(tmp, path)  # atomic: a concurrent process reads a whole package or none
+        runner = torch._inductor.aoti_load_package(str(path))
+    # the loader's boxed_run skips the package wrapper's per-call pytree (de)serialisation (~20 us); it is
+    # not public API, so a torch without it gets the package's own call (same outputs, slower)
+    boxed = getattr(getattr(runner, "loader", None), "boxed_run", None)
+    _COMPILED[key] = boxed if boxed is not None else functools.partial(_call_package, runner)
+    return _COMPILED[key]
+
+
+def _call_package(runner: Callable, xs: list[torch.Tensor]) -> list[torch.Tensor]:
+    """The boxed call through the package's public ``__call__`` (a tensor or a tuple of them)."""
+    out = runner(*xs)
+    return list(out) if isinstance(out, list | tuple) else [out]
+
+
+class BatchedStep(torch.nn.Module):
+    """:func:`~rsac_rl.envs.step.env_step` of ``N`` robots on flat positional tensors, for export:
+    ``forward(*STATE_KEYS tensors, action[, theta])`` returns the new state's :data:`STATE_KEYS` tensors, then
+    the step's :data:`OUTPUT_KEYS` (``theta`` only for moving obstacles)."""
+
+    def __init__(self, tables: StepTables, cfg: StepConfig) -> None:
+        super().__init__()
+        self.tables, self.cfg = tables, cfg
+
+    def forward(self, *xs: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        n = len(STATE_KEYS)
+        theta = xs[n + 1] if self.cfg.moving else None
+        new, out = env_step(dict(zip(STATE_KEYS, xs[:n], strict=True)), xs[n], theta, self.tables, self.cfg)
+        return (*(new[k] for k in STATE_KEYS), *(out[k] for k in OUTPUT_KEYS))
+
+
+def batched_step(
+    state: dict[str, torch.Tensor],
+    action: torch.Tensor,
+    theta: torch.Tensor | None,
+    tables: StepTables,
+    cfg: StepConfig,
+) -> Callable[..., tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]]:
+    """An AOTInductor-compiled :func:`~rsac_rl.envs.step.env_step` for the shapes of ``state`` / ``action`` /
+    ``theta`` (examples), with ``env_step``'s signature; the same numbers as ``torch.compile(env_step,
+    options=COMPILE_OPTIONS)``, without dynamo's per-call entry and guards."""
+    args = (*(state[k] for k in STATE_KEYS), action, *(() if theta is None else (theta,)))
+    shapes = tuple((tuple(a.shape), a.dtype) for a in args)
+    key = ("batched_step", cfg, shapes, str(action.device))
+    constants = (*tables.rays, tables.field, tables.headings)
+    run = aot_compiled(
+        BatchedStep(tables, cfg), args, key, package_path("batched_step", key, constants), COMPILE_OPTIONS
+    )
+    n, dtype = len(STATE_KEYS), action.dtype
+
+    def step(state, action, theta, tables=None, cfg=None):  # noqa: ANN001, ANN202  (env_step's signature)
+        xs = [*(state[k] for k in STATE_KEYS), action.to(dtype).reshape(args[n].shape)]
+        ys = run(xs + ([] if theta is None else [theta]))
+        return dict(zip(STATE_KEYS, ys[:n], strict=True)), dict(zip(OUTPUT_KEYS, ys[n:], strict=True))
+
+    return step
