@@ -30,17 +30,17 @@ __all__ = ["BatchedStep", "aot_compiled", "batched_step", "package_path"]
 _COMPILED: dict[tuple, Callable[[list[torch.Tensor]], list[torch.Tensor]]] = {}
 
 
-def package_path(name: str, key: tuple, constants: Iterable[Any], sources: Iterable[str] = ()) -> Path:
-    """Where the package ``name`` of ``key`` is kept (see the module docstring); ``sources``: the names of
-    further modules whose source defines the step."""
+def package_path(name: str, key: tuple, tables: StepTables, sources: Iterable[str] = ()) -> Path:
+    """Where the package ``name`` of ``key`` is kept (see the module docstring): the hash covers ``tables``
+    (baked into the package) and, besides the step's own modules, the modules named in ``sources``."""
     from torch._inductor.runtime.cache_dir_utils import cache_dir
 
-    from rsac_rl.envs import aot, geometry, physics, reward, step
+    from rsac_rl.envs import geometry, physics, reward, step
 
     h = hashlib.sha256(f"{key!r} {torch.__version__}".encode())
-    for t in constants:
+    for t in (*tables.rays, tables.field, tables.headings):
         h.update(t.cpu().numpy().tobytes() if isinstance(t, torch.Tensor) else repr(t).encode())
-    for mod in (geometry, physics, reward, step, aot, *(sys.modules[m] for m in sources)):
+    for mod in (geometry, physics, reward, step, sys.modules[__name__], *(sys.modules[m] for m in sources)):
         h.update(Path(mod.__file__ or "").read_bytes())
     return Path(cache_dir()) / "rsac_rl_aoti" / f"{name}_{h.hexdigest()[:24]}.pt2"
 
@@ -111,10 +111,7 @@ def batched_step(
     args = (*(state[k] for k in STATE_KEYS), action, *(() if theta is None else (theta,)))
     shapes = tuple((tuple(a.shape), a.dtype) for a in args)
     key = ("batched_step", cfg, shapes, str(action.device))
-    constants = (*tables.rays, tables.field, tables.headings)
-    run = aot_compiled(
-        BatchedStep(tables, cfg), args, key, package_path("batched_step", key, constants), COMPILE_OPTIONS
-    )
+    run = aot_compiled(BatchedStep(tables, cfg), args, key, package_path("batched_step", key, tables), COMPILE_OPTIONS)
     n, dtype = len(STATE_KEYS), action.dtype
 
     def step(state, action, theta, tables=None, cfg=None):  # noqa: ANN001, ANN202  (env_step's signature)

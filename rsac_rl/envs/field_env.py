@@ -12,6 +12,7 @@ dict, resets by mask and cheap output TensorDicts.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Mapping, Sequence
@@ -201,7 +202,7 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         self._cfg = StepConfig(geom, self.reward_cfg, int(self.max_steps), discrete, self.dynamic and K > 0)
         self._check_headings = self.num_headings if discrete else None
         self._layout_cache = None if self.layout is not None else LayoutCache(self.layout_spec, self.layout_seeds)
-        self._pool = EpisodePool(self._draw_episodes, max(_POOL_MIN, 2 * N))
+        self._pool = EpisodePool(functools.partial(draw_episodes, self), max(_POOL_MIN, 2 * N))
         # the state (rsac_rl.envs.step): tensors are replaced, never written in place once emitted
         zeros = dict(device=dev)
         flag = dict(dtype=torch.bool, device=dev)
@@ -277,10 +278,6 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
             if inside.any():
                 k = int(inside.nonzero()[0])
                 raise ValueError(f"{name}={list(pt)} lies inside obstacle {k} {list(self.layout.obstacles[k])}")
-
-    def _draw_episodes(self, m: int) -> dict[str, torch.Tensor]:
-        """``m`` new episodes for the pool (:func:`~rsac_rl.envs.episodes.draw_episodes`)."""
-        return draw_episodes(self, m)
 
     def _reset_rows(self, idx: torch.Tensor) -> torch.Tensor:
         """Start new episodes for the robots ``idx`` ``[M]`` (a new state dict; the old one is untouched);

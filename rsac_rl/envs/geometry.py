@@ -111,6 +111,12 @@ def points_in_boxes(p: torch.Tensor, boxes: torch.Tensor, margin: float = 0.0) -
     return ((q > lo) & (q < hi)).all(-1)
 
 
+def box_planes(boxes: torch.Tensor) -> torch.Tensor:
+    """``[N, K, 4]`` rectangles as one contiguous ``[4, N * K]`` tensor (unpacks to x, y, w, h planes: on the
+    CPU an op on a contiguous plane costs ~1/5 of one on the stride-4 columns)."""
+    return boxes.permute(2, 0, 1).reshape(4, -1).contiguous()
+
+
 def inflate(boxes: torch.Tensor, r: float) -> torch.Tensor:
     """Grow ``[..., K, 4]`` rectangles by ``r`` on every side (Minkowski sum with a square of half-side r)."""
     if r == 0:
@@ -230,7 +236,7 @@ def _ray_cast_near(p: torch.Tensor, table: RayTable, boxes: torch.Tensor, max_ra
     t_wall = torch.minimum((bound[0] - pt[0]) * w_inv[0] + off[0], (bound[1] - pt[1]) * w_inv[1] + off[1])
     t_wall = t_wall.clamp_(min=0.0)  # [R, N]: + inf on an axis the ray does not move along
     qx, qy = pt[0].repeat_interleave(k), pt[1].repeat_interleave(k)  # [N * K]
-    bx, by, bw, bh = boxes.reshape(n * k, 4).t()
+    bx, by, bw, bh = box_planes(boxes)
     lo_x, lo_y = bx - qx, by - qy
     hi_x, hi_y = lo_x + bw, lo_y + bh
     gap = torch.maximum(torch.maximum(lo_x, -hi_x), torch.maximum(lo_y, -hi_y))

@@ -101,8 +101,7 @@ class _FlatStep(torch.nn.Module):
 
 def _aot_compiled(step: _FlatStep, args: tuple[torch.Tensor, ...], key: tuple) -> Callable:
     """``step`` compiled by AOTInductor (:func:`rsac_rl.envs.aot.aot_compiled`; ~15-20 s once, then from disk)."""
-    constants = (*step.tables.rays, step.tables.field, step.tables.headings)
-    path = aot.package_path("one_robot_step", key, constants, sources=(__name__,))
+    path = aot.package_path("one_robot_step", key, step.tables, sources=(__name__,))
     return aot.aot_compiled(step, args, key, path)
 
 

@@ -28,7 +28,15 @@ from dataclasses import dataclass
 
 import torch
 
-from rsac_rl.envs.geometry import RayTable, entry_time_xy, entry_xy, inflate, ray_cast_table, segment_goal_time
+from rsac_rl.envs.geometry import (
+    RayTable,
+    box_planes,
+    entry_time_xy,
+    entry_xy,
+    inflate,
+    ray_cast_table,
+    segment_goal_time,
+)
 
 __all__ = ["check_action", "displacement", "observation", "physics_step"]
 
@@ -72,11 +80,11 @@ def _move_obstacles(
     # a compiled kernel vectorises over all N * K pairs instead of K = 8 at a time)
     n, k = theta.shape
     ang = theta.reshape(-1) * (2 * math.pi)
-    x, y, w, h = _planes(xywh)
+    x, y, w, h = box_planes(xywh)
     vx = torch.minimum((x + ang.cos() * g.obstacle_speed).clamp(min=0.0), field[0] - w) - x
     vy = torch.minimum((y + ang.sin() * g.obstacle_speed).clamp(min=0.0), field[1] - h) - y
     points = (c.repeat_interleave(k) for c in (*p0.unbind(-1), *target.unbind(-1), *d.unbind(-1)))
-    planes = (*points, vx, vy, x, y, w, h, *(_planes(boxes) if boxes is not xywh else (x, y, w, h)))
+    planes = (*points, vx, vy, x, y, w, h, *(box_planes(boxes) if boxes is not xywh else (x, y, w, h)))
     if torch.compiler.is_compiling() or p0.device.type != "cpu":  # all pairs (one fused loop; no GPU sync)
         vx, vy, t_pair = _pair_step(*planes, robot_radius=g.robot_radius)
         t_hit = t_pair.reshape(n, k).amin(-1)
@@ -124,17 +132,12 @@ def _pair_step(*planes: torch.Tensor, robot_radius: float) -> tuple[torch.Tensor
     return vx, vy, entry_time_xy(px, py, dx - vx, dy - vy, bx, by, bw, bh)
 
 
-def _planes(boxes: torch.Tensor) -> torch.Tensor:
-    """``[N, K, 4]`` rectangles as one contiguous ``[4, N * K]`` tensor (unpacks to x, y, w, h planes)."""
-    return boxes.permute(2, 0, 1).reshape(4, -1).contiguous()
-
-
 def _static_hits(p0: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
     """First entry time ``[N]`` of the segments ``p0 + t d`` (``[N, 2]``) into any of the boxes
     ``[N, K, 4]`` (``inf``: none), on flat planes as in :func:`_move_obstacles`."""
     n, k = boxes.shape[:2]
     px, py, dx, dy = (c.repeat_interleave(k) for c in (*p0.unbind(-1), *d.unbind(-1)))
-    return entry_time_xy(px, py, dx, dy, *_planes(boxes)).reshape(n, k).amin(-1)
+    return entry_time_xy(px, py, dx, dy, *box_planes(boxes)).reshape(n, k).amin(-1)
 
 
 def check_action(action: torch.Tensor, n: int, num_headings: int | None) -> None:
