@@ -23,7 +23,9 @@ from pathlib import Path
 
 import torch
 
-KW = dict(dynamic=True, start="random", target="random", lidar_rays=16)
+sys.path.insert(0, str(Path(__file__).parent))
+from env_throughput import KW  # noqa: E402  (the same env config as the throughput benchmark)
+
 #: The default old commit (``make bench``): the last one before the near-pair culling and the episode pool.
 BEFORE_FAST_PATHS = "68909ad"
 
