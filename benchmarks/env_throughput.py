@@ -1,7 +1,7 @@
 """Env throughput (dynamic obstacles, random starts and targets, 16 lidar rays). Prints one JSON object:
 
 - ``field_env``: robot-steps/s of ``FieldEnv.step_and_maybe_reset`` (what a collector calls) at 1 and
-  4,096 robots, eager and with ``compile=True`` (the whole pure step in one ``torch.compile`` graph);
+  4,096 robots, eager and with ``compile=True`` (the whole pure step in one compiled graph: an AOTInductor package);
 - ``gym_one_robot``: steps/s of ``rsac_rl/AgriField-v0`` (eager, and ``compile=True``: the one-robot
   step compiled ahead of time by AOTInductor) vs ``benchmarks/numpy_field_env.py`` (a plain numpy
   one-robot env of the same field), measured interleaved, with their ratios and microseconds per step;

@@ -28,8 +28,9 @@ from rsac_rl.envs.reward import RewardConfig, step_reward
 
 __all__ = ["COMPILE_OPTIONS", "OUTPUT_KEYS", "STATE_KEYS", "StepConfig", "StepTables", "env_step"]
 
-#: Inductor options for ``torch.compile(env_step)``. Its tiling heuristics leave loops that read the obstacles'
-#: ``[N, K, 4]`` rows (stride 4) scalar; without them they are vectorised (4,096 robots: ~1.4x steps/s).
+#: Inductor options for the compiled ``env_step`` (AOTInductor or ``torch.compile``). Its tiling heuristics
+#: leave loops that read the obstacles' ``[N, K, 4]`` rows (stride 4) scalar; without them they are vectorised
+#: (4,096 robots: ~1.4x steps/s).
 COMPILE_OPTIONS = {"cpp.enable_tiling_heuristics": False}
 
 #: The state tensors; all but the last two are outputs of the env too.
