@@ -118,6 +118,9 @@ class Updater:
         self.td_error_fn = td_error_fn
         self.priority_key = getattr(getattr(loss_module, "tensor_keys", None), "priority", "td_error")
         self._params = [p for group in optimizer.param_groups for p in group["params"]]
+        # the first update starts from no gradient: pre-training's last backward leaves its gradients on the
+        # same parameters, and backward() adds to them (before 2026-12-17 the first RL update carried them)
+        optimizer.zero_grad(set_to_none=True)
         self.compile_mode = compile_mode
         self.compile_warmup = max(int(compile_warmup), 0)
         self._calls = 0

@@ -4,10 +4,11 @@ copy of every curve (``curves.json``, plots, tests)."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from tensordict import TensorDictBase
 
-__all__ = ["RunLogger", "episode_metrics"]
+__all__ = ["RunLogger", "episode_metrics", "shield_metrics"]
 
 
 class RunLogger:
@@ -45,4 +46,17 @@ def episode_metrics(data: TensorDictBase) -> dict[str, float]:
         "train/episode_reward": float(nxt["episode_reward"].squeeze(-1)[done].mean()),
         "train/success_rate": float(nxt["success"].squeeze(-1)[done].float().mean()),
         "train/collision_rate": float(nxt["collision"].squeeze(-1)[done].float().mean()),
+    }
+
+
+def shield_metrics(state: Any, data: TensorDictBase) -> dict[str, float]:
+    """The shield's share of replaced actions in a collector batch ``[N, T]`` and the run's cumulative counts
+    (added to ``state``'s, a :class:`~rsac_rl.training.state.TrainState`)."""
+    hit, unresolved = data["shield_intervention"], data["shield_unresolved"]
+    state.shield_interventions += int(hit.sum())
+    state.shield_unresolved += int(unresolved.sum())
+    return {
+        "train/shield_intervention_rate": float(hit.float().mean()),
+        "train/shield_interventions": state.shield_interventions,
+        "train/shield_unresolved": state.shield_unresolved,
     }

@@ -41,7 +41,15 @@ from rsac_rl.training.state import STATE_FILE
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FINGERPRINT_FILE", "REUSED_FILE", "find_reusable_run", "reuse_or_train", "reuse_run", "run_fingerprint"]
+__all__ = [
+    "FINGERPRINT_FILE",
+    "REUSED_FILE",
+    "find_reusable_run",
+    "link_or_copy",
+    "reuse_or_train",
+    "reuse_run",
+    "run_fingerprint",
+]
 
 FINGERPRINT_FILE = "fingerprint.json"
 REUSED_FILE = "reused.json"
@@ -86,13 +94,23 @@ def _named_files(cfg: DictConfig) -> dict[str, str]:
     }
 
 
-def run_fingerprint(cfg: DictConfig) -> dict[str, Any]:
+def _drop(container: dict[str, Any], dotted: str) -> None:
+    """Remove the key ``a.b.c`` from a nested dict (nothing when a level is missing)."""
+    *parents, last = dotted.split(".")
+    for key in parents:
+        container = container.get(key)  # type: ignore[assignment]
+        if not isinstance(container, dict):
+            return
+    container.pop(last, None)
+
+
+def run_fingerprint(cfg: DictConfig, drop: tuple[str, ...] = ()) -> dict[str, Any]:
     """``{"config", "files", "code", "torch", "packages", "cpu"}`` of a run's config (module docstring: the
-    tags and run-control keys are left out of the config's hash)."""
+    tags and run-control keys are left out of the config's hash, and so are the dotted keys ``drop``)."""
     container = OmegaConf.to_container(cfg, resolve=True)
     assert isinstance(container, dict)
-    for key in _RUN_CONTROL_KEYS:
-        container.pop(key, None)
+    for key in (*_RUN_CONTROL_KEYS, *drop):
+        _drop(container, key)
     config = hashlib.sha256(json.dumps(container, sort_keys=True, default=str).encode()).hexdigest()
     packages = {name: metadata.version(name) for name in _PACKAGES}
     return {
@@ -129,7 +147,7 @@ def find_reusable_run(root: str | Path, fingerprint: dict[str, Any], exclude: Pa
     return None
 
 
-def _link_or_copy(src: str, dst: str) -> str:
+def link_or_copy(src: str, dst: str) -> str:
     """Hard-link the checkpoints (``checkpoints/*.pt``: large, and only ever replaced by a rename, never
     written in place); copy everything else. A file already at ``dst`` (an interrupted copy) is replaced."""
     if os.path.lexists(dst):
@@ -165,9 +183,9 @@ def reuse_run(src: Path, dst: Path, fingerprint: dict[str, Any]) -> dict[str, An
         if item.name in (*_OWN_FILES, FINGERPRINT_FILE, REUSED_FILE) or item.name.endswith(".tmp"):
             continue
         if item.is_dir():
-            shutil.copytree(item, dst / item.name, dirs_exist_ok=True, copy_function=_link_or_copy)
+            shutil.copytree(item, dst / item.name, dirs_exist_ok=True, copy_function=link_or_copy)
         else:
-            _link_or_copy(str(item), str(dst / item.name))
+            link_or_copy(str(item), str(dst / item.name))
     _write_json(dst / REUSED_FILE, {"source": str(src.resolve()), "fingerprint": fingerprint})
     return json.loads((dst / "eval.json").read_text())
 

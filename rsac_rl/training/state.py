@@ -84,6 +84,13 @@ def load_state(run_dir: Path) -> dict[str, Any] | None:
     return torch.load(path, map_location="cpu", weights_only=False)
 
 
+def seed_everything(seed: int) -> None:
+    """Seed torch, numpy (TorchRL's prioritized sampler draws from numpy) and ``random``."""
+    torch.manual_seed(seed)
+    np.random.seed(seed % 2**32)
+    random.seed(seed)
+
+
 def rng_state(env_rng: torch.Generator) -> dict[str, Any]:
     """The global torch, numpy and ``random`` RNG states and the env generator's."""
     return {

@@ -40,14 +40,16 @@ from rsac_rl.evaluation.checkpoint import atomic_save, load_policy
 from rsac_rl.evaluation.env_record import eval_env_record
 from rsac_rl.evaluation.evaluate import evaluate, write_eval_json
 from rsac_rl.models.policy import GreedyNet
-from rsac_rl.training.logger import RunLogger, episode_metrics
+from rsac_rl.training.logger import RunLogger, episode_metrics, shield_metrics
 from rsac_rl.training.online_labels import OnlineExpertLabels
 from rsac_rl.training.quick_eval import quick_eval
+from rsac_rl.training.shared_pretraining import borrow_pretraining, lend_pretraining, shares_pretraining
 from rsac_rl.training.state import (
     TrainState,
     load_state,
     rng_state,
     save_state,
+    seed_everything,
     set_rng_state,
     truncate_csv_logs,
     truncate_history,
@@ -55,24 +57,13 @@ from rsac_rl.training.state import (
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Trainer", "make_env", "seed_everything"]
+__all__ = ["Trainer", "make_env"]
 
 
 def make_env(env_cfg: DictConfig, num_envs: int, seed: int, device: str = "cpu") -> TransformedEnv:
     """The training env: ``FieldEnv`` with ``InitTracker`` and ``RewardSum`` (``episode_reward``)."""
     base = FieldEnv(**env_kwargs(env_cfg, num_envs=num_envs, seed=seed, device=device))
     return TransformedEnv(base, Compose(InitTracker(), RewardSum()))
-
-
-def seed_everything(seed: int) -> None:
-    """Seed torch, numpy (TorchRL's prioritized sampler draws from numpy) and ``random``."""
-    import random
-
-    import numpy as np
-
-    torch.manual_seed(seed)
-    np.random.seed(seed % 2**32)
-    random.seed(seed)
 
 
 class Trainer:
@@ -108,12 +99,14 @@ class Trainer:
         self.resolved_cfg = OmegaConf.to_container(cfg, resolve=True)
         self.state = TrainState()
         self.demos: TensorDictBase | None = None
+        self.phase_metrics: list[dict[str, float]] = []  # what phase 1 logged besides its time
 
     # ------------------------------------------------------------------------------------------ phases
     def run(self) -> dict[str, Any]:
         """All phases in order; returns the ``eval.json`` content."""
-        self.expert_data()
-        self.pretrain()
+        if not self.borrow_pretraining():
+            self.expert_data()
+            self.pretrain()
         self.learn()
         return self.final_eval()
 
@@ -127,7 +120,8 @@ class Trainer:
             t0 = time.perf_counter()
             self.demos = self.collect_demos()
             atomic_save(self.demos, demo_file)  # a resumed run reuses them
-            self.logger.log({"time/expert_collect_s": time.perf_counter() - t0, "expert/frames": self.demos.numel()}, 0)
+            self.phase_metrics = [{"expert/frames": self.demos.numel()}]
+            self.logger.log({"time/expert_collect_s": time.perf_counter() - t0, **self.phase_metrics[0]}, 0)
 
     def collect_demos(self, behaviour: Any | None = None, seed_offset: int = 1000) -> TensorDictBase:
         """Load ``expert.dataset`` or collect demonstrations for this env config. Returns ``[N, T]``.
@@ -170,6 +164,27 @@ class Trainer:
             atomic_save(self.demos, self.ckpt_dir / "demos.pt")
         atomic_save(self.policy_record(0), self.ckpt_dir / "pretrained.pt")
         self.logger.log({**logs[-1], "time/pretrain_s": time.perf_counter() - t0}, 0)
+        if shares_pretraining(self.cfg):  # a source for runs that differ only in the RL phase
+            lend_pretraining(self.run_dir, self.cfg, [*self.phase_metrics, *logs], rng_state(self.base.rng))
+
+    def borrow_pretraining(self) -> bool:
+        """Phases 1-2 from a run below ``reuse_runs`` with the same pre-training config and code
+        (:mod:`~rsac_rl.training.shared_pretraining`): its demos, pre-trained networks and RNG states, the
+        metrics it logged. False (nothing done) when there is none or this run resumes."""
+        t0 = time.perf_counter()
+        lent = None if self.resumed is not None else borrow_pretraining(self.cfg, self.run_dir)
+        if lent is None:
+            return False
+        self.demos = lent.demos
+        self.algo.loss.load_state_dict(lent.record["loss"])
+        self.algo.load_extra_state(lent.record)
+        set_rng_state(lent.rng, self.base.rng)
+        first, *rest, last = lent.metrics
+        self.logger.log({"time/expert_collect_s": time.perf_counter() - t0, **first}, 0)
+        for metrics in rest:
+            self.logger.log(metrics, 0)
+        self.logger.log({**last, "time/pretrain_s": time.perf_counter() - t0}, 0)
+        return True
 
     def learn(self) -> None:
         """Phase 3: the RL learner loop (collector -> replay -> updates), checkpointing as it goes."""
@@ -314,7 +329,7 @@ class Trainer:
         s.frames += data.numel()
         metrics = episode_metrics(data)
         if "shield_intervention" in data.keys():  # algo.shield: count, log, and keep the replay's layout
-            metrics |= self._shield_metrics(data)
+            metrics |= shield_metrics(self.state, data)
             data = data.exclude("shield_intervention", "shield_unresolved")
         self.replay.extend(data if self.labels is None else self.labels(data))
         n_updates = int(data.numel() * a.utd_ratio) if s.frames >= cfg.collector.init_random_frames else 0
@@ -340,15 +355,6 @@ class Trainer:
             self.logger.log(metrics, s.frames)
         if s.iteration % cfg.checkpoint_interval == 0 or s.frames >= cfg.collector.total_frames:
             self.checkpoint()
-
-    def _shield_metrics(self, data: TensorDictBase) -> dict[str, float]:
-        """The shield's share of replaced actions in a batch ``[N, T]`` and the run's cumulative counts."""
-        s, hit, unresolved = self.state, data["shield_intervention"], data["shield_unresolved"]
-        s.shield_interventions += int(hit.sum())
-        s.shield_unresolved += int(unresolved.sum())
-        rate = float(hit.float().mean())
-        return {"train/shield_intervention_rate": rate, "train/shield_interventions": s.shield_interventions,
-                "train/shield_unresolved": s.shield_unresolved}  # fmt: skip
 
     def _elapsed(self) -> float:
         return self.state.elapsed_s + time.perf_counter() - self.t_start

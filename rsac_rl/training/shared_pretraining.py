@@ -1,0 +1,140 @@
+"""One pre-training shared by the runs whose configs differ only in the RL phase (``reuse_runs``).
+
+A grid's arms often start from the same expert experience and the same pre-training: n = 1, 5 and 10 of the
+n-step grid (the critics' pre-training regresses Monte-Carlo returns, the n-step targets come later), the
+ablation among moving obstacles against ``paper_dynamic`` at (500, 500), the 8-heading expert's arms against
+``expert_quality``. :mod:`~rsac_rl.training.reuse` copies a whole finished run of the same config; where
+there is none, a run with ``reuse_runs=DIR`` looks below ``DIR`` for a run whose pre-training had the same
+*pre-training fingerprint* and starts its RL phase from that run's demonstrations and pre-trained networks
+instead of collecting and pre-training again.
+
+The pre-training fingerprint is :func:`~rsac_rl.training.reuse.run_fingerprint` without the keys that only
+the RL phase and the evaluation read (:data:`RL_ONLY_KEYS`). A lending run writes, after its
+``checkpoints/pretrained.pt`` and (DAgger-grown) ``checkpoints/demos.pt``, the RNG states at the end of its
+pre-training (``checkpoints/pretraining_rng.pt``) and then ``pretraining.json`` (the fingerprint and the
+metrics its phases 1-2 logged) last, atomically: a run killed before that lends nothing. A borrowing run
+links (or copies) the two checkpoints into its own run dir, loads them and the RNG states, logs the same
+metrics and writes ``pretraining_reused.json`` naming its source; from there on it is the run its own
+pre-training would have given, bit for bit (``tests/test_shared_pretraining.py`` checks eval.json and curves
+of an n = 1 run that borrows from an n = 5 run against the same n = 1 run trained alone). Runs resumed from
+a ``state.pt`` reload their own pre-training and neither lend nor borrow.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import DictConfig
+from tensordict import TensorDictBase
+
+from rsac_rl.evaluation.checkpoint import atomic_save, atomic_write
+from rsac_rl.training.reuse import link_or_copy, run_fingerprint
+
+log = logging.getLogger(__name__)
+
+__all__ = ["PRETRAINING_FILE", "RL_ONLY_KEYS", "Pretraining", "borrow_pretraining", "lend_pretraining"]
+
+#: The lending run's record (fingerprint and phase 1-2 metrics), written last.
+PRETRAINING_FILE = "pretraining.json"
+#: A borrowing run's note of where its pre-training came from.
+BORROWED_FILE = "pretraining_reused.json"
+_RNG_FILE = "pretraining_rng.pt"
+_CHECKPOINTS = ("demos.pt", "pretrained.pt")
+#: Dotted config keys read only after pre-training (the RL phase, the evaluation, logging, checkpointing):
+#: runs that differ only in these share one pre-training.
+RL_ONLY_KEYS = (
+    "algo.n_step",
+    "algo.utd_ratio",
+    "algo.bc_weight",
+    "algo.bc_online",
+    "algo.target_update",
+    "algo.per_alpha",
+    "algo.per_beta",
+    "algo.parallel_update",
+    "collector.total_frames",
+    "eval",
+    "logger",
+    "checkpoint_interval",
+)
+
+
+@dataclass
+class Pretraining:
+    """A finished pre-training to start the RL phase from: ``demos`` ``[N, T]``, the ``pretrained.pt``
+    ``record`` (losses' networks, actor, extra state), the phase 1-2 ``metrics`` in logging order, the
+    ``rng`` states at its end (:func:`~rsac_rl.training.state.rng_state`) and the ``source`` run dir."""
+
+    demos: TensorDictBase
+    record: dict[str, Any]
+    metrics: list[dict[str, float]]
+    rng: dict[str, Any]
+    source: Path
+
+
+def pretraining_fingerprint(cfg: DictConfig) -> dict[str, Any]:
+    """:func:`~rsac_rl.training.reuse.run_fingerprint` of ``cfg`` without :data:`RL_ONLY_KEYS`."""
+    return run_fingerprint(cfg, drop=RL_ONLY_KEYS)
+
+
+def shares_pretraining(cfg: DictConfig) -> bool:
+    """Whether the run has a pre-training to lend or borrow (expert pre-training with steps) and a
+    ``reuse_runs`` directory to look in."""
+    a = cfg.algo
+    return bool(cfg.get("reuse_runs")) and bool(a.expert_pretrain) and int(a.pretrain_steps) > 0
+
+
+def lend_pretraining(run_dir: Path, cfg: DictConfig, metrics: list[dict[str, float]], rng: dict[str, Any]) -> None:
+    """Make ``run_dir``'s finished pre-training (its ``checkpoints/demos.pt`` and ``pretrained.pt`` are written)
+    a source: the RNG states, then :data:`PRETRAINING_FILE` last."""
+    atomic_save(rng, run_dir / "checkpoints" / _RNG_FILE)
+    record = {"fingerprint": pretraining_fingerprint(cfg), "metrics": metrics}
+    atomic_write(run_dir / PRETRAINING_FILE, lambda f: f.write((json.dumps(record, indent=1) + "\n").encode()))
+
+
+def _find_source(root: Path, fingerprint: dict[str, Any], exclude: Path) -> tuple[Path, dict[str, Any]] | None:
+    """The first run dir below ``root`` (sorted) whose :data:`PRETRAINING_FILE` has ``fingerprint`` and whose
+    checkpoints are there, with that record; None when there is none."""
+    for f in sorted(root.rglob(PRETRAINING_FILE)) if root.is_dir() else ():
+        run = f.parent
+        if run.resolve() == exclude.resolve():
+            continue
+        try:
+            record = json.loads(f.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        ckpt = run / "checkpoints"
+        if record.get("fingerprint") == fingerprint and all((ckpt / n).is_file() for n in (*_CHECKPOINTS, _RNG_FILE)):
+            return run, record
+    return None
+
+
+def borrow_pretraining(cfg: DictConfig, run_dir: Path) -> Pretraining | None:
+    """The pre-training of a run below ``cfg.reuse_runs`` with this config's pre-training fingerprint, its
+    checkpoints linked into ``run_dir/checkpoints`` and ``pretraining_reused.json`` written; None when there is
+    none (or the run has no pre-training to share)."""
+    if not shares_pretraining(cfg):
+        return None
+    fingerprint = pretraining_fingerprint(cfg)
+    found = _find_source(Path(cfg.reuse_runs), fingerprint, exclude=run_dir)
+    if found is None:
+        return None
+    src, record = found
+    ckpt = run_dir / "checkpoints"
+    ckpt.mkdir(parents=True, exist_ok=True)
+    for name in _CHECKPOINTS:
+        link_or_copy(str(src / "checkpoints" / name), str(ckpt / name))
+    note = {"source": str(src.resolve()), "fingerprint": fingerprint}
+    atomic_write(run_dir / BORROWED_FILE, lambda f: f.write((json.dumps(note, indent=1) + "\n").encode()))
+    log.info("pre-training from %s (the same pre-training config and code): not collected or pre-trained", src)
+    return Pretraining(
+        demos=torch.load(ckpt / "demos.pt", weights_only=False),
+        record=torch.load(ckpt / "pretrained.pt", weights_only=False),
+        metrics=record["metrics"],
+        rng=torch.load(src / "checkpoints" / _RNG_FILE, weights_only=False),
+        source=src,
+    )
