@@ -54,7 +54,7 @@ bench: $(STAMP)
 # moving obstacles and without expert experience at 40k frames), 5 seeds each: 210 runs, of which 25 repeat an
 # earlier grid's config and are copied from it (reuse_runs), ~5 h on 2 cores; fewer seeds: make paper ARGS="seed=0,1"
 GRIDS := paper_static paper_dynamic compare nstep ablation expert_quality mechanisms_headings ablation_dynamic \
-	ablation_no_expert
+	ablation_no_expert ablation_generalist
 # two jobs fill both cores: each run's update in one thread (algo.parallel_update=false: same numbers, ~4.5 %
 # less wall time for a pair of jobs than with two threads each, benchmarks/results/parallel_update_grid_fb792ec.json)
 LAUNCH ?= hydra/launcher=joblib hydra.launcher.n_jobs=2 algo.parallel_update=false

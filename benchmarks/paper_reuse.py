@@ -1,7 +1,10 @@
 """Which runs of ``make paper`` repeat an earlier grid's config (and are copied by ``reuse_runs`` instead of
-trained). Composes every job of every grid in the Makefile's order (each experiment's own sweep axes, 5 seeds),
-fingerprints it as ``rsac-train`` does (:func:`rsac_rl.training.reuse.run_fingerprint`) and prints one JSON
-object: per grid its runs, how many are copies and of which grid. No training.
+trained), and which of the trained ones start from an earlier run's pre-training (``reuse_runs`` too:
+:mod:`rsac_rl.training.shared_pretraining`). Composes every job of every grid in the Makefile's order (each
+experiment's own sweep axes, 5 seeds), fingerprints it as ``rsac-train`` does
+(:func:`rsac_rl.training.reuse.run_fingerprint`, :func:`~rsac_rl.training.shared_pretraining.pretraining_fingerprint`)
+and prints one JSON object: per grid its runs, how many are copies and of which grid, how many borrow a
+pre-training and how many pre-train. No training.
 
     python benchmarks/paper_reuse.py
 """
@@ -20,6 +23,7 @@ from omegaconf import OmegaConf
 
 from rsac_rl.configs import conf_dir, register_configs
 from rsac_rl.training.reuse import run_fingerprint
+from rsac_rl.training.shared_pretraining import pretraining_fingerprint
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -44,22 +48,34 @@ def grid_jobs(grid: str) -> list[list[str]]:
 def main() -> None:
     register_configs()
     seen: dict[str, str] = {}  # config hash -> the grid that ran it first
+    pretrained: set[str] = set()  # pre-training config hashes of the runs trained so far
     out: dict = {"benchmark": "paper_reuse", "grids": {}}
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
         for grid in make_paper_grids():
             sources: Counter = Counter()
+            phases: Counter = Counter()  # of the trained runs: "pretrains", "borrows", "no_pretraining"
             jobs = grid_jobs(grid)
             for overrides in jobs:
-                key = run_fingerprint(compose("config", overrides=overrides))["config"]
+                cfg = compose("config", overrides=overrides)
+                key = run_fingerprint(cfg)["config"]
                 if key in seen:
                     sources[seen[key]] += 1
-                else:
-                    seen[key] = grid
-            out["grids"][grid] = {"runs": len(jobs), "copies": sum(sources.values()), "copied_from": dict(sources)}
+                    continue
+                seen[key] = grid
+                if not (cfg.algo.expert_pretrain and cfg.algo.pretrain_steps > 0):
+                    phases["no_pretraining"] += 1
+                    continue
+                pre = pretraining_fingerprint(cfg)["config"]
+                phases["borrows" if pre in pretrained else "pretrains"] += 1
+                pretrained.add(pre)
+            copies = sum(sources.values())
+            out["grids"][grid] = {"runs": len(jobs), "copies": copies, "copied_from": dict(sources), **phases}
     grids = out["grids"].values()
     out["runs"] = sum(g["runs"] for g in grids)
     out["copies"] = sum(g["copies"] for g in grids)
     out["trained"] = out["runs"] - out["copies"]
+    for phase in ("pretrains", "borrows", "no_pretraining"):
+        out[phase] = sum(g.get(phase, 0) for g in grids)
     print(json.dumps(out, indent=1))
 
 

@@ -39,12 +39,15 @@ def test_fingerprints_of_make_papers_overlapping_grids():
     # what changes the computation changes the fingerprint
     assert fingerprint("+experiment=ablation", "+arm=full", "seed=4")["config"] != full["config"]
     assert fingerprint("+experiment=nstep", "algo.n_step=10", "seed=3")["config"] != full["config"]
-    assert fingerprint("+experiment=expert_quality", "expert.kind=exact", "seed=3")["config"] != full["config"]
+    assert fingerprint("+experiment=expert_quality", "expert.kind=bug", "seed=3")["config"] != full["config"]
     assert fingerprint("+experiment=ablation", "+arm=full", "seed=3", "threads=2")["config"] != full["config"]
-    # an evaluation of the pre-trained policy is another output: not a copy of paper_static's run
-    assert fingerprint("+experiment=expert_quality", "expert.kind=exact", "seed=3") != fingerprint(
-        "+experiment=paper_static", "env.target=[500,500]", "seed=3"
+    # every 12k-frame grid evaluates its pre-trained policy too, so expert_quality's exact arm is paper_static's
+    # run; without that evaluation it is another output
+    assert fingerprint("+experiment=expert_quality", "expert.kind=exact", "seed=3") == full
+    assert fingerprint("+experiment=ablation_dynamic", "+arm=full", "seed=3") == fingerprint(
+        "+experiment=paper_dynamic", "env.target=[500,500]", "seed=3"
     )
+    assert fingerprint("+experiment=ablation", "+arm=full", "seed=3", "eval.pretrained=false") != full
     assert set(full) == {"config", "files", "code", "torch", "packages", "cpu"}
 
 
@@ -62,7 +65,7 @@ def test_every_make_paper_grid_composes():
     behind ``make test-slow``)."""
     paper_reuse = _paper_reuse()
     grids = paper_reuse.make_paper_grids()
-    assert len(grids) == 9 and grids[0] == "paper_static" and grids[-1] == "ablation_no_expert"
+    assert len(grids) == 10 and grids[0] == "paper_static" and grids[-1] == "ablation_generalist"
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
         for grid in grids:
             jobs = paper_reuse.grid_jobs(grid)
@@ -72,8 +75,8 @@ def test_every_make_paper_grid_composes():
                 assert cfg.experiment == grid and cfg.seed in (0, 4)
 
 
-@pytest.mark.slow  # composes all 210 jobs: ~40 s
-def test_25_of_make_papers_210_runs_are_repeats():
+@pytest.mark.slow  # composes all 230 jobs: ~45 s
+def test_35_of_make_papers_230_runs_are_repeats():
     """The repeats README and Makefile name are what ``benchmarks/paper_reuse.py`` finds."""
     paper_reuse = _paper_reuse()
     seen, copies, runs = set(), 0, 0
@@ -83,7 +86,7 @@ def test_25_of_make_papers_210_runs_are_repeats():
                 key = run_fingerprint(compose("config", overrides=overrides))["config"]
                 copies, runs = copies + (key in seen), runs + 1
                 seen.add(key)
-    assert (runs, copies) == (210, 25)
+    assert (runs, copies) == (230, 35)
 
 
 def test_a_run_of_the_same_config_and_code_is_copied_not_trained(tmp_path):

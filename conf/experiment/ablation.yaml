@@ -5,6 +5,8 @@
 experiment: ablation   # tag: rsac-report groups runs by (experiment, arm); the arm tag comes from conf/arm/ (+arm=...)
 collector:
   total_frames: 12000
+eval:
+  pretrained: true   # eval_pretrained.json: the policy before RL (as every 12k-frame grid: copies stay copies)
 hydra:
   sweep:
     dir: multirun/ablation/${now:%Y-%m-%d_%H-%M-%S}

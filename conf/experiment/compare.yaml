@@ -6,6 +6,8 @@ experiment: compare   # tag: rsac-report groups runs by (experiment, arm)
 arm: ${algo.name}   # the sweep's algorithm axis: dqn | d3qn | rsac (env static/dynamic is the report's section)
 collector:
   total_frames: 12000
+eval:
+  pretrained: true   # eval_pretrained.json: the policy before RL (as every 12k-frame grid: copies stay copies)
 hydra:
   sweep:
     dir: multirun/compare/${now:%Y-%m-%d_%H-%M-%S}

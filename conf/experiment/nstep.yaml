@@ -5,6 +5,8 @@ experiment: nstep   # tag: rsac-report groups runs by (experiment, arm)
 arm: n_step=${algo.n_step}   # the sweep's n-step axis: n_step=1 | n_step=5 | n_step=10
 collector:
   total_frames: 12000
+eval:
+  pretrained: true   # eval_pretrained.json: the policy before RL (as every 12k-frame grid: copies stay copies)
 hydra:
   sweep:
     dir: multirun/nstep/${now:%Y-%m-%d_%H-%M-%S}

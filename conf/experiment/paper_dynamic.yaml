@@ -8,6 +8,7 @@ defaults:
   - override /env: dynamic
 eval:
   episodes: 100           # dynamic fields: 100 seeded episodes per target
+  pretrained: true        # eval_pretrained.json: the policy before RL (ablation_dynamic's Full arm is this run)
 collector:
   total_frames: 12000
 hydra:

@@ -8,6 +8,8 @@ defaults:
   - override /env: static
 collector:
   total_frames: 12000
+eval:
+  pretrained: true   # eval_pretrained.json: the policy before RL (RL's change; expert_quality's exact arm is this run)
 hydra:
   sweep:
     dir: multirun/paper_static/${now:%Y-%m-%d_%H-%M-%S}
