@@ -11,6 +11,10 @@ per-seed change RL made (after RL - pre-trained).
 one expert, four arms), each with the per-seed difference of its after-RL ratio from the ``--reference`` arm's
 (paired by seed: the same seed gives the same demonstrations).
 
+``--row KEY``: the eval.json row to tabulate (default: the first; e.g. ``--row random`` for the random
+start/target pairs of ``+experiment=ablation_generalist``, where success and SPL are the figures that move: their
+CIs and RL's change in them are given too, and the expert's ratio is left out).
+
 ``--expert-json``: a ``benchmarks/expert_quality.py`` result holding each kind's ratio (else the expert is
 evaluated here, one deterministic episode per kind, as ``rsac-eval policy=expert expert.kind=KIND`` would).
 """
@@ -54,6 +58,7 @@ def main() -> None:
     parser.add_argument("--expert-json", type=Path, default=None)
     parser.add_argument("--group", choices=("expert", "arm"), default="expert", help="one row per expert kind or arm")
     parser.add_argument("--reference", default=None, help="with --group arm: the arm the others are compared to")
+    parser.add_argument("--row", default=None, help="the eval.json row (target key) to tabulate; default: the first")
     args = parser.parse_args()
     runs: dict[str, list[dict]] = defaultdict(list)
     cfgs: dict[str, dict] = {}
@@ -62,9 +67,9 @@ def main() -> None:
         cfg = OmegaConf.to_container(OmegaConf.load(run / ".hydra" / "config.yaml"), resolve=True)
         kind = cfg["expert"]["kind"] if args.group == "expert" else cfg.get("arm") or "untagged"
         after = json.loads(ev.read_text())["targets"]
-        key = next(iter(after))
+        key = args.row or next(iter(after))
         pre_file = run / "eval_pretrained.json"  # absent without eval.pretrained=true (or without pre-training)
-        none = {key: {"optimality_ratio": None, "success_rate": None}}
+        none = {key: {"optimality_ratio": None, "success_rate": None, "spl": None}}
         before = json.loads(pre_file.read_text())["targets"] if pre_file.is_file() else none
         runs[kind].append({"seed": cfg["seed"], "after": after[key], "before": before[key], "target": key})
         cfgs[kind] = cfg
@@ -73,9 +78,11 @@ def main() -> None:
     out["kinds"] = {}
     ratios: dict[str, float] = {}
     for kind, rows in runs.items():
-        target = [float(v) for v in rows[0]["target"].split(",")]
         expert = cfgs[kind]["expert"]["kind"]
-        if expert not in ratios:
+        if rows[0]["target"] == "random":  # many pairs: no one expert episode to compare with
+            ratios[expert] = None  # type: ignore[assignment]
+        elif expert not in ratios:
+            target = [float(v) for v in rows[0]["target"].split(",")]
             known = given[expert]["summary"]["ratio_500_500"] if expert in given else None
             ratios[expert] = known if known is not None else expert_ratio(expert, target, cfgs[kind])
         ratio = ratios[expert]
@@ -90,12 +97,19 @@ def main() -> None:
             "after_rl_ratio": ci(post),
             "after_rl_ratio_runs": sum(p is not None for p in post),  # runs that reached the target
             "rl_change": ci(change),
-            "after_rl_shorter_than_expert": sum(p is not None and p < ratio for p in post),
+            "after_rl_shorter_than_expert": None if ratio is None else sum(p is not None and p < ratio for p in post),
             "after_rl_shorter_than_pretrained": sum(c < 0 for c in change),
             "pretrained_success": [r["before"]["success_rate"] for r in rows],
             "after_rl_success": [r["after"]["success_rate"] for r in rows],
             "per_seed": {"pretrained": pre, "after_rl": post},
         }
+        for metric in ("success_rate", "spl"):
+            a = [r["before"].get(metric) for r in rows]
+            b = [r["after"].get(metric) for r in rows]
+            out["kinds"][kind][f"pretrained_{metric}"] = ci(a)
+            out["kinds"][kind][f"after_rl_{metric}"] = ci(b)
+            change = [y - x for x, y in zip(a, b, strict=True) if None not in (x, y)]
+            out["kinds"][kind][f"rl_change_{metric}"] = ci(change)
     if args.reference is not None:
         ref = {r["seed"]: r["after"]["optimality_ratio"] for r in runs[args.reference]}
         for kind, rows in runs.items():
@@ -103,6 +117,10 @@ def main() -> None:
             diff = [a - b for a, b in pairs if a is not None and b is not None]  # seeds where both arrived
             if kind != args.reference and diff:
                 out["kinds"][kind][f"after_rl_minus_{args.reference}"] = ci(diff)
+            ref_success = {r["seed"]: r["after"]["success_rate"] for r in runs[args.reference]}
+            success = [r["after"]["success_rate"] - ref_success[r["seed"]] for r in rows if r["seed"] in ref_success]
+            if kind != args.reference and success:
+                out["kinds"][kind][f"after_rl_success_minus_{args.reference}"] = ci(success)
     print(json.dumps(out, indent=1))
 
 
