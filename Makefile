@@ -51,8 +51,9 @@ bench: $(STAMP)
 	done
 
 # the paper's grids (Tables 3-7), then issue 15's (expert quality; the ablation with the 8-heading expert, among
-# moving obstacles and without expert experience at 40k frames), 5 seeds each: 210 runs, of which 25 repeat an
-# earlier grid's config and are copied from it (reuse_runs), ~5 h on 2 cores; fewer seeds: make paper ARGS="seed=0,1"
+# moving obstacles, without expert experience at 40k frames and for random start/target pairs), 5 seeds each:
+# 230 runs, of which 35 repeat an earlier grid's config and are copied from it and 45 start from an earlier run's
+# pre-training (reuse_runs; benchmarks/paper_reuse.py); fewer seeds: make paper ARGS="seed=0,1"
 GRIDS := paper_static paper_dynamic compare nstep ablation expert_quality mechanisms_headings ablation_dynamic \
 	ablation_no_expert ablation_generalist
 # two jobs fill both cores: each run's update in one thread (algo.parallel_update=false: same numbers, ~4.5 %

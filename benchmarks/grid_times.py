@@ -7,8 +7,9 @@ A run's start is the mtime of its ``.hydra/overrides.yaml`` (written when the jo
 grid rewrites it, so its wall time then counts from the last start); its end the mtime of its ``eval.json``.
 Run dirs are found at any depth below the sweep dir. Runs without an ``eval.json`` count as unfinished; runs
 copied from an earlier grid (``reused.json``, ``reuse_runs``) count as ``reused`` and their ``train_wall_s`` (the
-source's) is left out of the sum and the median. With two jobs in parallel the wall time is about half the sum of
-the runs' times.
+source's) is left out of the sums and the medians; runs that started from another run's pre-training
+(``pretraining_reused.json``) count as ``borrowed_pretraining``, their times summed apart
+(``borrowing_run_*``). With two jobs in parallel the wall time is about half the sum of the runs' times.
 """
 
 from __future__ import annotations
@@ -28,16 +29,22 @@ def grid_times(sweep: Path) -> dict[str, object]:
     starts = [(r / ".hydra" / "overrides.yaml").stat().st_mtime for r in runs]
     ends = [(r / "eval.json").stat().st_mtime for r in done]
     reused = [r for r in done if (r / "reused.json").is_file()]
-    walls = [json.loads((r / "eval.json").read_text()).get("train_wall_s") for r in done if r not in reused]
-    walls = [w for w in walls if isinstance(w, int | float)]
-    return {
+    trained = [r for r in done if r not in reused]
+    borrowed = {r for r in trained if (r / "pretraining_reused.json").is_file()}
+    out: dict[str, object] = {
         "runs": len(runs),
         "finished": len(done),
         "reused": len(reused),
+        "borrowed_pretraining": len(borrowed),
         "wall_min": round((max(ends) - min(starts)) / 60, 1) if ends else None,
-        "run_train_wall_s_sum": round(sum(walls), 1),
-        "run_train_wall_s_median": round(statistics.median(walls), 1) if walls else None,
     }
+    for name, group in (("run", [r for r in trained if r not in borrowed]), ("borrowing_run", sorted(borrowed))):
+        walls = [json.loads((r / "eval.json").read_text()).get("train_wall_s") for r in group]
+        walls = [w for w in walls if isinstance(w, int | float)]
+        if walls or name == "run":
+            out[f"{name}_train_wall_s_sum"] = round(sum(walls), 1)
+            out[f"{name}_train_wall_s_median"] = round(statistics.median(walls), 1) if walls else None
+    return out
 
 
 def main() -> None:

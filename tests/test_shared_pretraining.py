@@ -7,6 +7,7 @@ import json
 import os
 from pathlib import Path
 
+import torch
 from fixtures.budgets import tiny_overrides
 from hydra import compose, initialize_config_dir
 from smoke import run_cli
@@ -67,6 +68,10 @@ def test_a_run_that_borrows_a_pretraining_ends_as_if_it_had_its_own(tmp_path):
     assert note["source"] == str(lender.resolve())
     assert os.path.samefile(borrower / "checkpoints" / "demos.pt", lender / "checkpoints" / "demos.pt")
     assert "not collected or pre-trained" in (borrower / "train.log").read_text()
+    # its pretrained.pt: the lender's networks under its own config
+    own, lent = (torch.load(r / "checkpoints" / "pretrained.pt", weights_only=False) for r in (borrower, lender))
+    assert own["cfg"]["algo"]["n_step"] == 1 and lent["cfg"]["algo"]["n_step"] == 5
+    assert all(torch.equal(own["loss"][k], lent["loss"][k]) for k in lent["loss"])
     # bit for bit the n = 1 run trained alone: final evaluation, every curve (pre-training losses included)
     ev = [json.loads((r / "eval.json").read_text()) for r in (borrower, alone, lender)]
     for e in ev:
@@ -80,3 +85,8 @@ def test_a_run_that_borrows_a_pretraining_ends_as_if_it_had_its_own(tmp_path):
     assert not (other / "pretraining_reused.json").exists() and (other / "pretraining.json").is_file()
     train(runs / "n1", "algo.n_step=1", f"reuse_runs={runs}", "collector.total_frames=256")
     assert "resumed from" in (borrower / "train.log").read_text()
+    # a lender's run dir started over with another pre-training is no source of the old one any more
+    train(runs / "n5", "algo.n_step=5", "algo.pretrain_lr=1e-3", "resume=false")
+    assert not (lender / "pretraining.json").exists()
+    late = train(runs / "late", "algo.n_step=10", f"reuse_runs={runs}")
+    assert not (late / "pretraining_reused.json").exists() and (late / "pretraining.json").is_file()

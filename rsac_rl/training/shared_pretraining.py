@@ -13,11 +13,13 @@ the RL phase and the evaluation read (:data:`RL_ONLY_KEYS`). A lending run write
 ``checkpoints/pretrained.pt`` and (DAgger-grown) ``checkpoints/demos.pt``, the RNG states at the end of its
 pre-training (``checkpoints/pretraining_rng.pt``) and then ``pretraining.json`` (the fingerprint and the
 metrics its phases 1-2 logged) last, atomically: a run killed before that lends nothing. A borrowing run
-links (or copies) the two checkpoints into its own run dir, loads them and the RNG states, logs the same
-metrics and writes ``pretraining_reused.json`` naming its source; from there on it is the run its own
-pre-training would have given, bit for bit (``tests/test_shared_pretraining.py`` checks eval.json and curves
+links (or copies) the demos into its own run dir, loads them, the pre-trained networks and the RNG states,
+saves its own ``pretrained.pt`` (the same networks, its own config), logs the same metrics (the ``time/*``
+ones hold its loading time) and writes ``pretraining_reused.json`` naming its source; from there on it is the
+run its own pre-training would have given, bit for bit (``tests/test_shared_pretraining.py`` checks eval.json and curves
 of an n = 1 run that borrows from an n = 5 run against the same n = 1 run trained alone). Runs resumed from
-a ``state.pt`` reload their own pre-training and neither lend nor borrow.
+a ``state.pt`` reload their own pre-training and neither lend nor borrow; a run dir that collects anew
+(``resume=false``, or a crash before its first ``state.pt``) drops its old records first.
 """
 
 from __future__ import annotations
@@ -37,7 +39,14 @@ from rsac_rl.training.reuse import link_or_copy, run_fingerprint
 
 log = logging.getLogger(__name__)
 
-__all__ = ["PRETRAINING_FILE", "RL_ONLY_KEYS", "Pretraining", "borrow_pretraining", "lend_pretraining"]
+__all__ = [
+    "PRETRAINING_FILE",
+    "RL_ONLY_KEYS",
+    "Pretraining",
+    "borrow_pretraining",
+    "forget_pretraining",
+    "lend_pretraining",
+]
 
 #: The lending run's record (fingerprint and phase 1-2 metrics), written last.
 PRETRAINING_FILE = "pretraining.json"
@@ -45,6 +54,8 @@ PRETRAINING_FILE = "pretraining.json"
 BORROWED_FILE = "pretraining_reused.json"
 _RNG_FILE = "pretraining_rng.pt"
 _CHECKPOINTS = ("demos.pt", "pretrained.pt")
+#: What makes a run dir a lender or a borrower; removed when the run dir starts a fresh phase 1.
+_RECORDS = (PRETRAINING_FILE, BORROWED_FILE, f"checkpoints/{_RNG_FILE}")
 #: Dotted config keys read only after pre-training (the RL phase, the evaluation, logging, checkpointing):
 #: runs that differ only in these share one pre-training.
 RL_ONLY_KEYS = (
@@ -88,6 +99,13 @@ def shares_pretraining(cfg: DictConfig) -> bool:
     return bool(cfg.get("reuse_runs")) and bool(a.expert_pretrain) and int(a.pretrain_steps) > 0
 
 
+def forget_pretraining(run_dir: Path) -> None:
+    """Remove ``run_dir``'s lender and borrower records (a run dir that starts over collects and pre-trains
+    anew: until it lends again it is no source, so no run borrows its new demos with its old weights)."""
+    for name in _RECORDS:
+        (run_dir / name).unlink(missing_ok=True)
+
+
 def lend_pretraining(run_dir: Path, cfg: DictConfig, metrics: list[dict[str, float]], rng: dict[str, Any]) -> None:
     """Make ``run_dir``'s finished pre-training (its ``checkpoints/demos.pt`` and ``pretrained.pt`` are written)
     a source: the RNG states, then :data:`PRETRAINING_FILE` last."""
@@ -115,8 +133,9 @@ def _find_source(root: Path, fingerprint: dict[str, Any], exclude: Path) -> tupl
 
 def borrow_pretraining(cfg: DictConfig, run_dir: Path) -> Pretraining | None:
     """The pre-training of a run below ``cfg.reuse_runs`` with this config's pre-training fingerprint, its
-    checkpoints linked into ``run_dir/checkpoints`` and ``pretraining_reused.json`` written; None when there is
-    none (or the run has no pre-training to share)."""
+    demos linked (or copied) into ``run_dir/checkpoints`` and ``pretraining_reused.json`` written; None when
+    there is none (or the run has no pre-training to share). The caller saves its own ``pretrained.pt`` (the
+    record with its own config)."""
     if not shares_pretraining(cfg):
         return None
     fingerprint = pretraining_fingerprint(cfg)
@@ -126,14 +145,13 @@ def borrow_pretraining(cfg: DictConfig, run_dir: Path) -> Pretraining | None:
     src, record = found
     ckpt = run_dir / "checkpoints"
     ckpt.mkdir(parents=True, exist_ok=True)
-    for name in _CHECKPOINTS:
-        link_or_copy(str(src / "checkpoints" / name), str(ckpt / name))
+    link_or_copy(str(src / "checkpoints" / "demos.pt"), str(ckpt / "demos.pt"))
     note = {"source": str(src.resolve()), "fingerprint": fingerprint}
     atomic_write(run_dir / BORROWED_FILE, lambda f: f.write((json.dumps(note, indent=1) + "\n").encode()))
     log.info("pre-training from %s (the same pre-training config and code): not collected or pre-trained", src)
     return Pretraining(
         demos=torch.load(ckpt / "demos.pt", weights_only=False),
-        record=torch.load(ckpt / "pretrained.pt", weights_only=False),
+        record=torch.load(src / "checkpoints" / "pretrained.pt", weights_only=False),
         metrics=record["metrics"],
         rng=torch.load(src / "checkpoints" / _RNG_FILE, weights_only=False),
         source=src,

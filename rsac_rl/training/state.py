@@ -92,13 +92,16 @@ def seed_everything(seed: int) -> None:
 
 
 def rng_state(env_rng: torch.Generator) -> dict[str, Any]:
-    """The global torch, numpy and ``random`` RNG states and the env generator's."""
-    return {
+    """The global torch, numpy and ``random`` RNG states and the env generator's (and CUDA's, where there is one)."""
+    state = {
         "torch": torch.get_rng_state(),
         "numpy": np.random.get_state(),
         "random": random.getstate(),
         "env": env_rng.get_state(),
     }
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
 
 
 def set_rng_state(state: dict[str, Any], env_rng: torch.Generator) -> None:
@@ -107,6 +110,8 @@ def set_rng_state(state: dict[str, Any], env_rng: torch.Generator) -> None:
     np.random.set_state(state["numpy"])
     random.setstate(state["random"])
     env_rng.set_state(state["env"])
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
 
 
 def truncate_csv_logs(log_dir: Path, max_step: int) -> int:

@@ -40,10 +40,10 @@ from rsac_rl.evaluation.checkpoint import atomic_save, load_policy
 from rsac_rl.evaluation.env_record import eval_env_record
 from rsac_rl.evaluation.evaluate import evaluate, write_eval_json
 from rsac_rl.models.policy import GreedyNet
+from rsac_rl.training import shared_pretraining as shared
 from rsac_rl.training.logger import RunLogger, episode_metrics, shield_metrics
 from rsac_rl.training.online_labels import OnlineExpertLabels
 from rsac_rl.training.quick_eval import quick_eval
-from rsac_rl.training.shared_pretraining import borrow_pretraining, lend_pretraining, shares_pretraining
 from rsac_rl.training.state import (
     TrainState,
     load_state,
@@ -118,6 +118,7 @@ class Trainer:
             self.demos = torch.load(demo_file, weights_only=False)
         elif a.expert_pretrain or a.expert_ratio > 0:
             t0 = time.perf_counter()
+            shared.forget_pretraining(self.run_dir)  # an earlier pre-training in this run dir is no source any more
             self.demos = self.collect_demos()
             atomic_save(self.demos, demo_file)  # a resumed run reuses them
             self.phase_metrics = [{"expert/frames": self.demos.numel()}]
@@ -164,20 +165,21 @@ class Trainer:
             atomic_save(self.demos, self.ckpt_dir / "demos.pt")
         atomic_save(self.policy_record(0), self.ckpt_dir / "pretrained.pt")
         self.logger.log({**logs[-1], "time/pretrain_s": time.perf_counter() - t0}, 0)
-        if shares_pretraining(self.cfg):  # a source for runs that differ only in the RL phase
-            lend_pretraining(self.run_dir, self.cfg, [*self.phase_metrics, *logs], rng_state(self.base.rng))
+        if shared.shares_pretraining(self.cfg):  # a source for runs that differ only in the RL phase
+            shared.lend_pretraining(self.run_dir, self.cfg, [*self.phase_metrics, *logs], rng_state(self.base.rng))
 
     def borrow_pretraining(self) -> bool:
         """Phases 1-2 from a run below ``reuse_runs`` with the same pre-training config and code
         (:mod:`~rsac_rl.training.shared_pretraining`): its demos, pre-trained networks and RNG states, the
         metrics it logged. False (nothing done) when there is none or this run resumes."""
         t0 = time.perf_counter()
-        lent = None if self.resumed is not None else borrow_pretraining(self.cfg, self.run_dir)
+        lent = None if self.resumed is not None else shared.borrow_pretraining(self.cfg, self.run_dir)
         if lent is None:
             return False
         self.demos = lent.demos
         self.algo.loss.load_state_dict(lent.record["loss"])
         self.algo.load_extra_state(lent.record)
+        atomic_save({**lent.record, "cfg": self.resolved_cfg}, self.ckpt_dir / "pretrained.pt")
         set_rng_state(lent.rng, self.base.rng)
         first, *rest, last = lent.metrics
         self.logger.log({"time/expert_collect_s": time.perf_counter() - t0, **first}, 0)
