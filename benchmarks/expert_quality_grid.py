@@ -71,7 +71,9 @@ def main() -> None:
         pre_file = run / "eval_pretrained.json"  # absent without eval.pretrained=true (or without pre-training)
         none = {key: {"optimality_ratio": None, "success_rate": None, "spl": None}}
         before = json.loads(pre_file.read_text())["targets"] if pre_file.is_file() else none
-        runs[kind].append({"seed": cfg["seed"], "after": after[key], "before": before[key], "target": key})
+        reached = [sum(r.get("success_rate") == 1.0 for k, r in t.items() if k != "random") for t in (before, after)]
+        runs[kind].append({"seed": cfg["seed"], "after": after[key], "before": before[key], "target": key,
+                           "fixed_targets_reached": reached})  # fmt: skip
         cfgs[kind] = cfg
     given = json.loads(args.expert_json.read_text())["kinds"] if args.expert_json else {}
     out: dict = {"benchmark": "expert_quality_grid", "sweep": [str(p) for p in args.sweep], "group": args.group}
@@ -103,7 +105,9 @@ def main() -> None:
             "after_rl_success": [r["after"]["success_rate"] for r in rows],
             "per_seed": {"pretrained": pre, "after_rl": post},
         }
-        for metric in ("success_rate", "spl"):
+        if len(after) > 1:  # other rows: how many fixed targets each seed reached (success 1.0), before / after RL
+            out["kinds"][kind]["fixed_targets_reached"] = [r["fixed_targets_reached"] for r in rows]
+        for metric in ("success_rate", "spl", "collision_rate"):
             a = [r["before"].get(metric) for r in rows]
             b = [r["after"].get(metric) for r in rows]
             out["kinds"][kind][f"pretrained_{metric}"] = ci(a)
