@@ -287,11 +287,15 @@ def _executed_moves_match(data, env: FieldEnv) -> None:
 
 
 @pytest.mark.parametrize("groups", [[], ["env.action=discrete"], ["algo=dqn"]], ids=["sac", "discrete_sac", "dqn"])
-def test_shielded_collection_stores_the_executed_action(tmp_path, groups):
+def test_shielded_collection_stores_the_executed_action(tmp_path, groups, monkeypatch):
+    import rsac_rl.training.trainer as trainer_module
+
     trainer = Trainer(_cfg(*groups, "algo.shield=true"), tmp_path)
     seen = []
-    count = trainer._shield_metrics
-    trainer._shield_metrics = lambda data: (seen.append(data.clone()), count(data))[1]
+    count = trainer_module.shield_metrics
+    monkeypatch.setattr(
+        trainer_module, "shield_metrics", lambda state, data: (seen.append(data.clone()), count(state, data))[1]
+    )
     trainer.expert_data()
     trainer.pretrain()
     trainer.learn()
