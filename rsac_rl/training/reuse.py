@@ -45,10 +45,13 @@ __all__ = [
     "FINGERPRINT_FILE",
     "REUSED_FILE",
     "find_reusable_run",
+    "find_run",
     "link_or_copy",
+    "read_json",
     "reuse_or_train",
     "reuse_run",
     "run_fingerprint",
+    "write_json",
 ]
 
 FINGERPRINT_FILE = "fingerprint.json"
@@ -123,12 +126,24 @@ def run_fingerprint(cfg: DictConfig, drop: tuple[str, ...] = ()) -> dict[str, An
     }
 
 
-def _read_json(path: Path) -> dict[str, Any] | None:
+def read_json(path: Path) -> dict[str, Any] | None:
     """The content of a JSON file, or None when it is missing or unreadable."""
     try:
         return json.loads(path.read_text())
     except (OSError, json.JSONDecodeError):
         return None
+
+
+def find_run(
+    root: Path, record_file: str, accept: Callable[[Path, dict[str, Any]], bool], exclude: Path
+) -> tuple[Path, dict[str, Any]] | None:
+    """The first run dir below ``root`` (sorted by path), other than ``exclude``, whose readable
+    ``record_file`` makes ``accept(run_dir, record)`` true, with that record; None when there is none."""
+    for f in sorted(root.rglob(record_file)) if root.is_dir() else ():
+        run, record = f.parent, read_json(f)
+        if record is not None and run.resolve() != exclude.resolve() and accept(run, record):
+            return run, record
+    return None
 
 
 def find_reusable_run(root: str | Path, fingerprint: dict[str, Any], exclude: Path) -> Path | None:
@@ -138,13 +153,12 @@ def find_reusable_run(root: str | Path, fingerprint: dict[str, Any], exclude: Pa
     if not root.is_dir():
         log.warning("reuse_runs=%s is not a directory: nothing to reuse", root)
         return None
-    for f in sorted(root.rglob(FINGERPRINT_FILE)):
-        run = f.parent
-        if run.resolve() == exclude.resolve() or (run / REUSED_FILE).exists() or not (run / "eval.json").is_file():
-            continue
-        if _read_json(f) == fingerprint:
-            return run
-    return None
+
+    def finished_source(run: Path, record: dict[str, Any]) -> bool:
+        return record == fingerprint and not (run / REUSED_FILE).exists() and (run / "eval.json").is_file()
+
+    found = find_run(root, FINGERPRINT_FILE, finished_source, exclude)
+    return None if found is None else found[0]
 
 
 def link_or_copy(src: str, dst: str) -> str:
@@ -162,7 +176,7 @@ def link_or_copy(src: str, dst: str) -> str:
     return dst
 
 
-def _write_json(path: Path, content: dict[str, Any]) -> None:
+def write_json(path: Path, content: dict[str, Any]) -> None:
     """Write ``content`` to ``path`` atomically (:func:`~rsac_rl.evaluation.checkpoint.atomic_write`)."""
     atomic_write(path, lambda f: f.write((json.dumps(content, indent=1) + "\n").encode()))
 
@@ -186,7 +200,7 @@ def reuse_run(src: Path, dst: Path, fingerprint: dict[str, Any]) -> dict[str, An
             shutil.copytree(item, dst / item.name, dirs_exist_ok=True, copy_function=link_or_copy)
         else:
             link_or_copy(str(item), str(dst / item.name))
-    _write_json(dst / REUSED_FILE, {"source": str(src.resolve()), "fingerprint": fingerprint})
+    write_json(dst / REUSED_FILE, {"source": str(src.resolve()), "fingerprint": fingerprint})
     return json.loads((dst / "eval.json").read_text())
 
 
@@ -203,7 +217,7 @@ def reuse_or_train(cfg: DictConfig, run_dir: Path, train: Callable[[], dict[str,
     run_dir.mkdir(parents=True, exist_ok=True)
     fingerprint = run_fingerprint(cfg)
     if (run_dir / REUSED_FILE).is_file():
-        done = (_read_json(run_dir / REUSED_FILE) or {}).get("fingerprint") == fingerprint
+        done = (read_json(run_dir / REUSED_FILE) or {}).get("fingerprint") == fingerprint
         if done and (run_dir / "eval.json").is_file():
             log.info("this run dir holds a finished copy of the same config already (%s): not trained", REUSED_FILE)
             return json.loads((run_dir / "eval.json").read_text())
@@ -215,10 +229,10 @@ def reuse_or_train(cfg: DictConfig, run_dir: Path, train: Callable[[], dict[str,
             log.info("reusing %s (the same config, tags aside, and code): not trained", src)
             return reuse_run(src, run_dir, fingerprint)
     fp_file = run_dir / FINGERPRINT_FILE
-    before = _read_json(fp_file)
+    before = read_json(fp_file)
     fp_file.unlink(missing_ok=True)
     resumed = bool(cfg.get("resume", True)) and has_state
     out = train()
     if not resumed or before == fingerprint:
-        _write_json(fp_file, fingerprint)
+        write_json(fp_file, fingerprint)
     return out

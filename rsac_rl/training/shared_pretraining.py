@@ -24,7 +24,6 @@ a ``state.pt`` reload their own pre-training and neither lend nor borrow; a run 
 
 from __future__ import annotations
 
-import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,8 +33,8 @@ import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
 
-from rsac_rl.evaluation.checkpoint import atomic_save, atomic_write
-from rsac_rl.training.reuse import link_or_copy, run_fingerprint
+from rsac_rl.evaluation.checkpoint import atomic_save
+from rsac_rl.training.reuse import find_run, link_or_copy, run_fingerprint, write_json
 
 log = logging.getLogger(__name__)
 
@@ -53,7 +52,7 @@ PRETRAINING_FILE = "pretraining.json"
 #: A borrowing run's note of where its pre-training came from.
 BORROWED_FILE = "pretraining_reused.json"
 _RNG_FILE = "pretraining_rng.pt"
-_CHECKPOINTS = ("demos.pt", "pretrained.pt")
+_SOURCE_FILES = ("demos.pt", "pretrained.pt", _RNG_FILE)  # below a lender's checkpoints/
 #: What makes a run dir a lender or a borrower; removed when the run dir starts a fresh phase 1.
 _RECORDS = (PRETRAINING_FILE, BORROWED_FILE, f"checkpoints/{_RNG_FILE}")
 #: Dotted config keys read only after pre-training (the RL phase, the evaluation, logging, checkpointing):
@@ -78,13 +77,12 @@ RL_ONLY_KEYS = (
 class Pretraining:
     """A finished pre-training to start the RL phase from: ``demos`` ``[N, T]``, the ``pretrained.pt``
     ``record`` (losses' networks, actor, extra state), the phase 1-2 ``metrics`` in logging order, the
-    ``rng`` states at its end (:func:`~rsac_rl.training.state.rng_state`) and the ``source`` run dir."""
+    ``rng`` states at its end (:func:`~rsac_rl.training.state.rng_state`)."""
 
     demos: TensorDictBase
     record: dict[str, Any]
     metrics: list[dict[str, float]]
     rng: dict[str, Any]
-    source: Path
 
 
 def pretraining_fingerprint(cfg: DictConfig) -> dict[str, Any]:
@@ -110,25 +108,7 @@ def lend_pretraining(run_dir: Path, cfg: DictConfig, metrics: list[dict[str, flo
     """Make ``run_dir``'s finished pre-training (its ``checkpoints/demos.pt`` and ``pretrained.pt`` are written)
     a source: the RNG states, then :data:`PRETRAINING_FILE` last."""
     atomic_save(rng, run_dir / "checkpoints" / _RNG_FILE)
-    record = {"fingerprint": pretraining_fingerprint(cfg), "metrics": metrics}
-    atomic_write(run_dir / PRETRAINING_FILE, lambda f: f.write((json.dumps(record, indent=1) + "\n").encode()))
-
-
-def _find_source(root: Path, fingerprint: dict[str, Any], exclude: Path) -> tuple[Path, dict[str, Any]] | None:
-    """The first run dir below ``root`` (sorted) whose :data:`PRETRAINING_FILE` has ``fingerprint`` and whose
-    checkpoints are there, with that record; None when there is none."""
-    for f in sorted(root.rglob(PRETRAINING_FILE)) if root.is_dir() else ():
-        run = f.parent
-        if run.resolve() == exclude.resolve():
-            continue
-        try:
-            record = json.loads(f.read_text())
-        except (OSError, json.JSONDecodeError):
-            continue
-        ckpt = run / "checkpoints"
-        if record.get("fingerprint") == fingerprint and all((ckpt / n).is_file() for n in (*_CHECKPOINTS, _RNG_FILE)):
-            return run, record
-    return None
+    write_json(run_dir / PRETRAINING_FILE, {"fingerprint": pretraining_fingerprint(cfg), "metrics": metrics})
 
 
 def borrow_pretraining(cfg: DictConfig, run_dir: Path) -> Pretraining | None:
@@ -139,20 +119,23 @@ def borrow_pretraining(cfg: DictConfig, run_dir: Path) -> Pretraining | None:
     if not shares_pretraining(cfg):
         return None
     fingerprint = pretraining_fingerprint(cfg)
-    found = _find_source(Path(cfg.reuse_runs), fingerprint, exclude=run_dir)
+
+    def complete_source(run: Path, record: dict[str, Any]) -> bool:  # same fingerprint, checkpoints there
+        ckpt = run / "checkpoints"
+        return record.get("fingerprint") == fingerprint and all((ckpt / n).is_file() for n in _SOURCE_FILES)
+
+    found = find_run(Path(cfg.reuse_runs), PRETRAINING_FILE, complete_source, exclude=run_dir)
     if found is None:
         return None
     src, record = found
     ckpt = run_dir / "checkpoints"
     ckpt.mkdir(parents=True, exist_ok=True)
     link_or_copy(str(src / "checkpoints" / "demos.pt"), str(ckpt / "demos.pt"))
-    note = {"source": str(src.resolve()), "fingerprint": fingerprint}
-    atomic_write(run_dir / BORROWED_FILE, lambda f: f.write((json.dumps(note, indent=1) + "\n").encode()))
+    write_json(run_dir / BORROWED_FILE, {"source": str(src.resolve()), "fingerprint": fingerprint})
     log.info("pre-training from %s (the same pre-training config and code): not collected or pre-trained", src)
     return Pretraining(
         demos=torch.load(ckpt / "demos.pt", weights_only=False),
         record=torch.load(src / "checkpoints" / "pretrained.pt", weights_only=False),
         metrics=record["metrics"],
         rng=torch.load(src / "checkpoints" / _RNG_FILE, weights_only=False),
-        source=src,
     )
