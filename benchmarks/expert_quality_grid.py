@@ -115,16 +115,13 @@ def main() -> None:
             change = [y - x for x, y in zip(a, b, strict=True) if None not in (x, y)]
             out["kinds"][kind][f"rl_change_{metric}"] = ci(change)
     if args.reference is not None:
-        ref = {r["seed"]: r["after"]["optimality_ratio"] for r in runs[args.reference]}
-        for kind, rows in runs.items():
-            pairs = [(r["after"]["optimality_ratio"], ref.get(r["seed"])) for r in rows]
-            diff = [a - b for a, b in pairs if a is not None and b is not None]  # seeds where both arrived
-            if kind != args.reference and diff:
-                out["kinds"][kind][f"after_rl_minus_{args.reference}"] = ci(diff)
-            ref_success = {r["seed"]: r["after"]["success_rate"] for r in runs[args.reference]}
-            success = [r["after"]["success_rate"] - ref_success[r["seed"]] for r in rows if r["seed"] in ref_success]
-            if kind != args.reference and success:
-                out["kinds"][kind][f"after_rl_success_minus_{args.reference}"] = ci(success)
+        for metric, name in (("optimality_ratio", ""), ("success_rate", "success_")):
+            ref = {r["seed"]: r["after"][metric] for r in runs[args.reference]}
+            for kind, rows in runs.items():
+                pairs = [(r["after"][metric], ref.get(r["seed"])) for r in rows]
+                diff = [a - b for a, b in pairs if a is not None and b is not None]  # seeds where both have one
+                if kind != args.reference and diff:
+                    out["kinds"][kind][f"after_rl_{name}minus_{args.reference}"] = ci(diff)
     print(json.dumps(out, indent=1))
 
 
