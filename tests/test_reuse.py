@@ -89,6 +89,30 @@ def test_35_of_make_papers_230_runs_are_repeats():
     assert (runs, copies) == (230, 35)
 
 
+def test_paper_compute_counts_the_updates_a_run_makes(tmp_path, monkeypatch):
+    """``benchmarks/paper_compute.py`` counts a run's RL updates by the trainer's rule: a real tiny run with
+    random warm-up frames logs one ``train/loss`` row per collector batch that updated, each of
+    ``int(frames_per_batch * utd_ratio)`` updates."""
+    monkeypatch.syspath_prepend(str(Path(__file__).parents[1] / "benchmarks"))
+    spec = importlib.util.spec_from_file_location(
+        "paper_compute", Path(__file__).parents[1] / "benchmarks" / "paper_compute.py"
+    )
+    paper_compute = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(paper_compute)
+    overrides = tiny_overrides(eval__max_steps=50, collector__init_random_frames=128, algo__expert_pretrain="false")
+    run = tmp_path / "run"
+    p = run_cli("rsac-train", run, *overrides, "algo.expert_ratio=0", "algo.bc_weight=0", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr[-3000:]
+    rows = (run / "logs" / "train" / "scalars" / "train" / "loss.csv").read_text().strip().splitlines()
+    register_configs()
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        cfg = compose("config", overrides=[*overrides, "algo.expert_ratio=0", "algo.bc_weight=0"])
+    assert paper_compute.rl_updates(cfg) == len(rows) * int(64 * 0.1) == 3 * 6  # batches 2-4 of 4 update
+    assert paper_compute.pretrain_steps(cfg) == 0
+    cfg.algo.expert_pretrain, cfg.expert.dagger_rounds, cfg.expert.dagger_steps = True, 2, 5
+    assert paper_compute.pretrain_steps(cfg) == 20 + 2 * 5
+
+
 def test_a_run_of_the_same_config_and_code_is_copied_not_trained(tmp_path):
     runs = tmp_path / "runs"
     tiny = tiny_overrides(eval__max_steps=100, collector__total_frames=64, expert__frames=256, algo__pretrain_steps=10)
