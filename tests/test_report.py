@@ -27,6 +27,7 @@ from rsac_rl.analysis.stats import (
     aggregate_ci,
     bootstrap_ci,
     curve_band,
+    iqm,
     performance_profile,
     statistic_for,
 )
@@ -195,6 +196,25 @@ def test_bootstrap_ci_is_rliables_interval():
     np.random.seed(123)
     assert bootstrap_ci(many, 200, seed=3) == bootstrap_ci(many, 200, seed=3) != bootstrap_ci(many, 200, seed=4)
     assert np.random.rand() == expected
+
+
+def test_our_iqm_is_rliables_and_scipys_bit_for_bit():
+    """``stats.iqm`` replaces ``rliable.metrics.aggregate_iqm`` / ``scipy.stats.trim_mean`` inside the
+    bootstraps (a report's cost): the same floats, on whole samples, columns and bootstrap resamples."""
+    import scipy.stats
+    from rliable import metrics as rlm
+
+    rng = np.random.default_rng(0)
+    for n in range(1, 41):
+        x = np.round(rng.normal(size=n) * 10.0 ** rng.integers(-3, 4), int(rng.integers(1, 6)))
+        assert iqm(x[:, None]) == rlm.aggregate_iqm(x[:, None])
+        s = rng.normal(size=(n, int(rng.integers(1, 120))))
+        resample = s[rng.integers(0, n, size=n)]
+        for a in (s, resample):
+            assert np.array_equal(iqm(a, axis=0), scipy.stats.trim_mean(a, 0.25, axis=0))
+    assert iqm([1.0, 2.0, 3.0, 4.0, 100.0]) == 3.0  # int(0.25 * 5) = 1 dropped at each end
+    with pytest.raises(ValueError, match="axis"):
+        iqm(np.ones((3, 2)), axis=1)
 
 
 def test_bootstrap_ci_hand_cases():

@@ -24,6 +24,7 @@ import numpy as np
 __all__ = [
     "IQM_MIN_RUNS",
     "Statistic",
+    "iqm",
     "aggregate_ci",
     "bootstrap_ci",
     "curve_band",
@@ -42,6 +43,21 @@ def _rliable() -> tuple[Any, Any]:
     from rliable import library, metrics
 
     return library, metrics
+
+
+def iqm(scores: np.ndarray, axis: int | None = None) -> np.ndarray:
+    """rliable's ``aggregate_iqm`` (``scipy.stats.trim_mean(scores, 0.25, axis=None)``: the mean of the middle
+    50 % of all scores) or, with ``axis=0``, the 25 %-trimmed mean of each column, computed as scipy computes
+    it (``np.partition`` at the two cut points, then the mean of the slice between them) without scipy's
+    argument-handling wrapper, which inside 2000 bootstrap resamples per cell cost ~30x the arithmetic and
+    most of a report's time. The same numbers, bit for bit (``tests/test_report.py``)."""
+    if axis not in (None, 0):
+        raise ValueError(f"axis must be None or 0, got {axis!r}")
+    a = np.asarray(scores, dtype=float)
+    a = a.ravel() if axis is None else a
+    n = a.shape[0]
+    lo = int(0.25 * n)
+    return np.mean(np.partition(a, (lo, n - lo - 1), axis=0)[lo : n - lo], axis=0)
 
 
 def statistic_for(n_runs: int) -> Statistic:
@@ -92,7 +108,7 @@ def bootstrap_ci(
         return (math.nan, math.nan, math.nan)
     stat = _resolve(statistic, x.size)
     rly, rlm = _rliable()
-    fn = rlm.aggregate_iqm if stat == "iqm" else rlm.aggregate_mean
+    fn = iqm if stat == "iqm" else rlm.aggregate_mean
     if x.size == 1 or np.all(x == x[0]):
         m = float(fn(x[:, None]))
         return (m, m, m)
@@ -110,7 +126,7 @@ def _pooled(stat: Statistic) -> Callable[..., np.ndarray]:
     """rliable's aggregate of ragged per-task samples: mean of the task means, or IQM of the pooled runs."""
     _, rlm = _rliable()
     if stat == "iqm":
-        return lambda *tasks: np.array([rlm.aggregate_iqm(np.concatenate(tasks)[:, None])])
+        return lambda *tasks: np.array([iqm(np.concatenate(tasks))])
     return lambda *tasks: np.array([np.mean([rlm.aggregate_mean(t[:, None]) for t in tasks])])
 
 
@@ -211,11 +227,9 @@ def _columnwise(stat: Statistic) -> Callable[[np.ndarray], np.ndarray]:
     """rliable's aggregate per column of ``[runs, points]``: ``aggregate_mean`` of ``[runs, 1, points]``
     (the mean over runs per point), or the 25 %-trimmed mean per column (what ``aggregate_iqm`` computes
     on one column, vectorised)."""
-    import scipy.stats
-
     _, rlm = _rliable()
     if stat == "iqm":
-        return lambda s: scipy.stats.trim_mean(s, proportiontocut=0.25, axis=0)
+        return lambda s: iqm(s, axis=0)
     return lambda s: np.asarray(rlm.aggregate_mean(s[:, None, :]))
 
 
