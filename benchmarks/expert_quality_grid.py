@@ -13,7 +13,8 @@ one expert, four arms), each with the per-seed difference of its after-RL ratio 
 
 ``--row KEY``: the eval.json row to tabulate (default: the first; e.g. ``--row random`` for the random
 start/target pairs of ``+experiment=ablation_generalist``, where success and SPL are the figures that move: their
-CIs and RL's change in them are given too, and the expert's ratio is left out).
+CIs and RL's change in them are given too, and the expert's ratio is left out; with other rows in eval.json, the
+number of those fixed targets each seed reached before and after RL, with CIs, and paired with ``--reference``).
 
 ``--expert-json``: a ``benchmarks/expert_quality.py`` result holding each kind's ratio (else the expert is
 evaluated here, one deterministic episode per kind, as ``rsac-eval policy=expert expert.kind=KIND`` would).
@@ -106,7 +107,10 @@ def main() -> None:
             "per_seed": {"pretrained": pre, "after_rl": post},
         }
         if len(after) > 1:  # other rows: how many fixed targets each seed reached (success 1.0), before / after RL
-            out["kinds"][kind]["fixed_targets_reached"] = [r["fixed_targets_reached"] for r in rows]
+            reached = [r["fixed_targets_reached"] for r in rows]
+            out["kinds"][kind]["fixed_targets_reached"] = reached
+            out["kinds"][kind]["fixed_targets_reached_pretrained"] = ci([n for n, _ in reached])
+            out["kinds"][kind]["fixed_targets_reached_after_rl"] = ci([n for _, n in reached])
         for metric in ("success_rate", "spl", "collision_rate"):
             a = [r["before"].get(metric) for r in rows]
             b = [r["after"].get(metric) for r in rows]
@@ -114,11 +118,14 @@ def main() -> None:
             out["kinds"][kind][f"after_rl_{metric}"] = ci(b)
             change = [y - x for x, y in zip(a, b, strict=True) if None not in (x, y)]
             out["kinds"][kind][f"rl_change_{metric}"] = ci(change)
-    if args.reference is not None:
-        for metric, name in (("optimality_ratio", ""), ("success_rate", "success_")):
-            ref = {r["seed"]: r["after"][metric] for r in runs[args.reference]}
+    if args.reference is not None:  # after RL minus the reference arm, paired by seed
+        paired = {"": lambda r: r["after"]["optimality_ratio"], "success_": lambda r: r["after"]["success_rate"]}
+        if "fixed_targets_reached" in out["kinds"][args.reference]:
+            paired["fixed_targets_"] = lambda r: r["fixed_targets_reached"][1]
+        for name, value in paired.items():
+            ref = {r["seed"]: value(r) for r in runs[args.reference]}
             for kind, rows in runs.items():
-                pairs = [(r["after"][metric], ref.get(r["seed"])) for r in rows]
+                pairs = [(value(r), ref.get(r["seed"])) for r in rows]
                 diff = [a - b for a, b in pairs if a is not None and b is not None]  # seeds where both have one
                 if kind != args.reference and diff:
                     out["kinds"][kind][f"after_rl_{name}minus_{args.reference}"] = ci(diff)
