@@ -60,6 +60,18 @@ GRIDS := paper_static paper_dynamic compare nstep ablation expert_quality mechan
 # less wall time for a pair of jobs than with two threads each, benchmarks/results/parallel_update_grid_fb792ec.json)
 LAUNCH ?= hydra/launcher=joblib hydra.launcher.n_jobs=2 algo.parallel_update=false
 
+# make paper's before / after RL tables (benchmarks/expert_quality_grid.py -> report/before_after_<grid>.{json,md}):
+# the ratio pre-trained and after RL, RL's change, success and collisions, the paired difference from a reference arm
+EXPERT_JSON := benchmarks/results/expert_quality_kinds_32ef32a.json
+TABLES_nstep := --group arm --reference n_step=5
+TABLES_ablation := --group arm --reference full
+TABLES_expert_quality := --expert-json $(EXPERT_JSON)
+TABLES_mechanisms_headings := --group arm --reference full --expert-json $(EXPERT_JSON)
+TABLES_ablation_dynamic := --group arm --reference full
+TABLES_ablation_no_expert := --group arm --reference full
+TABLES_ablation_generalist := --group arm --reference full --row random
+TABLE_GRIDS := nstep ablation expert_quality mechanisms_headings ablation_dynamic ablation_no_expert ablation_generalist
+
 sweep: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/rsac-train -m +experiment=nstep $(LAUNCH) hydra.sweep.dir=multirun/nstep $(ARGS)
 	$(BIN)/rsac-report multirun/nstep
@@ -74,6 +86,9 @@ paper: $(STAMP)
 	    reuse_runs=$(CURDIR)/multirun/paper $(ARGS) || exit 1; \
 	done
 	$(BIN)/rsac-report multirun/paper/* --out report
+	$(foreach g,$(filter $(TABLE_GRIDS),$(GRIDS)),\
+	  $(BIN)/python benchmarks/expert_quality_grid.py multirun/paper/$(g) $(TABLES_$(g)) \
+	    --markdown report/before_after_$(g).md > report/before_after_$(g).json || exit 1;)
 
 notebooks: $(STAMP)
 	$(BIN)/pip install --quiet jupyterlab && $(BIN)/jupyter lab notebooks/
