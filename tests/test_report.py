@@ -569,6 +569,39 @@ def test_compare_static_and_dynamic_sections(tmp_path):
     assert md.index("(profiles_static.png)") < md.index("## Dynamic obstacles") < md.index("(profiles_dynamic.png)")
 
 
+def test_several_experiments_get_a_report_each_and_one_that_holds_them(tmp_path):
+    """make paper's case: runs of two grids. Each grid's report (out/<experiment>/) is the one that grid alone
+    gives; out/report.md indexes them in the paper's order (compare before ablation) and inlines their tables
+    and figures; with --one-report all arms share one set of tables, labels suffixed by grid."""
+    job = 0
+    for name in ("dqn", "rsac"):
+        cfg = base_config(0, experiment="compare", arm=name, **{"algo.name": name})
+        make_run(tmp_path / "grids" / "compare" / str(job), cfg, {"500,500": eval_row(200.0, 1000.0)})
+        job += 1
+    for tag in ("full", "no_residual"):
+        for seed in (0, 1):
+            cfg = base_config(seed, experiment="ablation", arm=tag, **{"model.residual": tag == "full"})
+            make_run(tmp_path / "grids" / "ablation" / str(job), cfg, {"500,500": eval_row(171.0 + seed, 860.0)})
+            job += 1
+    grids = tmp_path / "grids"
+    assert main([str(grids), "--out", str(tmp_path / "all")]) == 0
+    assert main([str(grids / "ablation"), "--out", str(tmp_path / "alone")]) == 0
+    alone, sub = report_json(tmp_path / "alone"), report_json(tmp_path / "all" / "ablation")
+    assert sub["rows"] == alone["rows"] and sub["aggregates"] == alone["aggregates"]
+    assert [a["label"] for a in sub["arms"]] == ["w/o Residual-like Network", "Full"]  # no grid suffix
+    assert_figures(tmp_path / "all" / "ablation", ("paths.png", "profiles.png", "reward_curves.png"))
+    top = report_json(tmp_path / "all")
+    assert list(top["experiments"]) == ["compare", "ablation"]
+    assert {r["experiment"] for r in top["rows"]} == {"compare", "ablation"} and len(top["rows"]) == 4
+    md = (tmp_path / "all" / "report.md").read_text()
+    assert "| `ablation` | Ablation (Table 7, Figs. 15-16) | 4 | 2 | [ablation/report.md](ablation/report.md) |" in md
+    assert md.index("## compare:") < md.index("## ablation:") and "](ablation/paths.png)" in md
+    assert "\n### Static obstacles" in md and "\n## Runs" not in md  # one level down; runs in the sub-reports
+    assert main([str(grids), "--out", str(tmp_path / "one"), "--one-report"]) == 0
+    assert not (tmp_path / "one" / "ablation").exists()
+    assert "Full" in {a["label"] for a in report_json(tmp_path / "one")["arms"]}
+
+
 def test_target_sweep_is_one_arm_with_a_row_per_target(tmp_path):
     # +experiment=paper_static sweeps env.target: each run trains and evaluates one target
     job = 0

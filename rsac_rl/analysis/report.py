@@ -23,6 +23,11 @@ by their ``experiment`` / ``arm`` tags and into sections by field mode (:mod:`rs
   :func:`~rsac_rl.analysis.report_figures.td_step_scale`): per arm the mean (IQM) over seeds on a common
   step grid with rliable's per-point 95 % band, one panel per field mode, like Figs. 9/12/13/15 and 14/16.
 
+Runs of several experiments (``experiment`` tags, e.g. ``make paper``'s ten grids) get one such report each, in
+``out/<experiment>/``, and ``out/report.md`` / ``report.json`` hold them all
+(:mod:`rsac_rl.analysis.report_experiments`; ``by_experiment=False``, ``rsac-report --one-report``: one set of
+tables for all of them).
+
 The console script is :mod:`rsac_rl.cli.report`.
 """
 
@@ -46,7 +51,7 @@ from rsac_rl.analysis.tables import MISSING, aggregate_table, markdown_grid, qua
 
 log = logging.getLogger(__name__)
 
-__all__ = ["build_report", "load_runs"]
+__all__ = ["build_report", "load_runs", "write_report"]
 
 #: Config keys shown per arm in the report's arm table (all of them go to report.json).
 MAX_ARM_KEYS = 12
@@ -284,16 +289,44 @@ def build_report(
     seed: int = 0,
     smooth: int = 1,
     ignore: Sequence[str] = (),
+    by_experiment: bool = True,
 ) -> Path:
     """Build ``report.md``, ``report.json`` and the figures in ``out`` (default: ``dirs[0]``) from every run
     below ``dirs`` (see the module docstring); ``ignore``: config keys that do not separate untagged runs.
-    Returns the path of ``report.md``.
+    With runs of several experiments (``experiment`` tags) and ``by_experiment``, each experiment gets its own
+    report in ``out/<experiment>/`` and ``out/report.md`` holds them all, one section each
+    (:mod:`rsac_rl.analysis.report_experiments`). Returns the path of ``report.md``.
 
     Raises:
         FileNotFoundError: a dir does not exist or holds no run (no ``eval.json``).
     """
+    from rsac_rl.analysis.report_experiments import split_by_experiment, write_index
+
     runs = load_runs(dirs)
     out_dir = Path(out if out is not None else dirs[0])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    groups = split_by_experiment(runs) if by_experiment else {}
+    if len(groups) <= 1:
+        return write_report(runs, dirs, out_dir, n_resamples, seed, smooth, ignore)[0]
+    parts = {}
+    for name, subset in groups.items():
+        _, body, data = write_report(subset, dirs, out_dir / name, n_resamples, seed, smooth, ignore)
+        parts[name] = (body, data)
+    head = _HOW_TO_READ.format(n_resamples=n_resamples, seed=seed, iqm_min=IQM_MIN_RUNS)
+    return write_index(out_dir, dirs, len(runs), head, parts, {"n_resamples": n_resamples, "seed": seed})
+
+
+def write_report(
+    runs: Sequence[Run],
+    dirs: Sequence[str | Path],
+    out_dir: Path,
+    n_resamples: int,
+    seed: int,
+    smooth: int,
+    ignore: Sequence[str],
+) -> tuple[Path, list[str], dict[str, Any]]:
+    """One report of ``runs`` into ``out_dir``: ``(report.md's path, its body lines (after the how-to-read
+    text, without the list of runs), report.json's content)``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     sections = group_runs(runs, ignore)
     n_arms = sum(len(s.arms) for s in sections)
@@ -303,7 +336,7 @@ def build_report(
         f"{len(runs)} run(s) in {n_arms} arm(s) from " + ", ".join(f"`{d}`" for d in dirs) + ".",
     ]
     lines += ["", _HOW_TO_READ.format(n_resamples=n_resamples, seed=seed, iqm_min=IQM_MIN_RUNS)]
-    lines += _arms_lines(sections)
+    body = _arms_lines(sections)
     all_rows: list[dict[str, Any]] = []
     aggregates: list[dict[str, Any]] = []
     figures: dict[str, str] = {}
@@ -312,11 +345,10 @@ def build_report(
         all_rows += rows
         aggregates += agg
         names = {k: f"{k}.png" if len(sections) == 1 else f"{k}_{sec.slug}.png" for k in ("paths", "profiles")}
-        lines += _section_lines(sec, (rows, agg), out_dir, names, figures, n_resamples=n_resamples, seed=seed)
-    lines += _curve_lines(sections, out_dir, smooth, n_resamples, seed, figures)
-    lines += _runs_lines(runs, sections, out_dir)
+        body += _section_lines(sec, (rows, agg), out_dir, names, figures, n_resamples=n_resamples, seed=seed)
+    body += _curve_lines(sections, out_dir, smooth, n_resamples, seed, figures)
     report = out_dir / "report.md"
-    report.write_text("\n".join(lines))
+    report.write_text("\n".join(lines + body + _runs_lines(runs, sections, out_dir)))
     data = {
         "dirs": [str(d) for d in dirs],
         "n_resamples": n_resamples,
@@ -327,6 +359,7 @@ def build_report(
         "aggregates": aggregates,
         "figures": figures,
     }
-    (out_dir / "report.json").write_text(json.dumps(_json_safe(data), indent=1))
+    data = _json_safe(data)
+    (out_dir / "report.json").write_text(json.dumps(data, indent=1))
     log.info("wrote %s", report)
-    return report
+    return report, body, data

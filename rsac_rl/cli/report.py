@@ -33,6 +33,12 @@ def _parser() -> argparse.ArgumentParser:
         metavar="KEY",
         help="config key (or prefix) that does not separate runs without experiment/arm tags (repeatable)",
     )
+    ap.add_argument(
+        "--one-report",
+        action="store_true",
+        help="runs of several experiments in one set of tables (default: one report per experiment in OUT/<name>/ "
+        "and OUT/report.md holding them all)",
+    )
     ap.add_argument("-v", "--verbose", action="store_true", help="log progress")
     return ap
 
@@ -43,7 +49,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
     try:
-        report = build_report(args.dirs, args.out, args.resamples, args.seed, args.smooth, args.ignore)
+        report = build_report(
+            args.dirs, args.out, args.resamples, args.seed, args.smooth, args.ignore, by_experiment=not args.one_report
+        )
     except FileNotFoundError as e:
         print(f"rsac-report: error: {e}", file=sys.stderr)  # noqa: T201 - the CLI's output
         return 2

@@ -1,0 +1,107 @@
+"""A report over several experiments (``make paper``'s ten grids): one report per experiment, and one
+``report.md`` that holds them all, in the paper's order, one section each.
+
+:func:`~rsac_rl.analysis.report.build_report` calls this when its runs carry more than one ``experiment`` tag:
+each experiment's report (tables, figures, runs) is written to ``out/<experiment>/`` exactly as a report of that
+grid alone would be, so an arm is compared only with the arms of its own grid and its labels need no grid
+suffix; ``out/report.md`` has an index and every experiment's tables and figures (headings one level down,
+figure links into the sub-directory), ``out/report.json`` the sub-reports' JSON under ``experiments`` and their
+rows, aggregates and arms concatenated, each tagged with its ``experiment``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from rsac_rl.analysis.runs import Run
+
+log = logging.getLogger(__name__)
+
+__all__ = ["EXPERIMENT_TITLES", "split_by_experiment", "write_index"]
+
+#: What each grid of ``conf/experiment/`` is, in the order a combined report shows them (the paper's tables
+#: first); experiments not listed follow in alphabetical order, untagged runs last.
+EXPERIMENT_TITLES: dict[str, str] = {
+    "paper_static": "R-SAC on the 7 targets, static obstacles (the paper's Table 3, Figs. 7-8)",
+    "compare": "DQN, D3QN and R-SAC at (500, 500) (Tables 4 and 6, Figs. 9 and 12)",
+    "paper_dynamic": "R-SAC on the 7 targets, moving obstacles (Table 5, Figs. 10-11)",
+    "nstep": "Multi-step comparison, n = 1, 5, 10 (Figs. 13-14)",
+    "ablation": "Ablation (Table 7, Figs. 15-16)",
+    "expert_quality": "Expert quality: R-SAC pre-trained on each expert (issue #15)",
+    "mechanisms_headings": "Ablation with the 8-heading expert (issue #15)",
+    "ablation_dynamic": "Ablation among moving obstacles (issue #15)",
+    "ablation_no_expert": "Ablation without expert experience, 40k RL frames (issue #15)",
+    "ablation_generalist": "Ablation for random start/target pairs (issue #15)",
+    "generalist": "One policy for every start and target (beyond the paper)",
+    "generalist_layouts": "One policy for unseen fields (beyond the paper)",
+}
+UNTAGGED = "untagged"
+
+
+def split_by_experiment(runs: Sequence[Run]) -> dict[str, list[Run]]:
+    """``runs`` by their ``experiment`` tag (``"untagged"`` without one), in :data:`EXPERIMENT_TITLES`'s order."""
+    groups: dict[str, list[Run]] = {}
+    for r in runs:
+        groups.setdefault(r.experiment or UNTAGGED, []).append(r)
+    known = list(EXPERIMENT_TITLES)
+
+    def rank(name: str) -> tuple[int, str]:
+        return (known.index(name) if name in known else len(known) + (name == UNTAGGED), name)
+
+    return {name: groups[name] for name in sorted(groups, key=rank)}
+
+
+def _inlined(body: list[str], sub: str) -> list[str]:
+    """A sub-report's body lines as a section of the combined report: headings one level down, figure links
+    into ``sub/``."""
+    out = []
+    for line in body:
+        if line.startswith("#"):
+            line = "#" + line
+        out.append(re.sub(r"\]\(([^)/]+\.png)\)", rf"]({sub}/\1)", line))
+    return out
+
+
+def write_index(
+    out_dir: Path,
+    dirs: Sequence[str | Path],
+    n_runs: int,
+    how_to_read: str,
+    parts: dict[str, tuple[list[str], dict[str, Any]]],
+    meta: dict[str, Any],
+) -> Path:
+    """``out_dir/report.md`` and ``report.json`` over the experiments in ``parts`` (name -> the body lines and
+    the JSON of its report in ``out_dir/<name>/``). Returns the path of ``report.md``."""
+    lines = [
+        "# R-SAC report",
+        "",
+        f"{n_runs} run(s) in {len(parts)} experiment(s) from " + ", ".join(f"`{d}`" for d in dirs) + ".",
+        "Each experiment's own report (with its list of runs) is in its sub-directory; `make paper` writes the",
+        "before / after RL tables beside this file (`before_after_<experiment>.md`).",
+        "",
+        "| Experiment | What | Runs | Arms | Report |",
+        "|---|---|---|---|---|",
+    ]
+    for name, (_, data) in parts.items():
+        n = len({run for a in data["arms"] for run in a["runs"]})
+        what = EXPERIMENT_TITLES.get(name, "—")
+        lines.append(f"| `{name}` | {what} | {n} | {len(data['arms'])} | [{name}/report.md]({name}/report.md) |")
+    lines += ["", how_to_read]
+    merged: dict[str, Any] = {"dirs": [str(d) for d in dirs], **meta, "experiments": {}}
+    for key in ("arms", "rows", "aggregates"):
+        merged[key] = []
+    for name, (body, data) in parts.items():
+        lines += [f"## {name}: {EXPERIMENT_TITLES.get(name, name)}", "", *_inlined(body, name)]
+        merged["experiments"][name] = data
+        for key in ("arms", "rows", "aggregates"):
+            merged[key] += [{"experiment": name, **item} for item in data[key]]
+    report = out_dir / "report.md"
+    report.write_text("\n".join(lines))
+    (out_dir / "report.json").write_text(json.dumps(merged, indent=1))
+    log.info("wrote %s (%d experiments)", report, len(parts))
+    return report
