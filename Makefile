@@ -60,8 +60,9 @@ GRIDS := paper_static paper_dynamic compare nstep ablation expert_quality mechan
 # less wall time for a pair of jobs than with two threads each, benchmarks/results/parallel_update_grid_fb792ec.json)
 LAUNCH ?= hydra/launcher=joblib hydra.launcher.n_jobs=2 algo.parallel_update=false
 
-# make paper's before / after RL tables (benchmarks/expert_quality_grid.py -> report/before_after_<grid>.{json,md}):
-# the ratio pre-trained and after RL, RL's change, success and collisions, the paired difference from a reference arm
+# make paper's before / after RL tables (benchmarks/expert_quality_grid.py -> report/before_after_<grid>.{json,md},
+# written before the report, which shows each in its grid's section): the ratio pre-trained and after RL, RL's
+# change, success and collisions, the paired difference from a reference arm
 EXPERT_JSON := benchmarks/results/expert_quality_kinds_32ef32a.json
 TABLES_nstep := --group arm --reference n_step=5
 TABLES_ablation := --group arm --reference full
@@ -85,10 +86,11 @@ paper: $(STAMP)
 	  OMP_NUM_THREADS=1 $(BIN)/rsac-train -m +experiment=$$g $(LAUNCH) hydra.sweep.dir=multirun/paper/$$g \
 	    reuse_runs=$(CURDIR)/multirun/paper $(ARGS) || exit 1; \
 	done
-	$(BIN)/rsac-report multirun/paper/* --out report
+	mkdir -p report
 	$(foreach g,$(filter $(TABLE_GRIDS),$(GRIDS)),\
 	  $(BIN)/python benchmarks/expert_quality_grid.py multirun/paper/$(g) $(TABLES_$(g)) \
 	    --markdown report/before_after_$(g).md > report/before_after_$(g).json || exit 1;)
+	$(BIN)/rsac-report multirun/paper/* --out report
 
 notebooks: $(STAMP)
 	$(BIN)/pip install --quiet jupyterlab && $(BIN)/jupyter lab notebooks/

@@ -584,6 +584,8 @@ def test_several_experiments_get_a_report_each_and_one_that_holds_them(tmp_path)
             make_run(tmp_path / "grids" / "ablation" / str(job), cfg, {"500,500": eval_row(171.0 + seed, 860.0)})
             job += 1
     grids = tmp_path / "grids"
+    (tmp_path / "all").mkdir()
+    (tmp_path / "all" / "before_after_ablation.md").write_text("| arm | ratio |\n|---|---|\n| full | 1.01 |\n")
     assert main([str(grids), "--out", str(tmp_path / "all")]) == 0
     assert main([str(grids / "ablation"), "--out", str(tmp_path / "alone")]) == 0
     alone, sub = report_json(tmp_path / "alone"), report_json(tmp_path / "all" / "ablation")
@@ -596,6 +598,11 @@ def test_several_experiments_get_a_report_each_and_one_that_holds_them(tmp_path)
     md = (tmp_path / "all" / "report.md").read_text()
     assert "| `ablation` | Ablation (Table 7, Figs. 15-16) | 4 | 2 | [ablation/report.md](ablation/report.md) |" in md
     assert md.index("## compare:") < md.index("## ablation:") and "](ablation/paths.png)" in md
+    assert (
+        md.index("## ablation:")
+        < md.index("### Before and after RL (`before_after_ablation.md`")
+        < md.index("| full | 1.01 |")
+    )
     assert "\n### Static obstacles" in md and "\n## Runs" not in md  # one level down; runs in the sub-reports
     assert main([str(grids), "--out", str(tmp_path / "one"), "--one-report"]) == 0
     assert not (tmp_path / "one" / "ablation").exists()

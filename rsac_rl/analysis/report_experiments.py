@@ -81,8 +81,11 @@ def write_index(
         "# R-SAC report",
         "",
         f"{n_runs} run(s) in {len(parts)} experiment(s) from " + ", ".join(f"`{d}`" for d in dirs) + ".",
-        "Each experiment's own report (with its list of runs) is in its sub-directory; `make paper` writes the",
-        "before / after RL tables beside this file (`before_after_<experiment>.md`).",
+        "Each experiment's own report (with its list of runs) is in its sub-directory. A",
+        "`before_after_<experiment>.md` beside this file (`make paper` writes them with",
+        "`benchmarks/expert_quality_grid.py`) is shown at the end of its experiment's section: per arm the ratio",
+        "pre-trained and after RL, RL's change, success and collisions, the paired difference from the grid's",
+        "reference arm.",
         "",
         "| Experiment | What | Runs | Arms | Report |",
         "|---|---|---|---|---|",
@@ -97,6 +100,10 @@ def write_index(
         merged[key] = []
     for name, (body, data) in parts.items():
         lines += [f"## {name}: {EXPERIMENT_TITLES.get(name, name)}", "", *_inlined(body, name)]
+        before_after = out_dir / f"before_after_{name}.md"
+        if before_after.is_file():
+            title = f"### Before and after RL (`{before_after.name}`; IQM [95 % CI] from 5 runs on, else the mean)"
+            lines += [title, "", before_after.read_text(), ""]
         merged["experiments"][name] = data
         for key in ("arms", "rows", "aggregates"):
             merged[key] += [{"experiment": name, **item} for item in data[key]]
