@@ -28,13 +28,8 @@ import math
 from collections import Counter
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig
-from paper_reuse import grid_jobs, make_paper_grids
-
-from rsac_rl.configs import conf_dir, register_configs
-from rsac_rl.training.reuse import run_fingerprint
-from rsac_rl.training.shared_pretraining import pretraining_fingerprint
+from paper_reuse import PHASES, classify_jobs
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -57,30 +52,18 @@ def pretrain_steps(cfg: DictConfig) -> int:
 
 
 def count_work() -> dict[str, dict[str, int]]:
-    """Per grid: trained runs, SAC updates, DQN-family updates and pre-training steps (copies excluded)."""
-    register_configs()
-    seen: set[str] = set()
-    pretrained: set[str] = set()
-    out: dict[str, dict[str, int]] = {}
-    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        for grid in make_paper_grids():
-            work: Counter = Counter()
-            for overrides in grid_jobs(grid):
-                cfg = compose("config", overrides=overrides)
-                key = run_fingerprint(cfg)["config"]
-                if key in seen:
-                    continue
-                seen.add(key)
-                work["trained_runs"] += 1
-                family = "dqn_updates" if cfg.algo.name in ("dqn", "d3qn") else "sac_updates"
-                work[family] += rl_updates(cfg)
-                steps = pretrain_steps(cfg)
-                if steps:
-                    pre = pretraining_fingerprint(cfg)["config"]
-                    work["pretrain_steps"] += 0 if pre in pretrained else steps
-                    pretrained.add(pre)
-            out[grid] = dict(work)
-    return out
+    """Per grid: trained runs, SAC updates, DQN-family updates and pre-training steps (copies excluded; a run
+    that borrows its pre-training has none: :func:`paper_reuse.classify_jobs`)."""
+    out: dict[str, Counter] = {}
+    for grid, cfg, kind in classify_jobs():
+        work = out.setdefault(grid, Counter())
+        if kind not in PHASES:  # a copy of an earlier grid's run
+            continue
+        work["trained_runs"] += 1
+        work["dqn_updates" if cfg.algo.name in ("dqn", "d3qn") else "sac_updates"] += rl_updates(cfg)
+        if kind != "no_pretraining":  # a borrowing run counts 0 steps (the key is there for its grid)
+            work["pretrain_steps"] += pretrain_steps(cfg) if kind == "pretrains" else 0
+    return {grid: dict(work) for grid, work in out.items()}
 
 
 def main() -> None:

@@ -15,11 +15,12 @@ import itertools
 import json
 import re
 from collections import Counter
+from collections.abc import Iterator
 from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 from hydra.core.override_parser.overrides_parser import OverridesParser
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from rsac_rl.configs import conf_dir, register_configs
 from rsac_rl.training.reuse import run_fingerprint
@@ -45,36 +46,48 @@ def grid_jobs(grid: str) -> list[list[str]]:
     return [[f"+experiment={grid}", *combo] for combo in itertools.product(*axes)]
 
 
-def main() -> None:
+def classify_jobs() -> Iterator[tuple[str, DictConfig, str]]:
+    """Every job of every grid in the Makefile's order as ``(grid, cfg, kind)``: ``kind`` is the earlier grid a
+    copy repeats, or, for a trained run, ``"pretrains"``, ``"borrows"`` (an earlier run has its pre-training
+    config) or ``"no_pretraining"``."""
     register_configs()
     seen: dict[str, str] = {}  # config hash -> the grid that ran it first
     pretrained: set[str] = set()  # pre-training config hashes of the runs trained so far
-    out: dict = {"benchmark": "paper_reuse", "grids": {}}
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
         for grid in make_paper_grids():
-            sources: Counter = Counter()
-            phases: Counter = Counter()  # of the trained runs: "pretrains", "borrows", "no_pretraining"
-            jobs = grid_jobs(grid)
-            for overrides in jobs:
+            for overrides in grid_jobs(grid):
                 cfg = compose("config", overrides=overrides)
                 key = run_fingerprint(cfg)["config"]
                 if key in seen:
-                    sources[seen[key]] += 1
+                    yield grid, cfg, seen[key]
                     continue
                 seen[key] = grid
                 if not (cfg.algo.expert_pretrain and cfg.algo.pretrain_steps > 0):
-                    phases["no_pretraining"] += 1
+                    yield grid, cfg, "no_pretraining"
                     continue
                 pre = pretraining_fingerprint(cfg)["config"]
-                phases["borrows" if pre in pretrained else "pretrains"] += 1
+                yield grid, cfg, "borrows" if pre in pretrained else "pretrains"
                 pretrained.add(pre)
-            copies = sum(sources.values())
-            out["grids"][grid] = {"runs": len(jobs), "copies": copies, "copied_from": dict(sources), **phases}
+
+
+PHASES = ("pretrains", "borrows", "no_pretraining")
+
+
+def main() -> None:
+    out: dict = {"benchmark": "paper_reuse", "grids": {}}
+    jobs: dict[str, list[str]] = {}
+    for grid, _, kind in classify_jobs():
+        jobs.setdefault(grid, []).append(kind)
+    for grid, kinds in jobs.items():
+        sources = Counter(k for k in kinds if k not in PHASES)
+        phases = Counter(k for k in kinds if k in PHASES)
+        out["grids"][grid] = {"runs": len(kinds), "copies": sum(sources.values()), "copied_from": dict(sources),
+                              **phases}  # fmt: skip
     grids = out["grids"].values()
     out["runs"] = sum(g["runs"] for g in grids)
     out["copies"] = sum(g["copies"] for g in grids)
     out["trained"] = out["runs"] - out["copies"]
-    for phase in ("pretrains", "borrows", "no_pretraining"):
+    for phase in PHASES:
         out[phase] = sum(g.get(phase, 0) for g in grids)
     print(json.dumps(out, indent=1))
 
