@@ -1,19 +1,18 @@
-"""Typed configs: the schema of every config group as dataclasses in Hydra's ConfigStore, range checks in
-one place, and the helpers that turn config groups into keyword arguments.
+"""Typed configs: the schema of every config group as dataclasses in Hydra's ConfigStore, each field's
+allowed range, and the helpers that turn config groups into keyword arguments.
 
 The YAML files under ``conf/`` hold the values and their one-line comments; the dataclasses here hold the
 keys, their types and their allowed ranges. Each YAML group file names its schema in its defaults list
 (``conf/env/static.yaml``: ``- base_env``), so Hydra rejects an unknown or mistyped key when it composes
-the config, and :func:`validate` checks every range (metadata ``lo``/``hi``/``choices`` of each field) and
-the few rules that tie two keys together. ``EnvConfig``'s fields are :class:`~rsac_rl.envs.FieldEnv`'s
-keyword arguments (all but ``num_envs``, ``seed`` and ``device``, which the consumer sets).
+the config, and :func:`rsac_rl.config_checks.validate` checks every range (metadata ``lo``/``hi``/``choices``
+of each field) and the few rules that tie two keys together. ``EnvConfig``'s fields are
+:class:`~rsac_rl.envs.FieldEnv`'s keyword arguments (all but ``num_envs``, ``seed`` and ``device``, which the
+consumer sets).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
-import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -306,97 +305,6 @@ def env_kwargs(env_cfg: Mapping[str, Any], **overrides: Any) -> dict[str, Any]:
         kw["layout"] = str(Path(layout).expanduser().resolve())
     kw.update(overrides)
     return kw
-
-
-# -------------------------------------------------------------------------------------------- validation
-def _fail(key: str, value: Any, allowed: str) -> None:
-    raise ConfigError(f"{key}={value!r} is invalid: {allowed}")
-
-
-def _check_field(f: dataclasses.Field, value: Any, path: str, hint: Any = None) -> None:
-    meta = f.metadata
-    if hint in (int, int | None) and value is not None and (isinstance(value, bool) or not isinstance(value, int)):
-        _fail(path, value, "must be an integer")
-    if "choices" in meta and value not in meta["choices"]:
-        _fail(path, value, "one of " + ", ".join(str(c) for c in meta["choices"] if c not in ("", None)))
-    if "lo" not in meta or value is None:
-        return
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        _fail(path, value, "must be a finite number")
-    lo, hi, lo_incl, hi_incl = meta["lo"], meta["hi"], meta["lo_incl"], meta["hi_incl"]
-    lo_ok = lo is None or (value >= lo if lo_incl else value > lo)
-    hi_ok = hi is None or (value <= hi if hi_incl else value < hi)
-    if not (lo_ok and hi_ok):
-        lo_s = "(-inf" if lo is None else ("[" if lo_incl else "(") + f"{lo:g}"
-        hi_s = "inf)" if hi is None else f"{hi:g}" + ("]" if hi_incl else ")")
-        _fail(path, value, f"must be in {lo_s}, {hi_s}")
-
-
-def check_section(schema: type, section: Mapping[str, Any], prefix: str) -> None:
-    """Check every ranged/choice field of ``schema`` in ``section`` (recursing into nested dataclasses);
-    raises :class:`ConfigError` naming ``prefix.key``. Unknown keys are an error too."""
-    names = {f.name for f in dataclasses.fields(schema)}
-    hints = typing.get_type_hints(schema)
-    for key in section:
-        if key not in names:
-            _fail(
-                f"{prefix}.{key}", section[key], "not a key of " + prefix + " (one of " + ", ".join(sorted(names)) + ")"
-            )
-    for f in dataclasses.fields(schema):
-        if f.name not in section:
-            continue
-        value = section[f.name]
-        nested = hints[f.name]
-        if isinstance(nested, type) and dataclasses.is_dataclass(nested) and isinstance(value, Mapping):
-            check_section(nested, value, f"{prefix}.{f.name}")
-        else:
-            _check_field(f, to_plain(value), f"{prefix}.{f.name}", hints[f.name])
-
-
-def algo_schema(name: str) -> type:
-    """The ``algo`` schema of algorithm ``name``."""
-    return DQNConfig if name in DQN_ALGOS else SACConfig
-
-
-def validate(cfg: DictConfig) -> None:
-    """Reject a bad config with one :class:`ConfigError` naming the key (before any run artefact exists).
-
-    Checks every section against its schema's ranges and choices, then the rules that tie keys together.
-    The env re-checks geometry (start/target inside an obstacle, layout files) when it is built.
-    """
-    sections = {"env": EnvConfig, "model": ModelConfig, "collector": CollectorConfig, "expert": ExpertConfig}
-    sections |= {"eval": EvalConfig, "logger": LoggerConfig}
-    for key, schema in sections.items():
-        if key in cfg:
-            check_section(schema, {k: v for k, v in cfg[key].items() if k != "env"}, key)
-    top = {f.name: f for f in dataclasses.fields(Config)}
-    for key in ("threads", "checkpoint_interval", "policy"):
-        if key in cfg:
-            _check_field(top[key], cfg[key], key)
-    over = cfg.eval.get("env") if "eval" in cfg else None
-    if over:
-        check_section(EnvConfig, over, "eval.env")
-        check_section(EnvConfig, eval_env_config(cfg), "eval.env")
-    if "algo" in cfg:
-        a = cfg.algo
-        if a.get("name") not in ALGOS:
-            _fail("algo.name", a.get("name"), "one of " + ", ".join(ALGOS))
-        check_section(algo_schema(a.name), a, "algo")
-        if a.name not in DQN_ALGOS and a.bc_online:  # training/online_labels.py: a stateless expert labels
-            if a.bc_weight <= 0:
-                _fail("algo.bc_online", True, "labels online states for the BC term: needs algo.bc_weight > 0")
-            if cfg.expert.kind not in STATELESS_EXPERTS:
-                _fail("expert.kind", cfg.expert.kind, f"algo.bc_online needs a stateless expert: {STATELESS_EXPERTS}")
-        if a.name in DQN_ALGOS:
-            if cfg.env.get("action") != "discrete":
-                _fail("env.action", cfg.env.get("action"), f"algo.name={a.name} acts on headings: must be discrete")
-            check_epsilon(a.eps_init, a.eps_end)
-
-
-def check_epsilon(eps_init: float, eps_end: float) -> None:
-    """Epsilon-greedy exploration only anneals down: ``algo.eps_end <= algo.eps_init``."""
-    if eps_end > eps_init:
-        _fail("algo.eps_end", eps_end, f"must be <= algo.eps_init={eps_init} (epsilon only decreases)")
 
 
 def eval_env_config(cfg: DictConfig) -> DictConfig:

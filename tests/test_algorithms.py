@@ -9,7 +9,8 @@ from fixtures.budgets import tiny_overrides
 from hydra import compose, initialize_config_dir
 
 from rsac_rl.algorithms import DQN, SAC, make_algorithm
-from rsac_rl.configs import conf_dir, register_configs, validate
+from rsac_rl.config_checks import validate
+from rsac_rl.configs import conf_dir, register_configs
 from rsac_rl.training.trainer import Trainer
 
 register_configs()

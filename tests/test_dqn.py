@@ -30,7 +30,8 @@ from rsac_rl.algorithms import (
     pretrain_qnet,
     q_margin_loss,
 )
-from rsac_rl.configs import ConfigError, conf_dir, validate
+from rsac_rl.config_checks import validate
+from rsac_rl.configs import ConfigError, conf_dir
 from rsac_rl.data.replay import make_replay_buffer
 from rsac_rl.models import make_qnet
 from rsac_rl.models.policy import build_policy, policy_meta

@@ -12,7 +12,8 @@ from hydra import compose, initialize_config_dir
 from smoke import run_cli
 
 from rsac_rl import paper
-from rsac_rl.configs import ConfigError, conf_dir, validate
+from rsac_rl.config_checks import validate
+from rsac_rl.configs import ConfigError, conf_dir
 from rsac_rl.data.expert_dataset import (
     collect_expert_data,
     dataset_meta,

@@ -11,13 +11,8 @@ import torch
 from hydra import compose, initialize_config_dir
 from smoke import run_cli, score_checkpoint, tiny
 
-from rsac_rl.configs import (
-    ConfigError,
-    conf_dir,
-    env_kwargs,
-    eval_env_config,
-    validate,
-)
+from rsac_rl.config_checks import validate
+from rsac_rl.configs import ConfigError, conf_dir, env_kwargs, eval_env_config
 from rsac_rl.data.expert_dataset import collect_expert_data
 from rsac_rl.envs import FieldEnv
 from rsac_rl.envs.layouts import random_layout

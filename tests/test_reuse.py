@@ -13,7 +13,8 @@ from fixtures.budgets import tiny_overrides
 from hydra import compose, initialize_config_dir
 from smoke import run_cli
 
-from rsac_rl.configs import conf_dir, register_configs, validate
+from rsac_rl.config_checks import validate
+from rsac_rl.configs import conf_dir, register_configs
 from rsac_rl.training.reuse import run_fingerprint
 
 register_configs()

@@ -16,7 +16,8 @@ from smoke import run_cli
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModuleBase
 
-from rsac_rl.configs import conf_dir, register_configs, validate
+from rsac_rl.config_checks import validate
+from rsac_rl.configs import conf_dir, register_configs
 from rsac_rl.envs import FieldEnv, Layout
 from rsac_rl.evaluation.evaluate import evaluate
 from rsac_rl.evaluation.policies import UniformRandomPolicy

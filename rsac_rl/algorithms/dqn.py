@@ -32,7 +32,8 @@ from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 from rsac_rl.algorithms.base import Algorithm, Relabel
 from rsac_rl.algorithms.pretrain import fit_supervised
 from rsac_rl.algorithms.updater import ForeachSoftUpdate, Updater, adam
-from rsac_rl.configs import DQNConfig, check_epsilon, check_section
+from rsac_rl.config_checks import check_epsilon, check_section
+from rsac_rl.configs import DQNConfig
 from rsac_rl.data.expert_dataset import mc_returns
 from rsac_rl.models.builders import per_robot_action_spec
 from rsac_rl.models.policy import build_policy

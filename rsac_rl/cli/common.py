@@ -12,7 +12,8 @@ from collections.abc import Callable, Sequence
 
 from omegaconf import DictConfig, OmegaConf
 
-from rsac_rl.configs import REMOVED_HINT, RENAMED_KEYS, ConfigError, conf_dir, register_configs, validate
+from rsac_rl.config_checks import validate
+from rsac_rl.configs import REMOVED_HINT, RENAMED_KEYS, ConfigError, conf_dir, register_configs
 
 log = logging.getLogger("rsac_rl")
 
@@ -107,7 +108,7 @@ def hydra_app(
     run: Callable[[DictConfig], None], check: Callable[[DictConfig], None] | None = None, *, job_name: str
 ) -> None:
     """Run a Hydra app over ``conf/config.yaml``: the command line is checked first, then every config is
-    validated (:func:`rsac_rl.configs.validate`) and ``check(cfg)`` run; a :class:`ConfigError` or
+    validated (:func:`rsac_rl.config_checks.validate`) and ``check(cfg)`` run; a :class:`ConfigError` or
     ``ValueError`` there exits with code 2 and one logged line before any work. Then ``run(cfg)``.
     ``job_name`` names the job's log file (``RUN/<job_name>.log``) and Hydra's ``hydra.job.name``."""
     import hydra

@@ -23,7 +23,8 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
-from rsac_rl.configs import EnvConfig, check_section
+from rsac_rl.config_checks import check_section
+from rsac_rl.configs import EnvConfig
 from rsac_rl.envs.aot import batched_step
 from rsac_rl.envs.episodes import EpisodePool, draw_episodes
 from rsac_rl.envs.geometry import inflate, points_in_boxes, ray_table
