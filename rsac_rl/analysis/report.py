@@ -69,6 +69,9 @@ whose own count (`(k/n)`) gives the other one says so. With two or more values t
 - **Steps** and **Path length**: each run's mean over its *successful* evaluation episodes; the cell \
 aggregates them over seeds; `(k/n)`: only k of the n seeds reached the target. Rates, optimality ratio \
 and SPL are aggregated over seeds the same way.
+- **Success**, **Collision** and **Timeout** end an episode (each episode has one of them). **Out of field** \
+does not: it is the share of episodes in which the robot tried to leave the field at least once (it is held \
+at the boundary, gets `reward.out_of_field`, and the episode goes on), so it can stand beside a success.
 - **Aggregate over targets** (sections whose arms have several targets): per arm all (run, target) \
 scores of success rate, optimality ratio (runs with a successful episode only) and SPL, the mean of the \
 per-target means or, from {iqm_min} pooled scores on, the IQM of the pooled scores; the CI resamples runs \
