@@ -47,12 +47,13 @@ def expert_ratio(kind: str, target: list[float], cfg: dict) -> float:
 
 
 def ci(values: list[float | None]) -> dict | None:
-    """The rliable point estimate and 95 % CI of the non-None ``values`` (None: there are none)."""
+    """The rliable point estimate and 95 % CI of the non-None ``values`` (None: there are none), to 6 decimals:
+    the tables print 3, and rounding to 4 first moved some last digits (-0.00147 -> -0.0015 -> -0.002)."""
     values = [v for v in values if v is not None]
     if not values:
         return None
     point, lo, hi = bootstrap_ci(values)
-    return {"point": round(point, 4), "lo": round(lo, 4), "hi": round(hi, 4), "stat": statistic_for(len(values))}
+    return {"point": round(point, 6), "lo": round(lo, 6), "hi": round(hi, 6), "stat": statistic_for(len(values))}
 
 
 def load_runs(sweeps: list[Path], group: str, row: str | None) -> tuple[dict[str, list[dict]], dict[str, dict]]:

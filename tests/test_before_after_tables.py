@@ -109,3 +109,12 @@ def test_a_reference_that_is_no_arm_is_an_error(sweep: Path, monkeypatch, capsys
     with pytest.raises(SystemExit):
         _module().main()
     assert "none of the groups ['full', 'n1']" in capsys.readouterr().err
+
+
+def test_cells_round_once() -> None:
+    """A table cell rounds the estimate once, to 3 decimals: -0.00147 prints -0.001 (rounding to 4 decimals
+    first gave -0.0015 and then -0.002, as it did in README's n-step row)."""
+    grid = _module()
+    cell = grid.ci([-0.00147, -0.00147, -0.00147])
+    assert cell["point"] == pytest.approx(-0.00147)
+    assert grid._cell(cell, signed=True) == "-0.001 [-0.001, -0.001]"
