@@ -137,11 +137,18 @@ def test_a_run_of_the_same_config_and_code_is_copied_not_trained(tmp_path):
     assert (b / curve).read_text() == (a / curve).read_text() and not os.path.samefile(b / curve, a / curve)
     assert "arm: full" in (b / ".hydra" / "config.yaml").read_text()  # its own tags
     assert "reusing" in (b / "train.log").read_text()
-    # re-running: the source resumes its own finished state (not replaced by its copy) and stays a source;
-    # the copy is returned as it is
-    fp = (a / "fingerprint.json").read_text()
+    # re-running: the finished source is returned as it is (not evaluated again, not replaced by its copy) and
+    # stays a source; so is the copy
+    fp, evaluated = (a / "fingerprint.json").read_text(), (a / "eval.json").stat().st_mtime_ns
     train("a")
     assert not (a / "reused.json").exists() and (a / "fingerprint.json").read_text() == fp
+    assert (a / "eval.json").stat().st_mtime_ns == evaluated and "not trained" in (a / "train.log").read_text()
+    # resume=false trains it again, from the start: the same numbers (same config, code and machine)
+    before = json.loads((a / "eval.json").read_text())
+    train("a", "resume=false")
+    assert (a / "eval.json").stat().st_mtime_ns != evaluated
+    assert json.loads((a / "eval.json").read_text())["targets"] == before["targets"]
+    assert (a / "fingerprint.json").read_text() == fp
     assert "not trained" in (train("b", "+arm=full") / "train.log").read_text()
     # a copy whose config changed since is emptied and trained
     b = train("b", "+arm=full", "eval.max_steps=90")

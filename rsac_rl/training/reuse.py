@@ -208,8 +208,10 @@ def reuse_or_train(cfg: DictConfig, run_dir: Path, train: Callable[[], dict[str,
     """The ``eval.json`` content of ``run_dir``'s run: copied from a source below ``cfg.reuse_runs`` with the
     same fingerprint, or ``train()`` (the Trainer, which resumes from a ``state.pt`` there).
 
-    A run dir that holds a finished copy of the same fingerprint is returned as it is; one with a copy of
-    another fingerprint is emptied (its own ``.hydra`` and log kept) and starts over. A run
+    A run dir that holds a finished copy of the same fingerprint, or (with ``resume``) a finished run of its own
+    with the same fingerprint, is returned as it is: re-running a grid after a crash trains only the runs that
+    had not finished, instead of evaluating every finished one again. One with a copy of another fingerprint is
+    emptied (its own ``.hydra`` and log kept) and starts over. A run
     dir with its own training (``state.pt`` or ``eval.json``) is never replaced by a copy. After ``train()``,
     ``fingerprint.json`` is written unless the run resumed from a ``state.pt`` whose run had another (or no)
     fingerprint (module docstring: what counts as a source).
@@ -222,14 +224,17 @@ def reuse_or_train(cfg: DictConfig, run_dir: Path, train: Callable[[], dict[str,
             log.info("this run dir holds a finished copy of the same config already (%s): not trained", REUSED_FILE)
             return json.loads((run_dir / "eval.json").read_text())
         _clear_outputs(run_dir)
+    fp_file = run_dir / FINGERPRINT_FILE
+    before = read_json(fp_file)
+    if cfg.get("resume", True) and before == fingerprint and (run_dir / "eval.json").is_file():
+        log.info("this run dir holds a finished run of the same config and code (%s): not trained", fp_file.name)
+        return json.loads((run_dir / "eval.json").read_text())
     has_state = (run_dir / "checkpoints" / STATE_FILE).is_file()
     if not (has_state or (run_dir / "eval.json").is_file()) and cfg.get("reuse_runs"):
         src = find_reusable_run(cfg.reuse_runs, fingerprint, exclude=run_dir)
         if src is not None:
             log.info("reusing %s (the same config, tags aside, and code): not trained", src)
             return reuse_run(src, run_dir, fingerprint)
-    fp_file = run_dir / FINGERPRINT_FILE
-    before = read_json(fp_file)
     fp_file.unlink(missing_ok=True)
     resumed = bool(cfg.get("resume", True)) and has_state
     out = train()
