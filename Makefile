@@ -90,7 +90,8 @@ paper: $(STAMP)
 	$(foreach g,$(filter $(TABLE_GRIDS),$(GRIDS)),\
 	  $(BIN)/python benchmarks/expert_quality_grid.py multirun/paper/$(g) $(TABLES_$(g)) \
 	    --markdown report/before_after_$(g).md > report/before_after_$(g).json || exit 1;)
-	$(BIN)/rsac-report multirun/paper/* --out report
+	$(BIN)/python benchmarks/grid_times.py $(addprefix multirun/paper/,$(GRIDS)) > report/grid_times.json
+	$(BIN)/rsac-report $(addprefix multirun/paper/,$(GRIDS)) --out report
 
 notebooks: $(STAMP)
 	$(BIN)/pip install --quiet jupyterlab && $(BIN)/jupyter lab notebooks/
