@@ -604,6 +604,13 @@ def test_several_experiments_get_a_report_each_and_one_that_holds_them(tmp_path)
         < md.index("| full | 1.01 |")
     )
     assert "\n### Static obstacles" in md and "\n## Runs" not in md  # one level down; runs in the sub-reports
+    assert "Wall time" not in md  # no grid_times.json beside it
+    times = {"grids": {"ablation": {"runs": 4, "reused": 1, "wall_min": 3.5}, "compare": {"runs": 2, "wall_min": 1.2}}}
+    (tmp_path / "all" / "grid_times.json").write_text(json.dumps(times))
+    assert main([str(grids), "--out", str(tmp_path / "all")]) == 0
+    md = (tmp_path / "all" / "report.md").read_text()
+    row = "| `ablation` | Ablation (Table 7, Figs. 15-16) | 4 | 2 | 3.5 min (1 of 4 runs copies) | [ablation/report.md]"
+    assert row in md and "| 1.2 min | [compare/report.md]" in md
     assert main([str(grids), "--out", str(tmp_path / "one"), "--one-report"]) == 0
     assert not (tmp_path / "one" / "ablation").exists()
     assert "Full" in {a["label"] for a in report_json(tmp_path / "one")["arms"]}

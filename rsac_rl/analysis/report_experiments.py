@@ -67,6 +67,21 @@ def _inlined(body: list[str], sub: str) -> list[str]:
     return out
 
 
+def _grid_times(out_dir: Path) -> dict[str, str]:
+    """Per grid, ``"<wall_min> min"`` (with its copies' count) from ``out_dir/grid_times.json`` (``make paper``
+    writes it with ``benchmarks/grid_times.py``); empty without one."""
+    path = out_dir / "grid_times.json"
+    if not path.is_file():
+        return {}
+    grids = json.loads(path.read_text()).get("grids", {})
+    cells = {}
+    for name, g in grids.items():
+        if g.get("wall_min") is not None:
+            copies = f" ({g['reused']} of {g['runs']} runs copies)" if g.get("reused") else ""
+            cells[name] = f"{g['wall_min']} min{copies}"
+    return cells
+
+
 def write_index(
     out_dir: Path,
     dirs: Sequence[str | Path],
@@ -86,14 +101,20 @@ def write_index(
         "`benchmarks/expert_quality_grid.py`) is shown at the end of its experiment's section: per arm the ratio",
         "pre-trained and after RL, RL's change, success and collisions, the paired difference from the grid's",
         "reference arm.",
-        "",
-        "| Experiment | What | Runs | Arms | Report |",
-        "|---|---|---|---|---|",
     ]
+    times = _grid_times(out_dir)
+    if times:
+        lines += [
+            "**Wall time**: from `grid_times.json` beside this file (`benchmarks/grid_times.py`: the first run's start",
+            "to the last run's end; a copied run takes none, a resumed grid counts from its last start).",
+        ]
+    lines += ["", "| Experiment | What | Runs | Arms | " + ("Wall time | " if times else "") + "Report |"]
+    lines.append("|---|---|---|---|" + ("---|" if times else "") + "---|")
     for name, (_, data) in parts.items():
         n = len({run for a in data["arms"] for run in a["runs"]})
         what = EXPERIMENT_TITLES.get(name, "—")
-        lines.append(f"| `{name}` | {what} | {n} | {len(data['arms'])} | [{name}/report.md]({name}/report.md) |")
+        wall = f"{times.get(name, '—')} | " if times else ""
+        lines.append(f"| `{name}` | {what} | {n} | {len(data['arms'])} | {wall}[{name}/report.md]({name}/report.md) |")
     lines += ["", how_to_read]
     merged: dict[str, Any] = {"dirs": [str(d) for d in dirs], **meta, "experiments": {}}
     for key in ("arms", "rows", "aggregates"):
