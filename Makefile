@@ -90,7 +90,8 @@ paper: $(STAMP)
 	$(foreach g,$(filter $(TABLE_GRIDS),$(GRIDS)),\
 	  $(BIN)/python benchmarks/expert_quality_grid.py multirun/paper/$(g) $(TABLES_$(g)) \
 	    --markdown report/before_after_$(g).md > report/before_after_$(g).json || exit 1;)
-	$(BIN)/python benchmarks/grid_times.py $(addprefix multirun/paper/,$(GRIDS)) > report/grid_times.json
+	$(BIN)/python benchmarks/grid_times.py $(addprefix multirun/paper/,$(GRIDS)) > report/grid_times.json.tmp \
+	  && mv report/grid_times.json.tmp report/grid_times.json
 	$(BIN)/rsac-report $(addprefix multirun/paper/,$(GRIDS)) --out report
 
 notebooks: $(STAMP)

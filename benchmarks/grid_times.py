@@ -4,7 +4,10 @@ the runs' own train_wall_s (sum, median). Prints one JSON object.
     python benchmarks/grid_times.py [SWEEP_DIR ...]   (default: every multirun/paper/* of make paper)
 
 A run's start is the mtime of its ``.hydra/overrides.yaml`` (written when the job starts; a re-run or resumed
-grid rewrites it, so its wall time then counts from the last start); its end the mtime of its ``eval.json``.
+grid rewrites it, so its wall time then counts from the last start); its end the mtime of its ``eval.json``. A run
+whose ``eval.json`` is older than its start finished in an earlier invocation and was returned as it was
+(``finished_before``): it has no end in this one, and a grid where every run is such has ``wall_min`` null.
+Each grid's entry names its resolved ``dir`` (``rsac-report`` shows a time only for the dir it reports).
 Run dirs are found at any depth below the sweep dir. Runs without an ``eval.json`` count as unfinished; runs
 copied from an earlier grid (``reused.json``, ``reuse_runs``) count as ``reused`` and their ``train_wall_s`` (the
 source's) is left out of the sums and the medians; runs that started from another run's pre-training
@@ -26,17 +29,20 @@ def grid_times(sweep: Path) -> dict[str, object]:
     done = [r for r in runs if (r / "eval.json").is_file()]
     if not runs:
         return {"runs": 0, "note": "no run dirs (no .hydra/overrides.yaml below it)"}
-    starts = [(r / ".hydra" / "overrides.yaml").stat().st_mtime for r in runs]
+    starts = {r: (r / ".hydra" / "overrides.yaml").stat().st_mtime for r in runs}
     ends = [(r / "eval.json").stat().st_mtime for r in done]
+    ends = [t for r, t in zip(done, ends, strict=True) if t >= starts[r]]  # the runs that ran in this invocation
     reused = [r for r in done if (r / "reused.json").is_file()]
     trained = [r for r in done if r not in reused]
     borrowed = {r for r in trained if (r / "pretraining_reused.json").is_file()}
     out: dict[str, object] = {
+        "dir": str(sweep.resolve()),
         "runs": len(runs),
         "finished": len(done),
+        "finished_before": len(done) - len(ends),
         "reused": len(reused),
         "borrowed_pretraining": len(borrowed),
-        "wall_min": round((max(ends) - min(starts)) / 60, 1) if ends else None,
+        "wall_min": round((max(ends) - min(starts.values())) / 60, 1) if ends else None,
     }
     for name, group in (("run", [r for r in trained if r not in borrowed]), ("borrowing_run", sorted(borrowed))):
         walls = [json.loads((r / "eval.json").read_text()).get("train_wall_s") for r in group]

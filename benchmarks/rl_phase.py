@@ -20,7 +20,8 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from rsac_rl.configs import conf_dir, register_configs, validate
+from rsac_rl.config_checks import validate
+from rsac_rl.configs import conf_dir, register_configs
 from rsac_rl.training.trainer import Trainer
 
 

@@ -54,7 +54,8 @@ logger:
   backend: csv           # csv | tensorboard | wandb | mlflow
   log_interval: 1        # log train/* every this many collector batches
 
-resume: true             # re-running a command in the same run dir continues from checkpoints/state.pt
+resume: true             # re-running a command in the same run dir continues from checkpoints/state.pt (a run
+                         # that finished with the same config and code is returned as it is); false: start over
 reuse_runs: null         # a directory: a run whose config (tags aside) and code equal a finished run's below it
                          # copies that run's outputs instead of training (rsac_rl/training/reuse.py; make paper)
 checkpoint_interval: 5   # rsac-train: save checkpoints/last.pt (and best.pt) every this many collector batches

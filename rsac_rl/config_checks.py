@@ -1,6 +1,7 @@
 """Range checks of a composed config: every field's ``lo``/``hi``/``choices`` metadata in the schemas of
 :mod:`rsac_rl.configs`, unknown keys, and the few rules that tie two keys together. One :class:`ConfigError`
-names the key, the value and what is allowed, before any run artefact exists.
+names the key, the value and what is allowed, before any run artefact exists. :func:`check_section` also checks
+keyword arguments against a schema (``FieldEnv``'s, the DQN builders').
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ from rsac_rl.configs import (
     eval_env_config,
     to_plain,
 )
+
+__all__ = ["algo_schema", "check_epsilon", "check_section", "validate"]
 
 
 def _fail(key: str, value: Any, allowed: str) -> None:

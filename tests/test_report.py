@@ -153,6 +153,10 @@ def report_json(out: Path) -> dict:
     return json.loads((out / "report.json").read_text())
 
 
+def report_md(out: Path) -> str:
+    return (out / "report.md").read_text()
+
+
 def rows_of(data: dict, arm: str, target: str = "500,500", section: str | None = None) -> dict:
     found = [
         r
@@ -605,12 +609,17 @@ def test_several_experiments_get_a_report_each_and_one_that_holds_them(tmp_path)
     )
     assert "\n### Static obstacles" in md and "\n## Runs" not in md  # one level down; runs in the sub-reports
     assert "Wall time" not in md  # no grid_times.json beside it
-    times = {"grids": {"ablation": {"runs": 4, "reused": 1, "wall_min": 3.5}, "compare": {"runs": 2, "wall_min": 1.2}}}
-    (tmp_path / "all" / "grid_times.json").write_text(json.dumps(times))
-    assert main([str(grids), "--out", str(tmp_path / "all")]) == 0
-    md = (tmp_path / "all" / "report.md").read_text()
-    row = "| `ablation` | Ablation (Table 7, Figs. 15-16) | 4 | 2 | 3.5 min (1 of 4 runs copies) | [ablation/report.md]"
-    assert row in md and "| 1.2 min | [compare/report.md]" in md
+    times_file = tmp_path / "all" / "grid_times.json"
+    times_file.write_text("")  # what a failed grid_times.py leaves: ignored
+    assert main([str(grids), "--out", str(tmp_path / "all")]) == 0 and "Wall time" not in report_md(tmp_path / "all")
+    ablation = {"dir": str((grids / "ablation").resolve()), "runs": 4, "reused": 1, "wall_min": 3.5}
+    elsewhere = {"dir": str(tmp_path / "elsewhere"), "runs": 2, "wall_min": 1.2}
+    times = {"grids": {"ablation": ablation, "compare": elsewhere}}
+    times_file.write_text(json.dumps(times))
+    assert main([str(grids / "compare"), str(grids / "ablation"), "--out", str(tmp_path / "all")]) == 0
+    md = report_md(tmp_path / "all")
+    row = "| `ablation` | Ablation (Table 7, Figs. 15-16) | 4 | 2 | 3.5 min (1 of 4 runs copied) | [ablation/report.md]"
+    assert row in md and "| — | [compare/report.md]" in md  # compare's time is of another dir: not shown
     assert main([str(grids), "--out", str(tmp_path / "one"), "--one-report"]) == 0
     assert not (tmp_path / "one" / "ablation").exists()
     assert "Full" in {a["label"] for a in report_json(tmp_path / "one")["arms"]}

@@ -138,7 +138,7 @@ def test_a_run_of_the_same_config_and_code_is_copied_not_trained(tmp_path):
     assert "arm: full" in (b / ".hydra" / "config.yaml").read_text()  # its own tags
     assert "reusing" in (b / "train.log").read_text()
     # re-running: the finished source is returned as it is (not evaluated again, not replaced by its copy) and
-    # stays a source; so is the copy
+    # stays a source; the copy, too, is returned as it is
     fp, evaluated = (a / "fingerprint.json").read_text(), (a / "eval.json").stat().st_mtime_ns
     train("a")
     assert not (a / "reused.json").exists() and (a / "fingerprint.json").read_text() == fp
@@ -149,7 +149,12 @@ def test_a_run_of_the_same_config_and_code_is_copied_not_trained(tmp_path):
     assert (a / "eval.json").stat().st_mtime_ns != evaluated
     assert json.loads((a / "eval.json").read_text())["targets"] == before["targets"]
     assert (a / "fingerprint.json").read_text() == fp
-    assert "not trained" in (train("b", "+arm=full") / "train.log").read_text()
+    copied = (b / "eval.json").stat().st_mtime_ns
+    train("b", "+arm=full")
+    assert (b / "eval.json").stat().st_mtime_ns == copied
+    train("b", "+arm=full", "resume=false")  # starts over: with reuse_runs, a fresh copy of the same source
+    assert (b / "eval.json").stat().st_mtime_ns != copied
+    assert json.loads((b / "reused.json").read_text())["source"] == str(a.resolve())
     # a copy whose config changed since is emptied and trained
     b = train("b", "+arm=full", "eval.max_steps=90")
     assert not (b / "reused.json").exists() and json.loads((b / "fingerprint.json").read_text()) != json.loads(fp)

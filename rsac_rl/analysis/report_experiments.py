@@ -67,17 +67,19 @@ def _inlined(body: list[str], sub: str) -> list[str]:
     return out
 
 
-def _grid_times(out_dir: Path) -> dict[str, str]:
+def _grid_times(out_dir: Path, dirs: Sequence[str | Path]) -> dict[str, str]:
     """Per grid, ``"<wall_min> min"`` (with its copies' count) from ``out_dir/grid_times.json`` (``make paper``
-    writes it with ``benchmarks/grid_times.py``); empty without one."""
-    path = out_dir / "grid_times.json"
-    if not path.is_file():
+    writes it with ``benchmarks/grid_times.py``), for the grids whose ``dir`` is one of the reported ``dirs``;
+    empty without a readable file (a stale or broken one is ignored, not trusted)."""
+    try:
+        grids = json.loads((out_dir / "grid_times.json").read_text()).get("grids", {})
+    except (OSError, ValueError, AttributeError):
         return {}
-    grids = json.loads(path.read_text()).get("grids", {})
+    reported = {str(Path(d).resolve()) for d in dirs}
     cells = {}
     for name, g in grids.items():
-        if g.get("wall_min") is not None:
-            copies = f" ({g['reused']} of {g['runs']} runs copies)" if g.get("reused") else ""
+        if isinstance(g, dict) and g.get("dir") in reported and g.get("wall_min") is not None:
+            copies = f" ({g['reused']} of {g['runs']} runs copied)" if g.get("reused") else ""
             cells[name] = f"{g['wall_min']} min{copies}"
     return cells
 
@@ -102,11 +104,13 @@ def write_index(
         "pre-trained and after RL, RL's change, success and collisions, the paired difference from the grid's",
         "reference arm.",
     ]
-    times = _grid_times(out_dir)
+    times = _grid_times(out_dir, dirs)
     if times:
         lines += [
+            "",
             "**Wall time**: from `grid_times.json` beside this file (`benchmarks/grid_times.py`: the first run's start",
-            "to the last run's end; a copied run takes none, a resumed grid counts from its last start).",
+            "to the last run's end; a copied run takes none; a re-run grid counts from its last start, and runs that",
+            "had finished before are left out).",
         ]
     lines += ["", "| Experiment | What | Runs | Arms | " + ("Wall time | " if times else "") + "Report |"]
     lines.append("|---|---|---|---|" + ("---|" if times else "") + "---|")
@@ -117,6 +121,8 @@ def write_index(
         lines.append(f"| `{name}` | {what} | {n} | {len(data['arms'])} | {wall}[{name}/report.md]({name}/report.md) |")
     lines += ["", how_to_read]
     merged: dict[str, Any] = {"dirs": [str(d) for d in dirs], **meta, "experiments": {}}
+    if times:
+        merged["wall_time"] = times
     for key in ("arms", "rows", "aggregates"):
         merged[key] = []
     for name, (body, data) in parts.items():

@@ -208,9 +208,11 @@ def reuse_or_train(cfg: DictConfig, run_dir: Path, train: Callable[[], dict[str,
     """The ``eval.json`` content of ``run_dir``'s run: copied from a source below ``cfg.reuse_runs`` with the
     same fingerprint, or ``train()`` (the Trainer, which resumes from a ``state.pt`` there).
 
-    A run dir that holds a finished copy of the same fingerprint, or (with ``resume``) a finished run of its own
-    with the same fingerprint, is returned as it is: re-running a grid after a crash trains only the runs that
-    had not finished, instead of evaluating every finished one again. One with a copy of another fingerprint is
+    With ``resume`` (the default), a run dir that holds a finished copy of the same fingerprint, or a finished
+    run of its own with the same fingerprint, is returned as it is: re-running a grid after a crash trains only
+    the runs that had not finished, instead of evaluating every finished one again. (A finished run without a
+    ``fingerprint.json``, one resumed mid-way or of older code, still resumes from its last ``state.pt`` and is
+    evaluated again.) With ``resume=false`` both start over. A run dir with a copy of another fingerprint is
     emptied (its own ``.hydra`` and log kept) and starts over. A run
     dir with its own training (``state.pt`` or ``eval.json``) is never replaced by a copy. After ``train()``,
     ``fingerprint.json`` is written unless the run resumed from a ``state.pt`` whose run had another (or no)
@@ -220,7 +222,7 @@ def reuse_or_train(cfg: DictConfig, run_dir: Path, train: Callable[[], dict[str,
     fingerprint = run_fingerprint(cfg)
     if (run_dir / REUSED_FILE).is_file():
         done = (read_json(run_dir / REUSED_FILE) or {}).get("fingerprint") == fingerprint
-        if done and (run_dir / "eval.json").is_file():
+        if done and (run_dir / "eval.json").is_file() and cfg.get("resume", True):
             log.info("this run dir holds a finished copy of the same config already (%s): not trained", REUSED_FILE)
             return json.loads((run_dir / "eval.json").read_text())
         _clear_outputs(run_dir)

@@ -12,7 +12,8 @@ Read top to bottom::
 SAC, R-SAC, every ablation and the DQN / D3QN baselines are this one code path; what differs is the
 :class:`~rsac_rl.algorithms.Algorithm` that ``algo.name`` selects and config keys. The counters live in
 one :class:`~rsac_rl.training.state.TrainState`; ``checkpoints/state.pt`` holds them with the networks,
-optimizer, replay and RNG states, and a re-run in the same run dir resumes from it.
+optimizer, replay and RNG states, and a re-run in the same run dir resumes from it (``rsac-train`` returns a run
+that finished with the same config and code without building a Trainer: :mod:`rsac_rl.training.reuse`).
 """
 
 from __future__ import annotations
