@@ -3,22 +3,19 @@ hand-made sweep (two arms, two seeds) whose numbers are checked by hand."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import sys
 from pathlib import Path
 
 import pytest
+from fixtures.scripts import BENCHMARKS, load_benchmark
 from omegaconf import OmegaConf
 
-SCRIPT = Path(__file__).parents[1] / "benchmarks" / "expert_quality_grid.py"
+SCRIPT = BENCHMARKS / "expert_quality_grid.py"
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("expert_quality_grid", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark(SCRIPT)
 
 
 def _row(ratio: float | None, success: float, collision: float = 0.0) -> dict:

@@ -3,19 +3,11 @@ that ran in the last invocation (a re-run grid returns finished runs as they are
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 from pathlib import Path
 
-SCRIPT = Path(__file__).parents[1] / "benchmarks" / "grid_times.py"
-
-
-def _module():
-    spec = importlib.util.spec_from_file_location("grid_times", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from fixtures.scripts import load_benchmark
 
 
 def _run(sweep: Path, name: str, start: float, end: float | None, wall: float = 10.0) -> None:
@@ -30,7 +22,7 @@ def _run(sweep: Path, name: str, start: float, end: float | None, wall: float = 
 
 
 def test_wall_time_counts_only_the_runs_that_ran(tmp_path: Path) -> None:
-    grid = _module()
+    grid = load_benchmark("grid_times")
     t0 = 1_000_000.0
     sweep = tmp_path / "grid"
     _run(sweep, "0", t0, t0 - 3600)  # finished an hour before this invocation: returned as it was

@@ -3,13 +3,13 @@ training; which of make paper's grids share runs."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 from pathlib import Path
 
 import pytest
 from fixtures.budgets import tiny_overrides
+from fixtures.scripts import load_benchmark
 from hydra import compose, initialize_config_dir
 from smoke import run_cli
 
@@ -54,11 +54,7 @@ def test_fingerprints_of_make_papers_overlapping_grids():
 
 def _paper_reuse():
     """``benchmarks/paper_reuse.py`` as a module (make paper's grids and their jobs)."""
-    path = Path(__file__).parents[1] / "benchmarks" / "paper_reuse.py"
-    spec = importlib.util.spec_from_file_location("paper_reuse", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("paper_reuse")
 
 
 def test_every_make_paper_grid_composes():
@@ -94,12 +90,7 @@ def test_paper_compute_counts_the_updates_a_run_makes(tmp_path, monkeypatch):
     """``benchmarks/paper_compute.py`` counts a run's RL updates by the trainer's rule: a real tiny run with
     random warm-up frames logs one ``train/loss`` row per collector batch that updated, each of
     ``int(frames_per_batch * utd_ratio)`` updates."""
-    monkeypatch.syspath_prepend(str(Path(__file__).parents[1] / "benchmarks"))
-    spec = importlib.util.spec_from_file_location(
-        "paper_compute", Path(__file__).parents[1] / "benchmarks" / "paper_compute.py"
-    )
-    paper_compute = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(paper_compute)
+    paper_compute = load_benchmark("paper_compute")
     overrides = tiny_overrides(eval__max_steps=50, collector__init_random_frames=128, algo__expert_pretrain="false")
     run = tmp_path / "run"
     p = run_cli("rsac-train", run, *overrides, "algo.expert_ratio=0", "algo.bc_weight=0", cwd=tmp_path)
