@@ -163,12 +163,13 @@ def test_bc_online_labels_collected_states_and_the_bc_term_covers_them(tmp_path,
     trainer._build_learner()
     with torch.no_grad():
         data = trainer.env.rollout(16, trainer.algo.behaviour, break_when_any_done=False)  # [N, T]
-    trainer._learner_iteration(data)
-    stored = trainer.replay[:]
+    trainer._learner_iteration(data.clone())
+    stored = trainer.replay[:]  # [N, T - n]: the first steps of each robot (n-step replay holds the rest back)
     assert bool(stored["bc_label"].all())
+    assert torch.equal(stored["observation"], data["observation"][:, : stored.shape[1]])
     expert = ExpertPolicy.for_env(trainer.base, clearance=cfg.expert.clearance, noise=0.0)
-    flat = stored.reshape(-1).select("position", "target", "obstacles").clone()  # the states n-step replay kept
-    want = expert(flat)["expert_action"].reshape(stored["expert_action"].shape)
+    kept = data[:, : stored.shape[1]].reshape(-1).select("position", "target", "obstacles").clone()  # their states
+    want = expert(kept)["expert_action"].reshape(stored["expert_action"].shape)
     torch.testing.assert_close(stored["expert_action"].to(want.dtype), want)
     batch = trainer.batches.sample(1)[0]
     assert not batch["is_expert"].any() and batch["bc_label"].all()

@@ -21,6 +21,14 @@ def _csv_steps(run: Path, name: str) -> list[int]:
     return [int(float(line.split(",")[0])) for line in text.splitlines()]
 
 
+def _numbers(run: Path) -> tuple[dict, dict]:
+    """A run's eval.json without its wall times and its curves without the ``time/*`` ones."""
+    ev = json.loads((run / "eval.json").read_text())
+    ev.pop("train_wall_s"), ev.pop("eval_wall_s")
+    curves = json.loads((run / "curves.json").read_text())
+    return ev, {k: v for k, v in curves.items() if not k.startswith("time/")}
+
+
 def test_sigkill_then_resume_continues_counters(tmp_path):
     run = tmp_path / "run"
     cmd = [str(BIN / "rsac-train"), *TINY, f"hydra.run.dir={run}"]
@@ -49,6 +57,62 @@ def test_sigkill_then_resume_continues_counters(tmp_path):
     # the replay buffer came back too: the resumed run sampled from the start (no warm-up gap)
     curves = json.loads((run / "curves.json").read_text())
     assert [s for s, _ in curves["train/loss"]] == list(range(64, 641, 64))
+    # and it continued the robots' episodes where they were: the numbers of the run never killed, bit for bit
+    whole = tmp_path / "whole"
+    p = subprocess.run([*cmd[:-1], f"hydra.run.dir={whole}"], env=ENV, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert _numbers(run) == _numbers(whole)
+
+
+class _Crash(Exception):
+    pass
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        [],
+        # random starts and targets, the expert labelling online states; a small DAgger and evaluation
+        [
+            "+experiment=generalist",
+            "expert.dagger_steps=10",
+            "algo.pretrain_batch_size=32",
+            "algo.buffer_size=4096",
+            "eval.random_episodes=16",
+            "eval.targets=[[500,500],random]",
+        ],  # fmt: skip
+        ["env=dynamic", "algo.shield=true"],
+        ["algo=dqn", "env.action=discrete"],
+    ],
+    ids=["static", "generalist", "dynamic_shield", "dqn"],
+)
+def test_a_crash_mid_episode_resumes_bit_for_bit(tmp_path, monkeypatch, overrides):
+    """A run that dies after its 4th collector batch (robots mid-episode, n-step windows open) and is resumed
+    ends with the numbers of the same run never interrupted: eval.json and every curve. The env's robots and
+    obstacles, its episode pool and generator, the collector's carrier, the n-step transform's held-back steps
+    and the online expert's generator come back from state.pt (rsac_rl/training/rollout_state.py)."""
+    from hydra import compose, initialize_config_dir
+
+    from rsac_rl.configs import conf_dir
+    from rsac_rl.training.trainer import Trainer
+
+    budget = tiny(collector__total_frames=640, checkpoint_interval=1, eval__max_steps=100)
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        cfg = compose("config", overrides=[*budget, "logger.backend=''", "eval.plots=false", *overrides])
+    Trainer(cfg, tmp_path / "whole").run()
+    iteration = Trainer._learner_iteration
+
+    def dies_after_4(self, data):
+        iteration(self, data)
+        if self.state.iteration == 4:
+            raise _Crash
+
+    monkeypatch.setattr(Trainer, "_learner_iteration", dies_after_4)
+    with pytest.raises(_Crash):
+        Trainer(cfg, tmp_path / "resumed").run()
+    monkeypatch.setattr(Trainer, "_learner_iteration", iteration)
+    Trainer(cfg, tmp_path / "resumed").run()
+    assert _numbers(tmp_path / "resumed") == _numbers(tmp_path / "whole")
 
 
 def test_same_seed_same_numbers(tmp_path):
@@ -58,12 +122,8 @@ def test_same_seed_same_numbers(tmp_path):
         cmd = [str(BIN / "rsac-train"), *TINY, "collector.total_frames=256", f"hydra.run.dir={run}"]
         p = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=300)
         assert p.returncode == 0, p.stderr[-3000:]
-        ev = json.loads((run / "eval.json").read_text())
-        ev.pop("train_wall_s"), ev.pop("eval_wall_s")
-        curves = json.loads((run / "curves.json").read_text())
-        outs.append((ev, {k: v for k, v in curves.items() if not k.startswith("time/")}))
-    assert outs[0][0] == outs[1][0]
-    assert outs[0][1] == outs[1][1]
+        outs.append(_numbers(run))
+    assert outs[0] == outs[1]
 
 
 def test_truncate_csv_logs(tmp_path):

@@ -12,7 +12,7 @@ sequence of steps and resets, as before; robots take the rows in the order they 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import torch
 
@@ -45,6 +45,15 @@ class EpisodePool:
     def clear(self) -> None:
         """Drop the rows drawn so far (after the env is re-seeded)."""
         self._rows, self._next = None, 0
+
+    def state(self) -> dict[str, Any]:
+        """The rows drawn and not handed out yet, and the cursor (for a run that resumes mid-episode)."""
+        rows = None if self._rows is None else {k: v.clone() for k, v in self._rows.items()}
+        return {"rows": rows, "next": self._next}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state` returned."""
+        self._rows, self._next = state["rows"], int(state["next"])
 
     def _available(self) -> int:
         return 0 if self._rows is None else next(iter(self._rows.values())).shape[0] - self._next

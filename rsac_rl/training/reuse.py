@@ -15,7 +15,8 @@ the CPU: the same config and code give the same numbers on one machine, not acro
 
 What counts as a source: a run trained here from its start to its end. ``fingerprint.json`` is written
 (atomically) after its last output, so a crashed or running run is no source; a run resumed from a mid-run
-``state.pt`` (robots mid-episode start fresh, so it is not bit for bit the uninterrupted run) gets none; copies
+``state.pt`` gets none (a ``state.pt`` of code before the rollout state, ``rollout_state.py``, restarted its
+robots' episodes, so such a run is not bit for bit the uninterrupted one); copies
 (``reused.json``) are never sources; run dirs of older code have no ``fingerprint.json``.
 """
 

@@ -12,7 +12,8 @@ Read top to bottom::
 SAC, R-SAC, every ablation and the DQN / D3QN baselines are this one code path; what differs is the
 :class:`~rsac_rl.algorithms.Algorithm` that ``algo.name`` selects and config keys. The counters live in
 one :class:`~rsac_rl.training.state.TrainState`; ``checkpoints/state.pt`` holds them with the networks,
-optimizer, replay and RNG states, and a re-run in the same run dir resumes from it (``rsac-train`` returns a run
+optimizer, replay and RNG states and where every robot is (:mod:`~rsac_rl.training.rollout_state`), and a re-run
+in the same run dir resumes from it, bit for bit (``rsac-train`` returns a run
 that finished with the same config and code without building a Trainer: :mod:`rsac_rl.training.reuse`).
 """
 
@@ -40,20 +41,18 @@ from rsac_rl.envs import FieldEnv
 from rsac_rl.evaluation.checkpoint import atomic_save, load_policy
 from rsac_rl.evaluation.env_record import eval_env_record
 from rsac_rl.evaluation.evaluate import evaluate, write_eval_json
-from rsac_rl.models.policy import GreedyNet
+from rsac_rl.training import rollout_state
 from rsac_rl.training import shared_pretraining as shared
+from rsac_rl.training.checkpointing import Checkpointing
 from rsac_rl.training.logger import RunLogger, episode_metrics, shield_metrics
 from rsac_rl.training.online_labels import OnlineExpertLabels
-from rsac_rl.training.quick_eval import quick_eval
 from rsac_rl.training.state import (
     TrainState,
     load_state,
     rng_state,
-    save_state,
     seed_everything,
     set_rng_state,
     truncate_csv_logs,
-    truncate_history,
 )
 
 log = logging.getLogger(__name__)
@@ -67,7 +66,7 @@ def make_env(env_cfg: DictConfig, num_envs: int, seed: int, device: str = "cpu")
     return TransformedEnv(base, Compose(InitTracker(), RewardSum()))
 
 
-class Trainer:
+class Trainer(Checkpointing):
     """Trains one config in ``run_dir`` (:meth:`run` returns the ``eval.json`` content).
 
     Args:
@@ -101,6 +100,7 @@ class Trainer:
         self.state = TrainState()
         self.demos: TensorDictBase | None = None
         self.phase_metrics: list[dict[str, float]] = []  # what phase 1 logged besides its time
+        self.collector: Collector | None = None  # while learn() runs: its rollout state goes into state.pt
 
     # ------------------------------------------------------------------------------------------ phases
     def run(self) -> dict[str, Any]:
@@ -210,6 +210,10 @@ class Trainer:
             storing_device="cpu",
         )
         collector.set_seed(self.cfg.seed + self.state.frames)
+        if self.resumed is not None and self.resumed.get("rollout") is not None:  # continue mid-episode
+            set_rng_state(self.resumed["rng"], self.base.rng)  # as at the checkpoint, whatever building took
+            rollout_state.restore(self.resumed["rollout"], self.base, collector, self.replay, self._label_expert())
+        self.collector = collector
         pbar = tqdm(total=total, initial=self.state.frames, desc="train", unit="frame")
         batches = iter(collector)
         try:
@@ -223,6 +227,7 @@ class Trainer:
                 pbar.update(data.numel())
                 collector.update_policy_weights_()
         finally:
+            self.collector = None
             pbar.close()
             collector.shutdown()
             self.updater.close()  # algo.parallel_update's worker thread
@@ -294,7 +299,8 @@ class Trainer:
         from rsac_rl.safety.shield import RandomWarmup, SafetyShield
 
         policy = self.algo.behaviour
-        if init_random:
+        if c.init_random_frames:  # also after the warm-up (it then passes through): a resumed run's policy and
+            # its outputs are the uninterrupted run's
             policy = RandomWarmup(policy, self.env.action_spec, lambda: self.state.frames < c.init_random_frames)
         shield = SafetyShield(policy)
         shield.bind_env(self.base)
@@ -334,7 +340,10 @@ class Trainer:
         if "shield_intervention" in data.keys():  # algo.shield: count, log, and keep the replay's layout
             metrics |= shield_metrics(self.state, data)
             data = data.exclude("shield_intervention", "shield_unresolved")
-        self.replay.extend(data if self.labels is None else self.labels(data))
+        data = data if self.labels is None else self.labels(data)
+        # what the learner reads (and the n-step transform holds back): the same layout whatever the policy
+        # writes beside it (a resumed run's collector may add the actor's loc / scale), and no obstacles per row
+        self.replay.extend(data.select(*LOSS_KEYS, "expert_action", "bc_label", strict=False))
         n_updates = int(data.numel() * a.utd_ratio) if s.frames >= cfg.collector.init_random_frames else 0
         t0 = time.perf_counter()
         outs = []
@@ -361,47 +370,3 @@ class Trainer:
 
     def _elapsed(self) -> float:
         return self.state.elapsed_s + time.perf_counter() - self.t_start
-
-    # ------------------------------------------------------------------------------------- checkpoints
-    def policy_record(self, frames: int) -> dict[str, Any]:
-        """What every saved policy holds (``rsac-eval checkpoint=...`` and
-        :func:`~rsac_rl.evaluation.checkpoint.load_policy` read it): the actor, the losses' networks, the
-        frame count, the resolved config and the algorithm's extra state (e.g. epsilon)."""
-        record = {
-            "policy_meta": self.algo.meta(),
-            "actor": self.algo.actor.state_dict(),
-            "loss": self.algo.loss.state_dict(),
-            "frames": frames,
-            "cfg": self.resolved_cfg,
-        }
-        return {**record, **self.algo.extra_state()}
-
-    def checkpoint(self) -> None:
-        """Quick deterministic eval, then ``last.pt``, ``best.pt`` (if it improved) and ``state.pt``."""
-        s, t0 = self.state, time.perf_counter()
-        greedy = GreedyNet(self.algo.actor, self.algo.meta()).act  # the actor's deterministic actions, lean
-        score = quick_eval(greedy, env_kwargs(self.cfg.env), to_plain(self.cfg.env.target), self.cfg.seed)
-        s.quick_eval_s += time.perf_counter() - t0
-        self.logger.log({f"eval/{k}": v for k, v in score.items()} | {"time/quick_eval_s": s.quick_eval_s}, s.frames)
-        record = self.policy_record(s.frames)
-        atomic_save(record, self.ckpt_dir / "last.pt")
-        key = (score["success"], -score["path_length"])
-        if s.best is None or key > s.best:
-            atomic_save(record, self.ckpt_dir / "best.pt")
-            s.best = key
-        # everything a resumed run needs (written last: a kill before this line resumes from the previous one)
-        counters = {**s.as_dict(), "elapsed_s": self._elapsed()}
-        extra = {"optimizer": self.updater.optimizer.state_dict(), "replay": self.replay.state_dict()}
-        extra |= {"history": self.logger.history, "rng": rng_state(self.base.rng)}
-        save_state(self.run_dir, {**record, **counters, **extra})
-
-    def _restore(self, saved: dict[str, Any]) -> None:
-        """Continue from ``state.pt``: networks, optimizer, replay, exploration, counters, curves, RNG."""
-        self.algo.loss.load_state_dict(saved["loss"])
-        self.updater.optimizer.load_state_dict(saved["optimizer"])
-        self.replay.load_state_dict(saved["replay"])
-        self.algo.load_extra_state(saved)
-        self.state = TrainState.from_saved(saved)
-        self.logger.history = truncate_history(saved["history"], self.state.frames)
-        set_rng_state(saved["rng"], self.base.rng)
-        log.info("resumed from %s at frame %d (iteration %d)", self.ckpt_dir, self.state.frames, self.state.iteration)
