@@ -8,8 +8,9 @@ states (torch global and the training env's generator). Re-running the same comm
 checkpoint interval of work is lost. Rows the logger wrote after that checkpoint are dropped from the CSV
 files, so the curves continue without a gap or a duplicate.
 
-What is not restored: robots that were mid-episode start a fresh episode, and the n-step transform's last
-``n_step`` held-back steps of each robot are lost (a few transitions).
+Where every robot is (the env's state, the collector's carrier, the n-step transform's held-back steps: a
+``state.pt`` key ``rollout``, :mod:`rsac_rl.training.rollout_state`) comes back too, so a resumed run continues
+the uninterrupted one bit for bit; a ``state.pt`` of older code without it resumes with fresh episodes.
 """
 
 from __future__ import annotations
