@@ -82,7 +82,7 @@ class _Crash(Exception):
             "eval.targets=[[500,500],random]",
         ],  # fmt: skip
         ["env=dynamic", "algo.shield=true"],
-        ["algo=dqn", "env.action=discrete"],
+        ["algo=dqn", "env.action=discrete", "algo.hard_update_interval=5"],  # 24 updates by the crash: 4 since a copy
     ],
     ids=["static", "generalist", "dynamic_shield", "dqn"],
 )

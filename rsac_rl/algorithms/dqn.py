@@ -253,8 +253,13 @@ class DQN(Algorithm):
         return demos, [{"pretrain/q_loss": ql[-1]}]
 
     def extra_state(self) -> dict[str, Any]:
-        return {"exploration": self.egreedy.state_dict()}  # current epsilon
+        state: dict[str, Any] = {"exploration": self.egreedy.state_dict()}  # current epsilon
+        if isinstance(self.target_updater, HardUpdate):  # updates since the last copy (in no state dict)
+            state["target_update_counter"] = int(self.target_updater.counter)
+        return state
 
     def load_extra_state(self, state: dict[str, Any]) -> None:
         if "exploration" in state:
             self.egreedy.load_state_dict(state["exploration"])
+        if "target_update_counter" in state and isinstance(self.target_updater, HardUpdate):
+            self.target_updater.counter = int(state["target_update_counter"])

@@ -61,8 +61,11 @@ def restore(
     # the saved values of the entries the new carrier has (the env's outputs and the collector's ids): what the
     # last batch left beside them (its actions, its "next") is written anew by the next step, and the new
     # collector's buffers are built for this carrier's layout (its policy may differ: no random warm-up wrapper)
-    fresh = collector._carrier
-    fresh.update(saved["carrier"].select(*fresh.keys(True, True), strict=False))
+    fresh, carrier = collector._carrier, saved["carrier"]
+    missing = set(fresh.keys(True, True)) - set(carrier.keys(True, True))
+    if missing:  # a layout change (a transform, a config key) would leave these at their reset values
+        raise ValueError(f"the saved rollout state lacks {sorted(map(str, missing))}: resume with resume=false")
+    fresh.update(carrier.select(*fresh.keys(True, True)))
     if saved["traj_pool"] is not None and getattr(collector, "track_traj_ids", False):
         collector._traj_pool.load_state_dict(saved["traj_pool"])
     nstep = _nstep(replay)

@@ -343,7 +343,8 @@ class Trainer(Checkpointing):
         data = data if self.labels is None else self.labels(data)
         # what the learner reads (and the n-step transform holds back): the same layout whatever the policy
         # writes beside it (a resumed run's collector may add the actor's loc / scale), and no obstacles per row
-        self.replay.extend(data.select(*LOSS_KEYS, "expert_action", "bc_label", strict=False))
+        labels = [k for k in ("expert_action", "bc_label") if k in data.keys()]
+        self.replay.extend(data.select(*LOSS_KEYS, *labels))
         n_updates = int(data.numel() * a.utd_ratio) if s.frames >= cfg.collector.init_random_frames else 0
         t0 = time.perf_counter()
         outs = []
