@@ -30,8 +30,7 @@ def grid_times(sweep: Path) -> dict[str, object]:
     if not runs:
         return {"runs": 0, "note": "no run dirs (no .hydra/overrides.yaml below it)"}
     starts = {r: (r / ".hydra" / "overrides.yaml").stat().st_mtime for r in runs}
-    ends = [(r / "eval.json").stat().st_mtime for r in done]
-    ends = [t for r, t in zip(done, ends, strict=True) if t >= starts[r]]  # the runs that ran in this invocation
+    ends = [t for r in done if (t := (r / "eval.json").stat().st_mtime) >= starts[r]]  # ran in this invocation
     reused = [r for r in done if (r / "reused.json").is_file()]
     trained = [r for r in done if r not in reused]
     borrowed = {r for r in trained if (r / "pretraining_reused.json").is_file()}

@@ -9,7 +9,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import PrioritizedSampler, TensorDictReplayBuffer
 
-__all__ = ["LOSS_KEYS", "MixedBatches", "with_expert_flag"]
+__all__ = ["LABEL_KEYS", "LOSS_KEYS", "MixedBatches", "with_expert_flag"]
 
 #: The entries a learner batch needs (online and expert rows are concatenated on these).
 LOSS_KEYS = (
@@ -21,6 +21,8 @@ LOSS_KEYS = (
     ("next", "terminated"),
     ("next", "truncated"),
 )
+#: The expert's labels an online row may carry (``algo.bc_online``): stored beside :data:`LOSS_KEYS`.
+LABEL_KEYS = ("expert_action", "bc_label")
 
 
 def with_expert_flag(td: TensorDictBase, flag: bool) -> TensorDictBase:
@@ -77,7 +79,7 @@ class MixedBatches:
         if self.n_online:
             online = self.replay.sample(k * self.n_online)
             weighted = "priority_weight" in online.keys()
-            extra = ("steps_to_next_obs", "priority_weight", "expert_action", "bc_label")
+            extra = ("steps_to_next_obs", "priority_weight", *LABEL_KEYS)
             keys = [*LOSS_KEYS, *(key for key in extra if key in online.keys())]
             self._index = online.get("index").reshape(k, self.n_online, -1) if self.prioritized else None
             parts.append(with_expert_flag(online.select(*keys), False).reshape(k, self.n_online))

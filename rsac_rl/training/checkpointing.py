@@ -65,6 +65,15 @@ class Checkpointing:
         """The expert that labels online states (``algo.bc_online``), whose generator a resume restores."""
         return None if self.labels is None else self.labels.expert
 
+    def _continue_episodes(self, saved: dict[str, Any], collector: Any) -> None:
+        """After a resumed run built its ``collector``: every robot where the checkpoint left it, and the RNGs as
+        they were then (whatever building the collector drew). A ``state.pt`` of older code has no rollout
+        state: its robots start fresh episodes."""
+        if saved.get("rollout") is None:
+            return
+        set_rng_state(saved["rng"], self.base.rng)
+        rollout_state.restore(saved["rollout"], self.base, collector, self.replay, self._label_expert())
+
     def _restore(self, saved: dict[str, Any]) -> None:
         """Continue from ``state.pt``: networks, optimizer, replay, exploration, counters, curves, RNG."""
         self.algo.loss.load_state_dict(saved["loss"])

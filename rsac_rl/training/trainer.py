@@ -34,14 +34,13 @@ from tqdm.auto import tqdm
 
 from rsac_rl.algorithms import make_algorithm
 from rsac_rl.configs import env_kwargs, eval_env_config, to_plain
-from rsac_rl.data.batches import LOSS_KEYS, MixedBatches
+from rsac_rl.data.batches import LABEL_KEYS, LOSS_KEYS, MixedBatches
 from rsac_rl.data.expert_dataset import collect_expert_data, load_dataset
 from rsac_rl.data.replay import anneal_beta, make_replay_buffer
 from rsac_rl.envs import FieldEnv
 from rsac_rl.evaluation.checkpoint import atomic_save, load_policy
 from rsac_rl.evaluation.env_record import eval_env_record
 from rsac_rl.evaluation.evaluate import evaluate, write_eval_json
-from rsac_rl.training import rollout_state
 from rsac_rl.training import shared_pretraining as shared
 from rsac_rl.training.checkpointing import Checkpointing
 from rsac_rl.training.logger import RunLogger, episode_metrics, shield_metrics
@@ -210,9 +209,8 @@ class Trainer(Checkpointing):
             storing_device="cpu",
         )
         collector.set_seed(self.cfg.seed + self.state.frames)
-        if self.resumed is not None and self.resumed.get("rollout") is not None:  # continue mid-episode
-            set_rng_state(self.resumed["rng"], self.base.rng)  # as at the checkpoint, whatever building took
-            rollout_state.restore(self.resumed["rollout"], self.base, collector, self.replay, self._label_expert())
+        if self.resumed is not None:
+            self._continue_episodes(self.resumed, collector)
         self.collector = collector
         pbar = tqdm(total=total, initial=self.state.frames, desc="train", unit="frame")
         batches = iter(collector)
@@ -343,7 +341,7 @@ class Trainer(Checkpointing):
         data = data if self.labels is None else self.labels(data)
         # what the learner reads (and the n-step transform holds back): the same layout whatever the policy
         # writes beside it (a resumed run's collector may add the actor's loc / scale), and no obstacles per row
-        labels = [k for k in ("expert_action", "bc_label") if k in data.keys()]
+        labels = [k for k in LABEL_KEYS if k in data.keys()]
         self.replay.extend(data.select(*LOSS_KEYS, *labels))
         n_updates = int(data.numel() * a.utd_ratio) if s.frames >= cfg.collector.init_random_frames else 0
         t0 = time.perf_counter()
