@@ -15,9 +15,9 @@ import torch
 from tensordict import TensorDictBase
 from torch import nn
 from torchrl.objectives import LossModule
-from tqdm.auto import tqdm
 
 from rsac_rl.algorithms.updater import adam
+from rsac_rl.progress import progress_bar
 
 log = logging.getLogger(__name__)
 
@@ -61,7 +61,7 @@ def fit_supervised(
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max(steps, 1)) if cosine else None
     g = torch.Generator().manual_seed(seed)
     history: list[float] = []
-    for _ in tqdm(range(steps), desc=desc, disable=not progress, leave=False):
+    for _ in progress_bar(range(steps), desc=desc, enabled=progress):
         if stop is not None and stop.is_set():
             break
         val = objective(torch.randint(0, num_rows, (batch_size,), generator=g))

@@ -26,10 +26,10 @@ from typing import Any
 import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
-from tqdm.auto import tqdm
 
 from rsac_rl.envs import FieldEnv
 from rsac_rl.planning.expert import make_expert
+from rsac_rl.progress import progress_bar
 
 log = logging.getLogger(__name__)
 
@@ -79,7 +79,7 @@ def collect_expert_data(
     td = env.reset()
     steps = []
     desc = "expert demos" if behaviour is None else "DAgger rollout"
-    for _ in tqdm(range(T), desc=desc, unit="step", disable=not progress, leave=False):
+    for _ in progress_bar(range(T), desc=desc, unit="step", enabled=progress):
         expert(td)
         if behaviour is not None:
             label = td["expert_action"]

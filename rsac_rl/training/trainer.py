@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import logging
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +31,6 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
-from tqdm.auto import tqdm
 
 from rsac_rl.algorithms import make_algorithm
 from rsac_rl.configs import env_kwargs, eval_env_config, to_plain
@@ -41,6 +41,7 @@ from rsac_rl.envs import FieldEnv
 from rsac_rl.evaluation.checkpoint import atomic_save, load_policy
 from rsac_rl.evaluation.env_record import eval_env_record
 from rsac_rl.evaluation.evaluate import evaluate, write_eval_json
+from rsac_rl.progress import progress_bar
 from rsac_rl.training import shared_pretraining as shared
 from rsac_rl.training.checkpointing import Checkpointing
 from rsac_rl.training.logger import RunLogger, episode_metrics, shield_metrics
@@ -57,6 +58,17 @@ from rsac_rl.training.state import (
 log = logging.getLogger(__name__)
 
 __all__ = ["Trainer", "make_env"]
+
+# Known noise, filtered by message and module: TorchRL 0.14.1's PrioritizedSampler (``mark_update`` when the
+# replay is extended, ``update_priority`` when the learner writes priorities) hands a torch index to
+# ``np.ravel_multi_index`` for our ``ndim=2`` storage; numpy 2 asks ``Tensor.__array__`` for ``copy=False``,
+# which torch's does not take, and warns once per process before it falls back to a copy (same numbers)
+warnings.filterwarnings(
+    "ignore",
+    message=r"__array__ implementation doesn't accept a copy keyword",
+    category=DeprecationWarning,
+    module=r"torchrl\.data\.replay_buffers\.samplers\.prioritized",
+)
 
 
 def make_env(env_cfg: DictConfig, num_envs: int, seed: int, device: str = "cpu") -> TransformedEnv:
@@ -212,7 +224,7 @@ class Trainer(Checkpointing):
         if self.resumed is not None:
             self._continue_episodes(self.resumed, collector)
         self.collector = collector
-        pbar = tqdm(total=total, initial=self.state.frames, desc="train", unit="frame")
+        pbar = progress_bar(total=total, initial=self.state.frames, desc="train", unit="frame", leave=True)
         batches = iter(collector)
         try:
             while True:
