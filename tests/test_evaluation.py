@@ -112,15 +112,18 @@ def test_metrics_by_hand():
     row = summarize(res, optimal)
     assert row["episodes"] == 4 and row["success_rate"] == 0.75 and row["collision_rate"] == 0.25
     assert row["timeout_rate"] == 0.0 and row["out_of_field_rate"] == 0.25 and row["unreachable"] == 1
+    assert row["touched_boundary_rate"] == row["out_of_field_rate"]  # the new name of the same number
     assert row["mean_steps"] == pytest.approx((22 + 18 + 10) / 3, abs=1e-4)
     assert row["mean_path_length"] == pytest.approx((110 + 90 + 50) / 3, abs=1e-4)
     assert row["optimal_path_length"] == pytest.approx((100 + 100 + 80) / 3, abs=1e-4)  # reachable ones only
+    assert row["optimal_path_length_success"] == pytest.approx(100.0, abs=1e-4)  # successful and reachable
     assert row["optimality_ratio"] == pytest.approx((1.1 + 0.9) / 2, abs=1e-4)  # successful and reachable
     # SPL over the reachable episodes: S * l / max(p, l) = 100/110, 100/100 (p < l counts as l), 0
     assert row["spl"] == pytest.approx((100 / 110 + 1.0 + 0.0) / 3, abs=1e-4)
     assert row["mean_reward_sum"] == 1.5
     none = summarize(_episodes([False], [False], [10.0], [5]), torch.tensor([float("inf")]))
     assert none["spl"] is None and none["optimality_ratio"] is None and none["mean_steps"] is None
+    assert none["optimal_path_length_success"] is None
 
 
 def test_stuck_timeouts_told_apart_from_slow_ones():

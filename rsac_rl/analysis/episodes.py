@@ -31,6 +31,7 @@ __all__ = [
     "observation_parts",
     "optimal_path",
     "outcome_counts",
+    "outcome_legend",
     "outcome_line",
     "outcome_of",
     "outcomes",
@@ -44,6 +45,14 @@ OUTCOMES: tuple[str, ...] = ("success", "collision", "timeout")
 OUTCOME_COLORS: dict[str, str] = {"success": "tab:blue", "collision": "tab:red", "timeout": "tab:orange"}
 #: Filters :func:`filter_episodes` accepts besides :data:`OUTCOMES`.
 EXTRA_FILTERS: tuple[str, ...] = ("failure", "out_of_field")
+#: How a caption names each outcome.
+OUTCOME_WORDS: dict[str, str] = {"success": "reached the target", "collision": "collided", "timeout": "timed out"}
+
+
+def outcome_legend() -> str:
+    """The path colours of :data:`OUTCOME_COLORS` in words, for captions: ``"blue: reached the target, red:
+    collided, orange: timed out"`` (written from the colours, so a caption cannot disagree with them)."""
+    return ", ".join(f"{OUTCOME_COLORS[o].removeprefix('tab:')}: {OUTCOME_WORDS[o]}" for o in OUTCOMES)
 
 
 def as_episodes(res: TensorDictBase | Mapping[str, Any]) -> TensorDictBase:

@@ -69,9 +69,11 @@ whose own count (`(k/n)`) gives the other one says so. With two or more values t
 - **Steps** and **Path length**: each run's mean over its *successful* evaluation episodes; the cell \
 aggregates them over seeds; `(k/n)`: only k of the n seeds reached the target. Rates, optimality ratio \
 and SPL are aggregated over seeds the same way.
-- **Success**, **Collision** and **Timeout** end an episode (each episode has one of them). **Out of field** \
-does not: it is the share of episodes in which the robot tried to leave the field at least once (it is held \
-at the boundary, gets `reward.out_of_field`, and the episode goes on), so it can stand beside a success.
+- **Success**, **Collision** and **Timeout** end an episode (each episode has one of them, the three sum to \
+1). **Touched boundary** (`touched_boundary_rate` in `eval.json`, the same number as its older \
+`out_of_field_rate`) does not: it is the share of episodes in which the robot tried to leave the field at \
+least once (it is held at the boundary, gets `reward.out_of_field`, and the episode goes on), so it can \
+stand beside any of them.
 - **Aggregate over targets** (sections whose arms have several targets): per arm all (run, target) \
 scores of success rate, optimality ratio (runs with a successful episode only) and SPL, the mean of the \
 per-target means or, from {iqm_min} pooled scores on, the IQM of the pooled scores; the CI resamples runs \
@@ -79,7 +81,7 @@ within each target.
 - **Paper**: the paper's R-SAC numbers per target (Table 3 static, Table 5 dynamic), DQN / D3QN / R-SAC \
 at (500, 500) (Tables 4 / 6) and the ablation arms (Table 7, static, (500, 500)); `—` where the paper \
 has no number for that arm. The paper reports a single run.
-- **Optimum**: the exact shortest collision-free path from (0, 0) to the target point on the paper's map \
+- **Optimum to point**: the exact shortest collision-free path from (0, 0) to the target point on the paper's map \
 (visibility graph, `rsac_rl.paper.OPTIMAL_LENGTH`). Our `optimal_path_length` in `eval.json` \
 (**Optimum to goal disk**) ends where the path enters the goal disk, i.e. optimum − `env.goal_radius` \
 (5 by default), the same finish line our robot has; our **Optimality ratio** (path length / that \
@@ -150,10 +152,13 @@ def _arms_lines(sections: Sequence[Section]) -> list[str]:
 
 
 def _paths_lines(sec: Section, name: str) -> list[str]:
+    from rsac_rl.analysis.episodes import outcome_legend  # the figures' colours (path_figure imported them)
+
     where = (
-        "; obstacles where they were at the episode's last step, start positions dashed, like the paper's Figs. 10/11)."
+        "obstacles where they were at the episode's last step, their start positions dashed), like the paper's "
+        "Figs. 10/11."
         if sec.dynamic
-        else "), like the paper's Figs. 7/8."
+        else "black dashed: the exact optimum to the goal disk), like the paper's Figs. 7/8."
     )
     return [
         "### Paths",
@@ -161,7 +166,7 @@ def _paths_lines(sec: Section, name: str) -> list[str]:
         f"![paths]({name})",
         "",
         "One row per arm, one panel per target: the first evaluation episode of the arm's first run (lowest seed) "
-        "over the obstacles (blue: reached the target, red: did not; black dashed: the exact optimum" + where,
+        f"over the obstacles (path colours: {outcome_legend()}; green dot: the start, red star: the target; " + where,
         "",
     ]
 

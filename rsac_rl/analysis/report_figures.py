@@ -28,6 +28,8 @@ __all__ = ["curve_figure", "first_episodes", "path_figure", "profile_figure", "t
 SUCCESS_TAUS = np.linspace(0.0, 1.0, 101)
 MAX_PROFILE_RATIO = 3.0
 PROFILE_POINTS = 201
+#: ``env.goal_radius`` of a run without a config (:class:`~rsac_rl.envs.FieldEnv`'s default).
+DEFAULT_GOAL_RADIUS = 5.0
 
 
 def _field(run: Run | None) -> tuple[float, float, float]:
@@ -48,6 +50,14 @@ def _field(run: Run | None) -> tuple[float, float, float]:
     except Exception as e:  # the figure falls back to the paper's field size
         log.warning("field size of layout %r unknown (%s): using %s", layout, e, paper.FIELD_SIZE)
         return (*paper.FIELD_SIZE, radius)
+
+
+def _goal_radius(run: Run | None) -> float:
+    """A run's ``env.goal_radius`` (FieldEnv's default 5 without a config): where the optimum drawn in its
+    path figure ends, as ``eval.json``'s ``optimal_path_length`` does."""
+    env_cfg = run.config.get("env") if run is not None and run.has_config else None
+    value = env_cfg.get("goal_radius") if env_cfg is not None else None
+    return float(DEFAULT_GOAL_RADIUS if value is None else value)
 
 
 def first_episodes(arm: Arm) -> dict[str, tuple[Run, Any]]:
@@ -108,6 +118,7 @@ def path_figure(section: Section, path: Path) -> Path:
         height=height,
         dynamic=section.dynamic,
         robot_radius=radius,
+        goal_radius=_goal_radius(first),
         suptitle=f"{section.title}: first evaluation episode of each arm{note}",
     )
 

@@ -100,8 +100,8 @@ def _row_stat(r: Mapping[str, Any]) -> str:
 
 def steps_table(rows: Sequence[Mapping[str, Any]]) -> str:
     """Markdown: Target | Arm | Seeds | Stat | Steps | Path length | Paper steps | Paper path length | Paper
-    source | Optimum (the paper's format, Tables 3-7, with our CI and the exact optimum; Stat: the row's
-    statistic over its seeds, mean or IQM)."""
+    source | Optimum to point (the paper's format, Tables 3-7, with our CI and the exact optimum to the target
+    point, not to the goal disk; Stat: the row's statistic over its seeds, mean or IQM)."""
     body = []
     for r in rows:
         m, p, st = r["metrics"], r["paper"], _row_stat(r)
@@ -121,12 +121,13 @@ def steps_table(rows: Sequence[Mapping[str, Any]]) -> str:
         )
     header = ["Target", "Arm", "Seeds", "Stat", "Steps", "Path length", "Paper steps", "Paper path length"]
     header.append("Paper source")
-    return markdown_grid([*header, "Optimum"], body)
+    return markdown_grid([*header, "Optimum to point"], body)
 
 
 def quality_table(rows: Sequence[Mapping[str, Any]]) -> str:
-    """Markdown: Target | Arm | Seeds | Stat | Episodes | Success | Collision | Out of field | Timeout |
-    Optimality ratio | SPL | Optimum to goal disk | Paper ratio."""
+    """Markdown: Target | Arm | Seeds | Stat | Episodes | Success | Collision | Timeout (the endings) | Touched
+    boundary (``out_of_field_rate``: not an ending, so after them) | Optimality ratio | SPL | Optimum to goal
+    disk | Paper ratio."""
     body = []
     for r in rows:
         m, p, st = r["metrics"], r["paper"], _row_stat(r)
@@ -140,7 +141,7 @@ def quality_table(rows: Sequence[Mapping[str, Any]]) -> str:
                 r["episodes"],
                 *(
                     format_cell(m[k], 2, row_stat=st)
-                    for k in ("success_rate", "collision_rate", "out_of_field_rate", "timeout_rate")
+                    for k in ("success_rate", "collision_rate", "timeout_rate", "out_of_field_rate")
                 ),
                 format_cell(m["optimality_ratio"], 3, r["seeds"], st),
                 format_cell(m["spl"], 3, row_stat=st),
@@ -148,7 +149,7 @@ def quality_table(rows: Sequence[Mapping[str, Any]]) -> str:
                 ratio,
             ]
         )
-    header = ["Target", "Arm", "Seeds", "Stat", "Episodes", "Success", "Collision", "Out of field", "Timeout"]
+    header = ["Target", "Arm", "Seeds", "Stat", "Episodes", "Success", "Collision", "Timeout", "Touched boundary"]
     return markdown_grid([*header, "Optimality ratio", "SPL", "Optimum to goal disk (ours)", "Paper ratio"], body)
 
 

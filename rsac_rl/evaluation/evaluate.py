@@ -6,10 +6,15 @@ a learned actor from a checkpoint, the expert, or anything else. All episodes of
 episode counts.
 
 Metrics per target (``eval.json`` → ``targets`` → ``"x,y"`` or ``"random"``, see
-:mod:`rsac_rl.evaluation.metrics`): ``episodes``, ``success_rate``, ``collision_rate``,
-``out_of_field_rate``, ``timeout_rate``, ``stuck_rate`` (time-outs without progress), ``mean_steps`` and
-``mean_path_length`` (over successful episodes), ``optimal_path_length``, ``optimality_ratio``, ``spl``,
-``unreachable``, ``mean_reward_sum`` and ``target``.
+:mod:`rsac_rl.evaluation.metrics`): ``episodes``; the endings ``success_rate``, ``collision_rate``,
+``timeout_rate`` (they sum to 1) and ``stuck_rate`` (time-outs without progress); ``touched_boundary_rate``
+(tried to leave the field at least once: not an ending, the robot is held at the boundary and goes on;
+``out_of_field_rate`` is its older name, the same number); ``mean_steps`` and ``mean_path_length`` (over
+successful episodes); ``optimal_path_length`` (the exact optimum to the goal disk, over every episode with a
+path) and ``optimal_path_length_success`` (the same over the successful episodes, the ones
+``mean_path_length`` averages); ``optimality_ratio``, ``spl``, ``unreachable``, ``mean_reward_sum`` and
+``target``. ``eval.json`` carries each key's definition under ``definitions``
+(:data:`~rsac_rl.evaluation.metrics.METRIC_DEFINITIONS`).
 
 CLI: ``rsac-eval`` (:mod:`rsac_rl.cli.eval`).
 """
@@ -28,7 +33,7 @@ import torch
 from tensordict import TensorDict
 
 from rsac_rl.envs import FieldEnv
-from rsac_rl.evaluation.metrics import optimal_lengths, summarize
+from rsac_rl.evaluation.metrics import METRIC_DEFINITIONS, optimal_lengths, summarize
 from rsac_rl.evaluation.rollout import rollout
 from rsac_rl.paper import target_key
 
@@ -67,7 +72,8 @@ def evaluate(
 
     Returns:
         ``{"targets": {key: row}, "eval_wall_s": ..., ["rollouts": {key: TensorDict [N]}]}``; a kept
-        rollout is :func:`~rsac_rl.evaluation.rollout.rollout`'s result plus ``optimal_path_length`` ``[N]``.
+        rollout is :func:`~rsac_rl.evaluation.rollout.rollout`'s result plus ``optimal_path_length`` ``[N]``
+        (each episode's optimum to the goal disk).
     """
     if targets is None:
         targets = [env_kwargs.get("target", "random")]
@@ -103,9 +109,12 @@ def evaluate(
 
 
 def write_eval_json(result: dict[str, Any], path: str | Path, **extra: Any) -> dict[str, Any]:
-    """Write ``eval.json`` (the rollouts, if any, are left out) and return what was written."""
+    """Write ``eval.json`` (the rollouts, if any, are left out; ``extra`` keys added, then ``definitions``:
+    what each metric of a target row means, :data:`~rsac_rl.evaluation.metrics.METRIC_DEFINITIONS`) and
+    return what was written."""
     data = {k: v for k, v in result.items() if k != "rollouts"}
     data.update(extra)
+    data["definitions"] = dict(METRIC_DEFINITIONS)
     Path(path).write_text(json.dumps(data, indent=1, default=_json_default))
     return data
 

@@ -192,8 +192,10 @@ def to_rollout(rec: TensorDictBase) -> TensorDict:
 
     Returns ``start``, ``target`` ``[N, 2]``; ``obstacles_start``, ``obstacles_end`` ``[N, K, 4]`` (before the
     first step, after the last step of the episode); ``steps`` ``[N]`` int64; ``path_length``,
-    ``reward_sum`` ``[N]``; ``success``, ``collision``, ``out_of_field``, ``timeout`` ``[N]`` bool (a timeout:
-    neither success nor collision, including episodes still running when the recording stopped);
+    ``reward_sum`` ``[N]``; ``success``, ``collision``, ``timeout`` ``[N]`` bool, the episode's ending (exactly
+    one is set; a timeout: neither success nor collision, including episodes still running when the
+    recording stopped); ``out_of_field`` ``[N]`` bool, whether the robot tried to leave the field during the
+    episode (not an ending: it is held at the boundary and goes on; ``touched_boundary_rate`` in eval.json);
     ``positions`` ``[N, T + 1, 2]`` (frozen after the episode ended), ``rewards`` ``[N, T]`` (zero after
     it) and, for a filtered recording, ``index`` ``[N]``.
     """
