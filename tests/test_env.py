@@ -282,6 +282,7 @@ def test_property_no_robot_inside_obstacle_or_outside_field(seed, dynamic, speed
         path = torch.where(nxt["done"].squeeze(-1), torch.zeros_like(path), path)
 
 
+@pytest.mark.slow  # an AOTInductor build from a cold cache (~35 s): make test-slow
 def test_compiled_step_equals_the_eager_step():
     """FieldEnv(compile=True) (the whole pure step compiled by AOTInductor, COMPILE_OPTIONS) steps like the
     eager env: same flags and resets, states within float32 round-off, over moving obstacles and partial resets."""

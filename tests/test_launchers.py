@@ -8,14 +8,15 @@ import pytest
 from smoke import BIN, ENV, tiny
 
 TINY = tiny(collector__total_frames=128, algo__pretrain_steps=10, expert__frames=256)
-# two jobs per grid (command-line sweeps override the experiment's own sweep axes)
+# two jobs per grid (command-line sweeps override the experiment's own sweep axes); one grid in the fast suite:
+# joblib, two algorithms and the report (a grid costs ~30-60 s of process starts, the trainings ~3 s)
 GRIDS = {
     "compare": ["algo=dqn,rsac", "env=static", "seed=0"],
-    "ablation": ["+arm=full,no_multistep", "seed=0"],
 }
 #: the other grids (behind make test-slow; every make paper grid's config composes and validates in the fast
-#: tests/test_reuse.py::test_every_make_paper_grid_composes)
+#: tests/test_reuse.py::test_every_make_paper_grid_composes, and reports group arms in tests/test_report.py)
 SLOW_GRIDS = {
+    "ablation": ["+arm=full,no_multistep", "seed=0"],
     "paper_static": ["env.target=[500,500],[600,600]", "seed=0"],
     "paper_dynamic": ["env.target=[500,500],[600,600]", "seed=0", "eval.episodes=2"],
     "nstep": ["algo.n_step=1,5", "seed=0"],
