@@ -96,6 +96,9 @@ def validate(cfg: DictConfig) -> None:
         if key in cfg:
             check_section(schema, {k: v for k, v in cfg[key].items() if k != "env"}, key)
     top = {f.name: f for f in dataclasses.fields(Config)}
+    for key in cfg:
+        if key not in top:  # ``+name=value`` adds a key to the struct config: none is read
+            _fail(str(key), cfg[key], "not a config key (one of " + ", ".join(sorted(top)) + ")")
     for key in ("threads", "checkpoint_interval", "policy"):
         if key in cfg:
             _check_field(top[key], cfg[key], key)

@@ -3,9 +3,10 @@ allowed range, and the helpers that turn config groups into keyword arguments.
 
 The YAML files under ``conf/`` hold the values and their one-line comments; the dataclasses here hold the
 keys, their types and their allowed ranges. Each YAML group file names its schema in its defaults list
-(``conf/env/static.yaml``: ``- base_env``), so Hydra rejects an unknown or mistyped key when it composes
-the config, and :func:`rsac_rl.config_checks.validate` checks every range (metadata ``lo``/``hi``/``choices``
-of each field) and the few rules that tie two keys together. ``EnvConfig``'s fields are
+(``conf/env/static.yaml``: ``- /schema/env@_here_``; the schemas live in a group of their own, ``schema``,
+so no schema is an option of ``env``, ``model`` or ``algo``), so Hydra rejects an unknown or mistyped key when
+it composes the config, and :func:`rsac_rl.config_checks.validate` checks every range (metadata
+``lo``/``hi``/``choices`` of each field) and the few rules that tie two keys together. ``EnvConfig``'s fields are
 :class:`~rsac_rl.envs.FieldEnv`'s keyword arguments (all but ``num_envs``, ``seed`` and ``device``, which the
 consumer sets).
 """
@@ -253,24 +254,24 @@ class Config:
 
 
 SCHEMAS = {"base_config": Config}
-GROUP_SCHEMAS = {
-    ("env", "base_env"): EnvConfig,
-    ("model", "base_model"): ModelConfig,
-    ("algo", "base_sac"): SACConfig,
-    ("algo", "base_dqn"): DQNConfig,
-}
+#: The group schemas, stored in the config group :data:`SCHEMA_GROUP` (``schema/env``, ``schema/sac``...) that
+#: the YAML group files name in their defaults lists (``- /schema/env@_here_``): no option of ``env``,
+#: ``model`` or ``algo``, so ``rsac-train --help`` does not offer them and ``algo=sac`` is the only way to SAC.
+SCHEMA_GROUP = "schema"
+GROUP_SCHEMAS = {"env": EnvConfig, "model": ModelConfig, "sac": SACConfig, "dqn": DQNConfig}
 
 
 def register_configs() -> None:
-    """Store the schemas in Hydra's ConfigStore (``base_config``, ``env/base_env``, ``model/base_model``,
-    ``algo/base_sac``, ``algo/base_dqn``), which the YAML files name in their defaults lists."""
+    """Store the schemas in Hydra's ConfigStore (``base_config`` at the top; ``schema/env``, ``schema/model``,
+    ``schema/sac``, ``schema/dqn``), which ``conf/config.yaml`` and the YAML group files name in their
+    defaults lists."""
     from hydra.core.config_store import ConfigStore
 
     cs = ConfigStore.instance()
     for name, node in SCHEMAS.items():
         cs.store(name=name, node=node)
-    for (group, name), node in GROUP_SCHEMAS.items():
-        cs.store(group=group, name=name, node=node)
+    for name, node in GROUP_SCHEMAS.items():
+        cs.store(group=SCHEMA_GROUP, name=name, node=node)
 
 
 register_configs()  # at import: every Hydra main and hydra.compose user of this package finds the schemas

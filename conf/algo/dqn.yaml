@@ -6,7 +6,7 @@
 # The shared keys mean what they mean in rsac.yaml (Table 1 values); n-step, PER and expert data are
 # off by default and can be switched on by the same keys.
 defaults:
-  - /algo/base_dqn@algo    # the typed schema (rsac_rl.configs.DQNConfig)
+  - /schema/dqn@algo      # the typed schema (rsac_rl.configs.DQNConfig)
   - override /model: mlp
   - _self_
 env:

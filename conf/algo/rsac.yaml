@@ -1,7 +1,7 @@
 # R-SAC (the paper's method): residual-like networks (model group), offline expert experience,
 # multi-step TD targets and prioritized replay. Table 1 defaults: batch 128, buffer 2e4, gamma 0.99, lr 5e-4.
 defaults:
-  - base_sac             # the typed schema (rsac_rl.configs.SACConfig)
+  - /schema/sac@_here_   # the typed schema (rsac_rl.configs.SACConfig)
   - _self_
 name: rsac               # rsac | sac (dqn | d3qn: conf/algo/dqn.yaml, d3qn.yaml)
 n_step: 5                # multi-step TD (1 = single-step)

@@ -1,7 +1,7 @@
 # The paper's field (Section 4): 600 x 600, eight Table 2 obstacles, start (0, 0), static obstacles.
 # The keys are FieldEnv's keyword arguments (schema: rsac_rl.configs.EnvConfig).
 defaults:
-  - base_env
+  - /schema/env@_here_   # the typed schema (rsac_rl.configs.EnvConfig)
   - _self_
 layout: paper            # paper | random | path/to/layout.yaml (width, height, obstacles: [[x, y, w, h], ...])
 start: [0, 0]            # [x, y] or random

@@ -2,26 +2,24 @@
 config tree as ``rsac-train``), writing ``eval.json`` and ``plots/path_*.png`` into the run dir.
 
 ``rsac-eval policy=expert env.target=[500,500]`` or ``rsac-eval checkpoint=PATH env.dynamic=true
-eval.episodes=1000``. Bad input (config values, a missing or foreign checkpoint) logs one line and exits
-with status 2.
+eval.episodes=1000``. Bad input (config values, a missing or foreign checkpoint) gives one line
+``[rsac_rl] ERROR: ...`` and exit status 2, and leaves no run dir behind; a missing checkpoint file or no
+policy at all is found before torch loads.
 """
 
 from __future__ import annotations
 
 import logging
-import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import torch
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from rsac_rl.cli.common import hydra_app
+from rsac_rl.cli.common import fail, hydra_app
 from rsac_rl.configs import ConfigError, env_kwargs, eval_env_config, to_plain
-from rsac_rl.envs import FieldEnv
-from rsac_rl.evaluation.env_record import eval_env_record
-from rsac_rl.evaluation.evaluate import evaluate, write_eval_json
+
+if TYPE_CHECKING:
+    from rsac_rl.envs import FieldEnv
 
 __all__ = ["main"]
 
@@ -61,19 +59,32 @@ def _policy(cfg: DictConfig, probe: FieldEnv) -> tuple[Any, str, Any]:
 
 
 def _check(cfg: DictConfig) -> None:
-    """Build the evaluation env once, so geometry errors (a target inside an obstacle) fail before any work."""
+    """What to score is given (a checkpoint file that exists: checked before torch loads), then the evaluation
+    env is built once, so geometry errors (a target inside an obstacle) fail before any work."""
+    if cfg.checkpoint and not Path(cfg.checkpoint).is_file():
+        raise ConfigError(f"checkpoint: file {str(cfg.checkpoint)!r} does not exist")
+    if not cfg.checkpoint and cfg.policy not in ("expert", "random"):
+        raise ConfigError("rsac-eval needs policy=expert, policy=random or checkpoint=PATH")
+    from rsac_rl.envs import FieldEnv
+
     FieldEnv(**env_kwargs(eval_env_config(cfg), num_envs=1))
 
 
 def _run(cfg: DictConfig) -> None:
     """Score the policy of ``cfg`` and write ``eval.json`` (and plots) into the Hydra run dir."""
+    import torch
+    from hydra.core.hydra_config import HydraConfig
+
+    from rsac_rl.envs import FieldEnv
+    from rsac_rl.evaluation.env_record import eval_env_record
+    from rsac_rl.evaluation.evaluate import evaluate, write_eval_json
+
     kw = env_kwargs(eval_env_config(cfg))
     probe = FieldEnv(**{**kw, "num_envs": 1})
     try:
         policy, name, train_env = _policy(cfg, probe)
-    except (ConfigError, ValueError) as e:
-        log.error("%s", e)
-        sys.exit(2)
+    except (ConfigError, ValueError) as e:  # an unreadable or foreign checkpoint: nothing written yet
+        fail(str(e))
     from rsac_rl.safety import safety_record, wear
 
     policy = wear(policy, cfg.eval.shield, cfg.eval.recovery, cfg.eval.recovery_by)
@@ -104,7 +115,7 @@ def _run(cfg: DictConfig) -> None:
 
 def main() -> None:
     """Console script ``rsac-eval`` (Hydra app over ``conf/``, see :func:`rsac_rl.cli.common.hydra_app`)."""
-    hydra_app(_run, check=_check, job_name="evaluate")
+    hydra_app(_run, check=_check, job_name="evaluate", prog="rsac-eval", description=__doc__ or "")
 
 
 if __name__ == "__main__":

@@ -63,7 +63,7 @@ def _collect(cfg: DictConfig) -> None:
 
 def main() -> None:
     """Console script ``rsac-expert`` (Hydra app over ``conf/``)."""
-    hydra_app(_collect, check=check_inputs, job_name="expert_dataset")
+    hydra_app(_collect, check=check_inputs, job_name="expert_dataset", prog="rsac-expert", description=__doc__ or "")
 
 
 if __name__ == "__main__":

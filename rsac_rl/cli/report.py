@@ -1,5 +1,9 @@
 """``rsac-report DIR [DIR ...] [--out OUT]``: the paper-style report (:func:`rsac_rl.analysis.report.build_report`)
-of run dirs and multirun sweeps."""
+of run dirs and multirun sweeps.
+
+The arguments and the dirs' presence are checked before the analysis stack (torch, matplotlib, rliable) loads;
+an error is one line ``[rsac_rl] ERROR: rsac-report: ...``, exit status 2.
+"""
 
 from __future__ import annotations
 
@@ -7,14 +11,15 @@ import argparse
 import logging
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
-from rsac_rl.analysis.report import build_report
+from rsac_rl.cli.errors import OneLineParser, error_line
 
 __all__ = ["main"]
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = OneLineParser(
         prog="rsac-report",
         description="Tables (like the paper's Tables 3-7) and figures (paths, performance profiles, reward and "
         "TD-error curves, raw and per step of the n-step return) from rsac-train run dirs and multirun sweeps; "
@@ -43,17 +48,30 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _check_dirs(dirs: Sequence[str]) -> None:
+    """What build_report would reject first, found before the analysis stack loads: a dir that does not exist
+    or holds no ``eval.json`` at all. Raises ``FileNotFoundError`` (build_report checks the rest)."""
+    for d in dirs:
+        if not Path(d).is_dir():
+            raise FileNotFoundError(f"{d}: no such directory")
+        if next(Path(d).rglob("eval.json"), None) is None:
+            raise FileNotFoundError(f"{d}: no runs found (no eval.json at or below it)")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``rsac-report``: writes the report, prints the path of ``report.md``; returns the exit
     status (2: no runs)."""
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
     try:
+        _check_dirs(args.dirs)
+        from rsac_rl.analysis.report import build_report
+
         report = build_report(
             args.dirs, args.out, args.resamples, args.seed, args.smooth, args.ignore, by_experiment=not args.one_report
         )
     except FileNotFoundError as e:
-        print(f"rsac-report: error: {e}", file=sys.stderr)  # noqa: T201 - the CLI's output
+        sys.stderr.write(error_line(f"rsac-report: {e}"))
         return 2
     print(report)  # noqa: T201 - the CLI's output
     return 0

@@ -11,12 +11,19 @@ files, so the curves continue without a gap or a duplicate.
 Where every robot is (the env's state, the collector's carrier, the n-step transform's held-back steps: a
 ``state.pt`` key ``rollout``, :mod:`rsac_rl.training.rollout_state`) comes back too, so a resumed run continues
 the uninterrupted one bit for bit; a ``state.pt`` of older code without it resumes with fresh episodes.
+
+A run resumes only with the config it was started with (:func:`resume_mismatch`, checked by ``rsac-train``
+before any work): every key must be equal but the ones that steer the run without changing what training
+computes (:data:`RESUME_FREE_KEYS`: run control, tags, threads, checkpoint interval, the final evaluation,
+the logger, ``rsac-eval``'s keys). A changed budget (``collector.total_frames``) is a mismatch too: the
+resumed run would end as neither config's run.
 """
 
 from __future__ import annotations
 
 import logging
 import random
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -29,6 +36,22 @@ from rsac_rl.evaluation.checkpoint import atomic_save
 log = logging.getLogger(__name__)
 
 STATE_FILE = "state.pt"
+#: Config keys (and key prefixes: ``eval`` is every ``eval.*``) that may differ between a run dir's ``state.pt``
+#: and the command that resumes it: they steer the run (resume, reuse, thread count, how often checkpoints are
+#: written, the logger), tag it (experiment, arm), or only act after training (the final evaluation, eval.*) or
+#: in ``rsac-eval`` (policy, checkpoint). Every other key must be equal, the budget included.
+RESUME_FREE_KEYS = (
+    "resume",
+    "reuse_runs",
+    "experiment",
+    "arm",
+    "threads",
+    "checkpoint_interval",
+    "eval",
+    "logger",
+    "policy",
+    "checkpoint",
+)
 
 
 @dataclass
@@ -83,6 +106,44 @@ def load_state(run_dir: Path) -> dict[str, Any] | None:
     if not path.is_file():
         return None
     return torch.load(path, map_location="cpu", weights_only=False)
+
+
+def saved_config(run_dir: Path) -> dict[str, Any] | None:
+    """The resolved config that ``run_dir/checkpoints/state.pt`` was written with (its ``cfg``), or None when
+    there is no ``state.pt`` or it holds no config. The file is memory-mapped: its replay is not read."""
+    path = Path(run_dir) / "checkpoints" / STATE_FILE
+    if not path.is_file():
+        return None
+    state = torch.load(path, map_location="cpu", weights_only=False, mmap=True)
+    cfg = state.get("cfg") if isinstance(state, dict) else None
+    return cfg if isinstance(cfg, dict) else None
+
+
+def _leaves(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``dotted key -> value`` of every leaf of a nested mapping (an empty mapping is a leaf)."""
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        if isinstance(value, Mapping) and value:
+            out |= _leaves(value, f"{prefix}{key}.")
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def resume_mismatch(
+    saved: Mapping[str, Any], now: Mapping[str, Any], free: tuple[str, ...] = RESUME_FREE_KEYS
+) -> list[tuple[str, Any, Any]]:
+    """``(dotted key, saved value, value now)`` of every key in which two resolved configs differ, sorted by
+    key, the keys of ``free`` and below them aside (:data:`RESUME_FREE_KEYS`). A key that only one of them has
+    (a ``state.pt`` of code before the key was added, or after it was removed) is not compared: it takes its
+    value now. Empty: the run may resume."""
+    a, b = _leaves(saved), _leaves(now)
+
+    def is_free(key: str) -> bool:
+        return any(key == f or key.startswith(f + ".") for f in free)
+
+    keys = sorted(k for k in a.keys() & b.keys() if not is_free(k))
+    return [(k, a[k], b[k]) for k in keys if a[k] != b[k]]
 
 
 def seed_everything(seed: int) -> None:
