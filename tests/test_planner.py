@@ -578,7 +578,7 @@ def test_cli_yaml_layout_and_no_path(capsys, tmp_path: Path):
 def test_cli_bad_arguments(capsys, argv):
     code, out, err = _run_cli(capsys, *argv)
     assert code == 2 and out == ""
-    assert len(err.strip().splitlines()) == 1 and err.startswith("rsac-plan: error:")
+    assert len(err.strip().splitlines()) == 1 and err.startswith("[rsac_rl] ERROR: rsac-plan:")
 
 
 def test_cli_argparse_errors_exit_2(capsys):

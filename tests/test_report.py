@@ -678,7 +678,7 @@ def test_no_runs_is_an_error(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     assert main([str(tmp_path / "empty")]) == 2
     err = capsys.readouterr().err
-    assert "rsac-report: error:" in err and "no runs found" in err
+    assert "[rsac_rl] ERROR: rsac-report:" in err and "no runs found" in err
     assert main([str(tmp_path / "missing")]) == 2
     assert "no such directory" in capsys.readouterr().err
     make_run(tmp_path / "ok", base_config(0), {"500,500": eval_row(170.0, 850.0)})

@@ -83,7 +83,8 @@ def test_a_run_that_borrows_a_pretraining_ends_as_if_it_had_its_own(tmp_path):
     # another network pre-trains on its own; a run resumed from its state.pt keeps its own pre-training
     other = train(runs / "h16", "algo.n_step=1", "model.hidden=16", f"reuse_runs={runs}")
     assert not (other / "pretraining_reused.json").exists() and (other / "pretraining.json").is_file()
-    train(runs / "n1", "algo.n_step=1", f"reuse_runs={runs}", "collector.total_frames=256")
+    (borrower / "fingerprint.json").unlink()  # not a finished run of this code: it resumes from its state.pt
+    train(runs / "n1", "algo.n_step=1", f"reuse_runs={runs}")
     assert "resumed from" in (borrower / "train.log").read_text()
     # a lender's run dir started over with another pre-training is no source of the old one any more
     train(runs / "n5", "algo.n_step=5", "algo.pretrain_lr=1e-3", "resume=false")
