@@ -1,5 +1,5 @@
 """A plain numpy one-robot field env, written as a gymnasium user would: the baseline that
-``benchmarks/env_throughput.py`` compares ``rsac_rl/AgriField-v0`` against.
+``benchmarks/env_throughput.py`` and ``benchmarks/first_contact.py`` compare ``rsac_rl/AgriField-v0`` against.
 
 Same field as ``FieldEnv(dynamic=True, start="random", target="random")``: the paper's 600 x 600 map, eight
 moving obstacles, a 5-unit step, swept collisions (in each moving obstacle's frame), 16 lidar rays and the

@@ -226,3 +226,71 @@ def test_the_aot_compiled_step_gives_torch_compiles_numbers_and_falls_back(monke
     td = fallback.reset()
     td["action"] = torch.zeros(4, 2)
     assert fallback.step(td)["next", "observation"].shape == (4, 37)
+
+
+def _lean_matches_env_step(env: FieldEnv, state: dict, action: torch.Tensor, theta: torch.Tensor | None) -> None:
+    """One step of ``lean_step`` and of ``env_step`` from the same one-robot state: the same bits everywhere
+    (float32 compared as int32 patterns, so -0.0 and 0.0 differ)."""
+    import numpy as np
+
+    from rsac_rl.envs.lean_step import LeanConsts, LeanState, lean_step, obstacle_trig
+    from rsac_rl.envs.step import STATE_KEYS, env_step
+
+    new_t, out_t = env_step(state, action, theta, env._tables, env._cfg)
+    discrete = env.action_mode == "discrete"
+    a = int(action[0]) if discrete else action[0].numpy()
+    trig = None if theta is None else obstacle_trig(theta)
+    new_l, obs, reward, term, trunc = lean_step(
+        LeanState.from_torch(state), a, trig, LeanConsts.from_env(env), discrete
+    )
+    bits = lambda x: torch.as_tensor(np.asarray(x)).view(torch.int32)  # noqa: E731
+    assert torch.equal(bits(obs), out_t["observation"][0].view(torch.int32))
+    assert torch.equal(bits(np.float32(reward)).reshape(1), out_t["reward"][0].view(torch.int32))
+    assert (term, trunc) == (out_t["terminated"].item(), out_t["truncated"].item())
+    back = new_l.to_torch(new_t["layout_seed"])
+    for k in STATE_KEYS:
+        x, y = back[k], new_t[k]
+        assert x.dtype == y.dtype and torch.equal(*((x, y) if x.dtype != torch.float32 else (bits(x), bits(y)))), k
+
+
+@pytest.mark.parametrize("dynamic", [False, True])
+@pytest.mark.parametrize("radius", [0.0, 3.0])
+def test_the_numpy_one_robot_step_gives_env_steps_bits_on_faces_corners_and_walls(dynamic, radius):
+    """``rsac_rl.envs.lean_step`` (the gym env's default step) against ``env_step`` for one robot, on robots on
+    obstacle faces and corners, on walls and in the field's corners (lidar readings of -0.0 and 0.0 among
+    them), moves along axes and beyond the action box."""
+    env = FieldEnv(num_envs=1, dynamic=dynamic, robot_radius=radius, start="random", target="random")
+    env.reset()
+    pos, target, xywh, disp = _crowded_state(150, int(dynamic) + 2 * int(radius > 0))
+    pos[:4] = torch.tensor([[0.0, 0.0], [0.0, 600.0], [600.0, 0.0], [600.0, 600.0]])
+    g = torch.Generator().manual_seed(0)
+    for i in range(150):
+        s = dict(env._s, position=pos[i : i + 1], target=target[i : i + 1])
+        if dynamic:
+            s["obstacles"] = xywh[i : i + 1]
+        s["dist"] = (s["target"] - s["position"]).norm(dim=-1)
+        s["lidar"] = torch.rand(1, env.lidar_rays, generator=g) * 100
+        theta = torch.rand(1, env.num_obstacles, generator=g) if dynamic else None
+        _lean_matches_env_step(env, s, disp[i : i + 1] / 5 * (1.5 if i % 4 == 0 else 1.0), theta)
+
+
+def test_the_numpy_one_robot_step_on_touching_obstacles_and_other_ray_counts():
+    """Obstacles against the walls and against each other, robots at all their corners and face midpoints,
+    12 headings each (and none), 7 / 16 / 32 rays, static and moving, continuous and discrete."""
+    from rsac_rl.envs.layouts import Layout
+
+    boxes = ((0.0, 100.0, 50.0, 50.0), (50.0, 100.0, 40.0, 30.0), (560.0, 0.0, 40.0, 60.0), (300.0, 300.0, 20.0, 20.0))
+    boxes += ((320.0, 320.0, 20.0, 20.0), (200.0, 570.0, 30.0, 30.0), (230.0, 570.0, 30.0, 30.0))
+    layout = Layout(600.0, 600.0, boxes, "touching")
+    pts = sorted({(x + fx * w, y + fy * h) for x, y, w, h in boxes for fx in (0, 0.5, 1) for fy in (0, 0.5, 1)})
+    g = torch.Generator().manual_seed(1)
+    for dynamic, rays, action in ((False, 16, "continuous"), (True, 7, "continuous"), (True, 32, "discrete")):
+        env = FieldEnv(num_envs=1, layout=layout, dynamic=dynamic, lidar_rays=rays, action=action, target=(450, 450))
+        env.reset()
+        for k, (px, py) in enumerate(pts):
+            s = dict(env._s, position=torch.tensor([[px, py]]))
+            s["dist"] = (s["target"] - s["position"]).norm(dim=-1)
+            ang = torch.tensor(k * math.pi / 6)
+            a = torch.tensor([k % 8]) if action == "discrete" else torch.stack([ang.cos(), ang.sin()]).view(1, 2)
+            theta = torch.rand(1, len(boxes), generator=g) if dynamic else None
+            _lean_matches_env_step(env, s, a * (k % 5 != 0) if action != "discrete" else a, theta)

@@ -1,5 +1,6 @@
-"""gymnasium views of FieldEnv: the one-robot env (checker, same numbers as FieldEnv), the batched vector env
-(autoreset modes against FieldEnv for the same seed) and a short Stable-Baselines3 SAC run."""
+"""gymnasium views of FieldEnv: the one-robot env (checker; the same bits as FieldEnv in every mode, with the
+default numpy step and FieldEnv's torch step; the compiled step within float32 round-off), the batched
+vector env (autoreset modes against FieldEnv for the same seed) and a short Stable-Baselines3 SAC run."""
 
 from __future__ import annotations
 
@@ -27,24 +28,96 @@ def test_one_robot_env_passes_checker(action):
     check_env(env.unwrapped, skip_render_check=True)
 
 
-def test_one_robot_env_equals_field_env():
-    gym_env = gymnasium.make("rsac_rl/AgriField-v0", **KW).unwrapped
-    obs, info = gym_env.reset(seed=3)
-    ref = FieldEnv(num_envs=1, **KW)
+#: The modes every backend must match FieldEnv in (static / dynamic, continuous / discrete, and a random
+#: field with a round robot, whose obstacles are inflated).
+MODES = {
+    "static-continuous": dict(dynamic=False),
+    "dynamic-continuous": dict(dynamic=True),
+    "static-discrete": dict(dynamic=False, action="discrete"),
+    "dynamic-discrete": dict(dynamic=True, action="discrete", num_headings=16),
+    "random-field-round-robot": dict(dynamic=True, layout="random", robot_radius=2.0),
+}
+
+
+def _bits(x) -> list[int]:
+    """float32 values as their bit patterns (so -0.0 and 0.0 differ, and NaN equals itself)."""
+    return np.asarray(x, dtype=np.float32).view(np.int32).ravel().tolist()
+
+
+def _same_as_field_env(gym_env, kw: dict, seed: int, steps: int) -> int:
+    """Step the gym env and FieldEnv(num_envs=1, seed=seed) side by side under the same actions (random, some
+    beyond the action box, every 5th a push along an axis into the walls) with resets; assert the same bits
+    in observations, rewards and info, the same flags; return the number of finished episodes."""
+    discrete = kw.get("action") == "discrete"
+    obs, info = gym_env.reset(seed=seed)
+    ref = FieldEnv(num_envs=1, **{**kw, "seed": seed})
     td = ref.reset()
-    assert np.array_equal(obs, td["observation"][0].numpy())
-    for a in _actions(1, 120):
-        obs, r, term, trunc, info = gym_env.step(a[0].numpy())
+    assert _bits(obs) == _bits(td["observation"][0])
+    ends = 0
+    g = torch.Generator().manual_seed(seed)
+    for t in range(steps):
+        if discrete:
+            a = torch.randint(0, ref.num_headings, (1,), generator=g)
+        elif t % 5 == 4:
+            a = torch.tensor([[3.0, 0.0]]) * (1 - 2 * (t // 5 % 2)) if t % 10 else torch.tensor([[0.0, -3.0]])
+        else:
+            a = (torch.rand(1, 2, generator=g) * 2 - 1) * 1.3
+        obs, r, term, trunc, info = gym_env.step(int(a[0]) if discrete else a[0].numpy())
         td["action"] = a
-        out, td_next = ref.step_and_maybe_reset(td)
+        out, td = ref.step_and_maybe_reset(td)
         nxt = out["next"]
-        assert np.array_equal(obs, nxt["observation"][0].numpy())
-        assert r == nxt["reward"].item() and term == nxt["terminated"].item() and trunc == nxt["truncated"].item()
-        assert info["path_length"] == nxt["path_length"].item()
-        td = td_next
+        assert _bits(obs) == _bits(nxt["observation"][0]), t
+        assert _bits(r) == _bits(nxt["reward"]) and isinstance(r, float), t
+        assert (term, trunc) == (nxt["terminated"].item(), nxt["truncated"].item()), t
+        for k in ("position", "target", "path_length"):
+            assert _bits(info[k]) == _bits(nxt[k][0]), (t, k)
+        assert all(info[k] is nxt[k].item() for k in ("success", "collision", "out_of_field")), t
         if term or trunc:
+            ends += 1
             obs, _ = gym_env.reset()
-            assert np.array_equal(obs, td["observation"][0].numpy())
+            assert _bits(obs) == _bits(td["observation"][0])
+    return ends
+
+
+@pytest.mark.parametrize("backend", ["numpy", "torch"])
+@pytest.mark.parametrize("mode", list(MODES))
+def test_one_robot_env_equals_field_env(mode, backend):
+    """The default step (numpy, on the CPU) and FieldEnv's own (torch): FieldEnv(num_envs=1)'s bits."""
+    kw = {**KW, **MODES[mode]}
+    gym_env = gymnasium.make("rsac_rl/AgriField-v0", backend=backend, **kw).unwrapped
+    assert gym_env.backend == backend and not gym_env.compiled
+    assert _same_as_field_env(gym_env, kw, 3, 150) >= 3  # time limits (max_steps 40) and collisions
+
+
+@pytest.mark.parametrize("mode", list(MODES))
+def test_the_numpy_step_checks_out_here_and_torch_steps_where_it_would_not(mode, monkeypatch):
+    """The construction-time check (lean_check.matches_torch) passes on this machine in every mode; where it
+    fails (another CPU's rounding), the default is FieldEnv's torch step."""
+    import rsac_rl.envs.gym_env as gym_env
+
+    kw = {**KW, **MODES[mode]}
+    assert gymnasium.make("rsac_rl/AgriField-v0", **kw).unwrapped.backend == "numpy"
+    monkeypatch.setattr(gym_env, "matches_torch", lambda env: False)
+    assert gymnasium.make("rsac_rl/AgriField-v0", **kw).unwrapped.backend == "torch"
+
+
+def test_numpy_backend_is_the_default_and_syncs_the_field_env():
+    env = gymnasium.make("rsac_rl/AgriField-v0", **KW).unwrapped
+    assert env.backend == "numpy"
+    obs0, _ = env.reset(seed=5)
+    keep = obs0.copy()
+    obs1, *_ = env.step(np.array([1.0, 0.0], dtype=np.float32))
+    env.step(np.array([0.0, 1.0], dtype=np.float32))
+    assert np.array_equal(obs0, keep) and not np.array_equal(obs0, obs1)  # each step returns a new array
+    s = env.field_env._s
+    assert s["steps"].item() == 2 and s["steps"].dtype == torch.int64
+    assert s["position"].shape == (1, 2) and s["obstacles"].shape == (1, 8, 4) and s["lidar"].shape == (1, 16)
+    *_, info = env.step(np.array([0.0, 0.0], dtype=np.float32))
+    np.testing.assert_array_equal(env.field_env._s["position"][0].numpy(), info["position"])
+    with pytest.raises(ValueError, match="NaN"):
+        env.step(np.array([np.nan, 0.0], dtype=np.float32))
+    with pytest.raises(ValueError, match="backend"):
+        gymnasium.make("rsac_rl/AgriField-v0", backend="jax")
 
 
 def _trajectories_match(gym_env, kw: dict, seed: int, steps: int, discrete: bool = False) -> int:
@@ -151,9 +224,9 @@ def test_compiled_discrete_static_env_equals_field_env():
         env.step(8)
 
 
-def test_eager_env_equals_field_env_many_seeds():
+def test_default_env_equals_field_env_many_seeds():
     gym_env = gymnasium.make("rsac_rl/AgriField-v0", **KW).unwrapped
-    assert sum(_trajectories_match(gym_env, KW, seed, 120) for seed in (4, 7)) > 0
+    assert sum(_same_as_field_env(gym_env, KW, seed, 120) for seed in (4, 7)) > 0
 
 
 def test_make_vec_returns_native_vector_env():
@@ -260,6 +333,6 @@ def test_compile_failure_falls_back_to_the_eager_step(monkeypatch):
 
     monkeypatch.setattr(gym_env, "_aot_compiled", broken)
     env = gymnasium.make("rsac_rl/AgriField-v0", compile=True, **KW).unwrapped
-    assert not env.compiled
+    assert not env.compiled and env.backend == "numpy"
     obs, _ = env.reset(seed=0)
     assert env.step(np.array([1.0, 0.0], dtype=np.float32))[0].shape == obs.shape

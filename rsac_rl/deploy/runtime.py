@@ -83,12 +83,32 @@ class OnnxPolicy:
 
     ``policy(obs [N, D]) -> action`` (``[N, 2]`` float32 or ``[N]`` int64 headings); :meth:`act` goes from
     the robot's readings to the move. ``constants`` holds what the file recorded about its env.
+
+    Args:
+        path: the ``.onnx`` file.
+        providers: onnxruntime execution providers.
+        threads: the session's intra-op threads. None: :func:`rsac_rl.threads.onnxruntime_threads`
+            (``RSAC_THREADS``, else ``OMP_NUM_THREADS``, else 1: onnxruntime's default of one spinning thread
+            per core falls off a cliff when another process keeps a core busy; a policy of a few small
+            layers gains nothing from more).
     """
 
-    def __init__(self, path: str | Path, providers: tuple[str, ...] = ("CPUExecutionProvider",)) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        providers: tuple[str, ...] = ("CPUExecutionProvider",),
+        threads: int | None = None,
+    ) -> None:
         import onnxruntime as ort
 
-        self.session = ort.InferenceSession(str(path), providers=list(providers))
+        from rsac_rl.threads import onnxruntime_threads
+
+        options = ort.SessionOptions()
+        self.threads = onnxruntime_threads(threads)
+        if self.threads is not None:
+            options.intra_op_num_threads = self.threads
+            options.inter_op_num_threads = 1
+        self.session = ort.InferenceSession(str(path), sess_options=options, providers=list(providers))
         meta = self.session.get_modelmeta().custom_metadata_map
         if "rsac_rl" not in meta:
             raise ValueError(f"{path}: not an rsac-export file (no rsac_rl metadata)")

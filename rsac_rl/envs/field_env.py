@@ -34,6 +34,7 @@ from rsac_rl.envs.reward import RewardConfig
 from rsac_rl.envs.sampling import LayoutCache
 from rsac_rl.envs.specs import field_specs
 from rsac_rl.envs.step import COMPILE_OPTIONS, STATE_KEYS, StepConfig, StepTables, env_step
+from rsac_rl.threads import configure_torch_threads
 
 log = logging.getLogger(__name__)
 ACTION_MODES = ("continuous", "discrete")
@@ -84,6 +85,8 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         seed: seed of the env's own generator (the global torch RNG is never touched).
         compile: run the step's tensor math compiled (an AOTInductor package, built once per shape in ~20-30 s
             and kept on disk; ``torch.compile`` if that fails): faster for thousands of robots.
+        threads: torch intra-op threads (process-global); None: :mod:`rsac_rl.threads`'s rule, once per process
+            (``RSAC_THREADS``, else a setting of the user's, else 1: more fall off a cliff beside a busy core).
 
     TensorDict contract (``N = num_envs``, ``K`` obstacles, ``R = lidar_rays``):
         inputs: ``action`` ``[N, 2]`` float (continuous) or ``[N]`` int64 (discrete).
@@ -122,7 +125,9 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         seed: int | None = 0,
         compile: bool = False,
         device: str | torch.device = "cpu",
+        threads: int | None = None,
     ) -> None:
+        configure_torch_threads(threads)
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         scalars = dict(action=action, max_steps=max_steps, num_headings=num_headings, lidar_rays=lidar_rays)

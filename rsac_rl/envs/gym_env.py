@@ -6,14 +6,22 @@ or ``Discrete(num_headings)`` by ``action=``; ``info`` carries ``position``, ``t
 unchanged; batched gymnasium users get :class:`~rsac_rl.envs.vector_env.AgriFieldVectorEnv` from
 ``gymnasium.make_vec("rsac_rl/AgriField-v0", num_envs=N)``, and TorchRL users :class:`FieldEnv` directly.
 
-Fast path. The robot's whole state and the step's outputs live in one flat float32 buffer (layout
-:data:`_SLOTS`), and a step is the pure :func:`~rsac_rl.envs.step.env_step` between two such buffers
-(:class:`_FlatStep`): one tensor in, one out, its head (observation, reward, flags, info) read by one
-``numpy()`` view and one ``tolist()``. With ``compile=True`` that function is compiled ahead of time by
-AOTInductor and called through its C++ runner: a call costs ~20 us where ``torch.compile``'s Python-side
-guards and wrappers alone cost ~35 us per call on one CPU thread (``benchmarks/env_throughput.py``).
-A compilation takes ~15-20 s; its package is kept in inductor's cache folder (``rsac_rl_aoti/``), so
-later processes with the same config load it in a fraction of a second.
+Three steps, the same floats (``tests/test_gym.py`` compares them with ``FieldEnv(num_envs=1)``'s), chosen
+by ``backend``:
+
+- ``"numpy"`` (the default on the CPU, where :func:`~rsac_rl.envs.lean_check.matches_torch` passes):
+  :func:`~rsac_rl.envs.lean_step.lean_step`, the pure step of one robot in numpy float32 scalars and
+  ``[K]`` / ``[R, K]`` arrays, bit for bit torch's: ~60-110 us a step, where the torch step pays ~1.5-3 us
+  of dispatch for each of its ~150 ops (~1-2 ms); no compilation.
+- ``"torch"`` (the default on other devices): ``FieldEnv``'s own eager step.
+- ``"aot"`` (``compile=True``): the robot's whole state and the step's outputs live in one flat float32
+  buffer (layout :data:`_SLOTS`) and a step is the pure :func:`~rsac_rl.envs.step.env_step` between two
+  such buffers (:class:`_FlatStep`), compiled ahead of time by AOTInductor and called through its C++
+  runner. A compilation takes ~15-30 s; its package is kept in inductor's cache folder (``rsac_rl_aoti/``),
+  so later processes with the same config load it in a fraction of a second. If it fails: ``"numpy"``.
+
+Resets are ``FieldEnv``'s own (its episode pool and generator); the moving obstacles' direction draws come
+from ``FieldEnv``'s generator in every backend, so a seed gives the same episodes.
 """
 
 from __future__ import annotations
@@ -28,6 +36,8 @@ import torch
 
 from rsac_rl.envs import aot
 from rsac_rl.envs.field_env import FieldEnv
+from rsac_rl.envs.lean_check import matches_torch
+from rsac_rl.envs.lean_step import LeanConsts, LeanState, lean_observation, lean_step, obstacle_trig
 from rsac_rl.envs.step import StepConfig, StepTables, env_step
 
 log = logging.getLogger(__name__)
@@ -53,6 +63,7 @@ _SLOTS = (
 )
 _HEAD = 11  # reward .. out_of_field
 _FLAGS = ("terminated", "truncated", "success", "collision", "out_of_field")
+BACKENDS = ("numpy", "torch", "aot")
 
 
 def _sizes(K: int, R: int) -> list[int]:
@@ -109,19 +120,28 @@ class AgriFieldGymEnv(gym.Env):
     """gymnasium ``Env`` over a one-robot :class:`FieldEnv` (keyword arguments as ``FieldEnv``'s).
 
     Shapes: observation ``(5 + 2 * lidar_rays,)`` float32 in ``[-2, 2]``; action ``(2,)`` float32 or an int.
-    A step calls the pure step (:func:`rsac_rl.envs.step.env_step`) on one flat buffer (module docstring),
-    eagerly or, with ``compile=True``, compiled ahead of time by AOTInductor. The numbers are
-    ``FieldEnv(num_envs=1)``'s for the same seed (``tests/test_gym.py``).
+
+    Args:
+        render_mode: ``"rgb_array"`` or None.
+        compile: step through the AOTInductor package (``backend="aot"``).
+        backend: ``"numpy"``, ``"torch"`` or ``"aot"`` (module docstring); None: ``"aot"`` with ``compile``,
+            else ``"numpy"`` on the CPU (where it checks out) and ``"torch"`` elsewhere. The numbers are
+            ``FieldEnv(num_envs=1)``'s for the same seed in all three.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
-    def __init__(self, render_mode: str | None = None, compile: bool = False, **env_kwargs: Any) -> None:
+    def __init__(
+        self, render_mode: str | None = None, compile: bool = False, backend: str | None = None, **env_kwargs: Any
+    ) -> None:
         env_kwargs.pop("num_envs", None)
         self._env = FieldEnv(num_envs=1, **env_kwargs)  # its own step is not used: no torch.compile of it
-        self.render_mode = render_mode
-        self.compiled = bool(compile)
         fe = self._env
+        if backend is None:
+            backend = "aot" if compile else self._eager_backend()
+        if backend not in BACKENDS or (backend == "numpy" and fe.device.type != "cpu"):
+            raise ValueError(f"backend must be one of {BACKENDS} ('numpy' on the CPU only), got {backend!r}")
+        self.render_mode = render_mode
         self.observation_space = gym.spaces.Box(-2.0, 2.0, shape=(fe.obs_dim,), dtype=np.float32)
         self._continuous = fe.action_mode == "continuous"
         if self._continuous:
@@ -130,30 +150,52 @@ class AgriFieldGymEnv(gym.Env):
             self.action_space = gym.spaces.Discrete(fe.num_headings)
         self._moving = fe._cfg.moving
         self._all = torch.zeros(1, dtype=torch.long)
-        self._buf: torch.Tensor | None = None  # compiled: the flat state after the last reset or step
-        self._stale = False  # compiled: the FieldEnv's own state lags behind self._buf
+        self._buf: torch.Tensor | None = None  # aot: the flat state after the last reset or step
+        self._lean: LeanState | None = None  # numpy: the state after the last reset or step
+        self._stale = False  # aot / numpy: the FieldEnv's own state lags behind self._buf / self._lean
         self._started = False
         self._run: Callable[[list[torch.Tensor]], list[torch.Tensor]] | None = None
-        if self.compiled:
-            flat = _FlatStep(fe._tables, fe._cfg, fe.num_obstacles, fe.lidar_rays)
-            act = torch.zeros(1, 2) if self._continuous else torch.zeros(1, dtype=torch.int64)
-            args = (torch.zeros(sum(_sizes(fe.num_obstacles, fe.lidar_rays))), act)
-            args += (torch.zeros(1, fe.num_obstacles),) if self._moving else ()
-            key = (fe._cfg, fe.num_obstacles, fe.lidar_rays, fe.num_headings, str(fe.device))
+        if backend == "aot":
             try:
-                self._run = _aot_compiled(flat, args, key)
-            except Exception as e:  # e.g. no C++ compiler on this machine: the eager step, same math
-                log.warning("AOTInductor compilation failed (%s: %s); stepping eagerly", type(e).__name__, e)
-                self.compiled = False
+                self._run = self._compile()
+            except Exception as e:  # e.g. no C++ compiler on this machine: a step of the same math
+                backend = self._eager_backend()
+                log.warning("AOTInductor compilation failed (%s: %s); stepping with %s", type(e).__name__, e, backend)
+        self.backend = backend
+        self.compiled = backend == "aot"
+        self._consts = LeanConsts.from_env(fe) if backend == "numpy" else None
+
+    def _eager_backend(self) -> str:
+        """``"numpy"`` where it gives FieldEnv's bits on this machine (:func:`~rsac_rl.envs.lean_check.
+        matches_torch`, a few ms), else ``"torch"``."""
+        fe = self._env
+        if fe.device.type != "cpu":
+            return "torch"
+        if matches_torch(fe):
+            return "numpy"
+        log.warning("the numpy step differs from torch's on this machine; stepping with torch (~1.5 ms a step)")
+        return "torch"
+
+    def _compile(self) -> Callable[[list[torch.Tensor]], list[torch.Tensor]]:
+        """The AOTInductor-compiled :class:`_FlatStep` of this env's config (from disk after the first build)."""
+        fe = self._env
+        flat = _FlatStep(fe._tables, fe._cfg, fe.num_obstacles, fe.lidar_rays)
+        act = torch.zeros(1, 2) if self._continuous else torch.zeros(1, dtype=torch.int64)
+        args = (torch.zeros(sum(_sizes(fe.num_obstacles, fe.lidar_rays))), act)
+        args += (torch.zeros(1, fe.num_obstacles),) if self._moving else ()
+        key = (fe._cfg, fe.num_obstacles, fe.lidar_rays, fe.num_headings, str(fe.device))
+        return _aot_compiled(flat, args, key)
 
     @property
     def field_env(self) -> FieldEnv:
         """The underlying one-robot :class:`FieldEnv` (its state brought up to date with the last step)."""
         if self._stale:
-            s = self._env._s
-            self._env._s = unflatten_state(
-                self._buf.clone(), self._env.num_obstacles, self._env.lidar_rays, s["layout_seed"]
-            )
+            env = self._env
+            seed = env._s["layout_seed"]
+            if self._lean is not None:
+                env._s = self._lean.to_torch(seed)
+            else:
+                env._s = unflatten_state(self._buf.clone(), env.num_obstacles, env.lidar_rays, seed)
             self._stale = False
         return self._env
 
@@ -168,6 +210,18 @@ class AgriFieldGymEnv(gym.Env):
             "out_of_field": bool(v[10]),
         }
 
+    @staticmethod
+    def _lean_info(s: LeanState) -> dict[str, Any]:
+        """``info`` of the numpy backend's state."""
+        return {
+            "position": np.array((s.px, s.py), dtype=np.float32),
+            "target": np.array((s.tx, s.ty), dtype=np.float32),
+            "path_length": float(s.path_length),
+            "success": s.success,
+            "collision": s.collision,
+            "out_of_field": s.out_of_field,
+        }
+
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode: observation ``(obs_dim,)`` and ``info`` (``seed`` re-seeds the env)."""
         super().reset(seed=seed)
@@ -178,12 +232,14 @@ class AgriFieldGymEnv(gym.Env):
         # FieldEnv state needs no update first
         fe._reset_rows(self._all)
         self._stale = False
+        self._started = True
+        if self._consts is not None:
+            self._lean = LeanState.from_torch(fe._s)
+            return lean_observation(self._lean, self._lean.lidar, self._consts), self._lean_info(self._lean)
         out = {**fe._reset_outputs(), "reward": torch.zeros(1, 1)}
-        if not self.compiled:
-            self._started = True  # the state stays the FieldEnv's
+        if not self.compiled:  # the state stays the FieldEnv's
             return out["observation"][0].numpy(), self._info(self._head(out))
         self._buf = flatten_state(fe._s, out)
-        self._started = True
         a = self._buf.numpy()
         D = fe.obs_dim
         return a[:D], self._info(a[D : D + _HEAD].tolist())
@@ -195,24 +251,38 @@ class AgriFieldGymEnv(gym.Env):
         r, *v = torch.cat([out["reward"], out["position"], out["target"], out["path_length"]], -1)[0].tolist()
         return [r, f[0], f[1], *v, *f[2:]]
 
-    def _action(self, action: Any) -> torch.Tensor:
-        """The action as a ``[1, 2]`` float32 or ``[1]`` int64 tensor, validated on the host."""
+    def _checked(self, action: Any) -> np.ndarray | int:
+        """The action as a ``[2]`` float32 array or a heading index, validated on the host."""
         if self._continuous:
-            arr = np.asarray(action, dtype=np.float32).reshape(1, 2)
+            arr = np.asarray(action, dtype=np.float32).reshape(2)
             if not np.isfinite(arr).all():
                 raise ValueError("action contains NaN or inf")
-            return torch.from_numpy(arr if arr.flags.writeable else arr.copy())
+            return arr
         k = int(np.asarray(action).item())
         if not 0 <= k < self._env.num_headings:
             raise ValueError(f"action must be a heading index in [0, {self._env.num_headings}), got [{k}]")
-        return torch.tensor([k], dtype=torch.int64)
+        return k
+
+    def _action(self, action: Any) -> torch.Tensor:
+        """The action as a ``[1, 2]`` float32 or ``[1]`` int64 tensor, validated on the host."""
+        a = self._checked(action)
+        if self._continuous:
+            return torch.from_numpy(a.reshape(1, 2).copy())
+        return torch.tensor([a], dtype=torch.int64)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One step: observation ``(obs_dim,)``, reward, terminated, truncated and ``info``."""
         if not self._started:
             raise RuntimeError("call reset() before step()")
         fe = self._env
-        if not self.compiled:  # eager: FieldEnv's own state and step (the draw of theta included)
+        if self._consts is not None:  # numpy: the same draw of theta, from the same generator, as FieldEnv's
+            a = self._checked(action)
+            theta = torch.rand(1, fe.num_obstacles, generator=fe.rng) if self._moving else None
+            trig = None if theta is None else obstacle_trig(theta)
+            self._lean, obs, r, term, trunc = lean_step(self._lean, a, trig, self._consts, not self._continuous)
+            self._stale = True
+            return obs, float(r), term, trunc, self._lean_info(self._lean)
+        if not self.compiled:  # torch: FieldEnv's own state and step (the draw of theta included)
             out = fe._advance(self._action(action), checked=True)
             v = self._head(out)
             return out["observation"][0].numpy(), v[0], v[1], v[2], self._info(v)

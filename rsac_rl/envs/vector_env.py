@@ -11,6 +11,10 @@ Autoreset follows gymnasium 1.x (``autoreset_mode``):
   ``FieldEnv.step_and_maybe_reset`` does, so both give the same numbers for the same seed.
 - ``DISABLED``: no reset; call ``reset(options={"reset_mask": mask})``.
 
+Threads: the ``FieldEnv`` it builds sets torch's intra-op threads by :mod:`rsac_rl.threads`'s rule (1 unless
+the user chose: ``threads=``, ``RSAC_THREADS``, ``OMP_NUM_THREADS``, ``torch.set_num_threads``); with torch's
+default of one per core, 256 robots ran 37x slower beside a busy core (``benchmarks/first_contact.py``).
+
 Shapes: observations ``(N, 5 + 2R)`` float32, rewards ``(N,)`` float64, terminations and truncations
 ``(N,)`` bool; ``infos`` hold ``position``, ``target`` ``(N, 2)``, ``path_length``, ``success``,
 ``collision``, ``out_of_field`` ``(N,)``, each with its ``_key`` mask (all True).
