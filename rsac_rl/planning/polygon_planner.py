@@ -1,0 +1,265 @@
+"""Exact shortest paths on real fields: a point among grown polygons and circles inside a non-convex boundary.
+
+The robot's free space is :meth:`Field.grown(radius + clearance) <rsac_rl.fields.Field.grown>`: the
+boundary eroded (with ``contain_body``) minus the obstacles dilated by a mitre buffer, circles as
+circumscribed ``n``-gons (``n = circle_sides``; the arcs of a path around a circle come out at most
+``1 / cos(pi / n)`` longer, straight parts exact; see :mod:`rsac_rl.fields.model`). It is a polygon (or
+several) with holes, and a shortest path inside a polygon bends only at its *reflex* vertices: the convex
+corners of obstacles and the reflex corners of the boundary (interior angle over 180 degrees, seen from
+the free side). So the path is a shortest path in the visibility graph whose nodes are those vertices
+plus the start and the target.
+
+Graph (built once per field, growth and ``circle_sides``; cached, :func:`field_graph`): a pair of nodes
+is a candidate only if the segment is *tangent* at both ends (both neighbours of each end vertex on one
+side of its line: a path bending there wraps around the corner; all others cannot be legs of a shortest
+path), and an edge if the free space *covers* the segment (shapely, prepared, vectorised over all
+candidates). The free space is widened by ``tol = 1e-9 * max(width, height, 1)`` for that test, so a
+segment that runs along an edge or touches a corner is never a miss because of round-off; a path may
+therefore cut into a grown obstacle by at most ``tol``.
+
+Query (:func:`shortest_path`): the start's and the target's edges to the nodes (tangent at the node) and
+the direct segment, tested the same way, then Dijkstra with a heap. Goal region, as in the rectangle
+planner (:mod:`rsac_rl.planning.visgraph`): with ``goal_radius = R > 0`` the length is that of the
+shortest path to the disk of radius ``R`` around the target, ``min_u g(u) + max(|u - target| - R, 0)``
+over the nodes ``u`` (start included) that see the target, exact when no grown obstacle reaches into the
+goal disk and an upper bound otherwise; a start inside the disk has length 0. The returned path still
+ends at the target.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import NamedTuple
+
+import numpy as np
+import shapely
+from shapely.geometry.polygon import orient
+
+from rsac_rl.fields.model import CIRCLE_SIDES, MITRE_LIMIT, Field
+
+__all__ = ["FieldGraph", "Plan", "field_graph", "shortest_path", "visible"]
+
+#: Candidate pairs tested per chunk (bounds the temporaries when a field has thousands of nodes).
+_CHUNK = 1 << 18
+#: Sine below which a neighbour counts as on the line (tangency test).
+_SIN_TOL = 1e-9
+
+
+class Plan(NamedTuple):
+    """One robot's plan: ``length`` (``inf`` when there is none) and ``path`` ``[P, 2]`` start..target."""
+
+    length: float
+    path: np.ndarray
+
+    @property
+    def ok(self) -> bool:
+        """Whether a path exists."""
+        return math.isfinite(self.length)
+
+
+@dataclass(frozen=True)
+class FieldGraph:
+    """The visibility graph of one field at one growth.
+
+    Attributes:
+        free: the grown free space (shapely Polygon / MultiPolygon, possibly empty).
+        test: ``free`` widened by ``tol`` and prepared: the geometry every visibility test uses.
+        nodes: ``[V, 2]`` reflex vertices of ``free``.
+        prev, next: ``[V, 2]`` each node's neighbours on its ring (for the tangency test).
+        adj: ``V`` lists of ``(length, node)`` edges.
+        tol: the round-off tolerance in metres.
+    """
+
+    free: shapely.Geometry
+    test: shapely.Geometry
+    nodes: np.ndarray
+    prev: np.ndarray
+    next: np.ndarray
+    adj: tuple[tuple[tuple[float, int], ...], ...]
+    tol: float
+
+    @property
+    def num_edges(self) -> int:
+        """Undirected edges between nodes."""
+        return sum(len(a) for a in self.adj) // 2
+
+
+def _reflex_vertices(free: shapely.Geometry, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``[V, 2]`` reflex vertices of every ring of ``free`` and their ``[V, 2]`` previous / next neighbours."""
+    nodes, prev, nxt = [], [], []
+    for part in getattr(free, "geoms", [free]):
+        if part.is_empty:
+            continue
+        part = orient(part, 1.0)
+        for ring in (part.exterior, *part.interiors):  # free side on the left of every ring
+            r = np.asarray(ring.coords)[:-1]
+            a, b = np.roll(r, 1, axis=0), np.roll(r, -1, axis=0)
+            e1, e2 = r - a, b - r
+            cross = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+            reflex = cross < -_SIN_TOL * np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1)
+            nodes.append(r[reflex])
+            prev.append(a[reflex])
+            nxt.append(b[reflex])
+    if not nodes:
+        z = np.zeros((0, 2))
+        return z, z, z
+    return np.concatenate(nodes), np.concatenate(prev), np.concatenate(nxt)
+
+
+def _tangent(v: np.ndarray, a: np.ndarray, b: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``[S]``: the line from vertex ``v`` towards ``q`` has both neighbours ``a``, ``b`` on one side (or on it)."""
+    d = q - v
+    da, db = a - v, b - v
+    nd = np.linalg.norm(d, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sa = (d[..., 0] * da[..., 1] - d[..., 1] * da[..., 0]) / (nd * np.linalg.norm(da, axis=-1))
+        sb = (d[..., 0] * db[..., 1] - d[..., 1] * db[..., 0]) / (nd * np.linalg.norm(db, axis=-1))
+    opposite = ((sa < -_SIN_TOL) & (sb > _SIN_TOL)) | ((sa > _SIN_TOL) & (sb < -_SIN_TOL))
+    return ~opposite | (nd == 0)
+
+
+def _covered(test: shapely.Geometry, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``[S]``: the free space (widened by tol) covers each segment ``p[s] -> q[s]`` (vectorised, chunked)."""
+    out = np.zeros(len(p), dtype=bool)
+    for i in range(0, len(p), _CHUNK):
+        lines = shapely.linestrings(np.stack([p[i : i + _CHUNK], q[i : i + _CHUNK]], 1))
+        out[i : i + _CHUNK] = shapely.covers(test, lines)
+    return out
+
+
+def visible(
+    field: Field, p: np.ndarray, q: np.ndarray, radius: float = 0.0, circle_sides: int = CIRCLE_SIDES
+) -> np.ndarray:
+    """Whether a robot of ``radius`` can move straight from ``p`` to ``q`` (``[S, 2]`` each -> ``[S]`` bool).
+
+    The same test the planner uses (the grown free space, widened by its round-off tolerance, covers the
+    segment), so a step between two points of a non-convex field that leaves it is not visible.
+    """
+    g = field_graph(field, float(radius), int(circle_sides))
+    p2, q2 = (np.asarray(v, dtype=np.float64).reshape(-1, 2) for v in (p, q))
+    return _covered(g.test, p2, q2)
+
+
+@lru_cache(maxsize=32)
+def field_graph(field: Field, grow: float, circle_sides: int = CIRCLE_SIDES) -> FieldGraph:
+    """The visibility graph of ``field`` with everything grown by ``grow`` metres (cached per arguments)."""
+    free = field.grown(grow, circle_sides)
+    tol = 1e-9 * max(field.width, field.height, 1.0)
+    test = free.buffer(tol, join_style="mitre", mitre_limit=MITRE_LIMIT) if not free.is_empty else free
+    shapely.prepare(test)
+    nodes, prev, nxt = _reflex_vertices(free, tol)
+    v = len(nodes)
+    adj: list[list[tuple[float, int]]] = [[] for _ in range(v)]
+    iu, ju = np.triu_indices(v, 1)
+    for k in range(0, len(iu), _CHUNK):
+        i, j = iu[k : k + _CHUNK], ju[k : k + _CHUNK]
+        pi, pj = nodes[i], nodes[j]
+        cand = _tangent(pi, prev[i], nxt[i], pj) & _tangent(pj, prev[j], nxt[j], pi)
+        i, j = i[cand], j[cand]
+        ok = _covered(test, nodes[i], nodes[j])
+        i, j = i[ok], j[ok]
+        w = np.linalg.norm(nodes[i] - nodes[j], axis=1)
+        for a, b, c in zip(i.tolist(), j.tolist(), w.tolist(), strict=True):
+            adj[a].append((c, b))
+            adj[b].append((c, a))
+    frozen = tuple(tuple(a) for a in adj)
+    return FieldGraph(free, test, nodes, prev, nxt, frozen, tol)
+
+
+def _end_costs(g: FieldGraph, s: np.ndarray, t: np.ndarray, goal_radius: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Start-to-node lengths ``[V]``, node-to-goal costs ``[V]`` and the start-to-goal cost (``inf``: no edge)."""
+    n = g.nodes
+    v = len(n)
+    ts = _tangent(n, g.prev, g.next, np.broadcast_to(s, n.shape))
+    tt = _tangent(n, g.prev, g.next, np.broadcast_to(t, n.shape))
+    p = np.concatenate([np.broadcast_to(s, (int(ts.sum()), 2)), n[tt], s[None]])
+    q = np.concatenate([n[ts], np.broadcast_to(t, (int(tt.sum()), 2)), t[None]])
+    ok = _covered(g.test, p, q)
+    k = int(ts.sum())
+    w_s = np.full(v, math.inf)
+    h0 = np.full(v, math.inf)
+    idx_s, idx_t = np.flatnonzero(ts), np.flatnonzero(tt)
+    w_s[idx_s[ok[:k]]] = np.linalg.norm(n[idx_s[ok[:k]]] - s, axis=1)
+    seen = idx_t[ok[k:-1]]
+    h0[seen] = np.maximum(np.linalg.norm(n[seen] - t, axis=1) - goal_radius, 0.0)
+    direct = max(float(np.linalg.norm(t - s)) - goal_radius, 0.0) if ok[-1] else math.inf
+    return w_s, h0, direct
+
+
+def _dijkstra(g: FieldGraph, w_s: np.ndarray, h0: np.ndarray, direct: float) -> tuple[float, list[int]]:
+    """Dijkstra over nodes ``0..V-1``, start ``V`` and goal ``V + 1``: (length, node chain start..goal)."""
+    v = len(g.nodes)
+    start, goal = v, v + 1
+    dist = [math.inf] * (v + 2)
+    prev = [-1] * (v + 2)
+    done = [False] * (v + 2)
+    dist[start] = 0.0
+    h = h0.tolist()
+    first = [(c, j) for j, c in enumerate(w_s.tolist()) if c < math.inf] + [(direct, goal)]
+    heap: list[tuple[float, int]] = [(0.0, start)]
+    while heap:
+        du, u = heapq.heappop(heap)
+        if done[u]:
+            continue
+        done[u] = True
+        if u == goal:
+            break
+        out = first if u == start else [*g.adj[u], (h[u], goal)]
+        for c, w in out:
+            nd = du + c
+            if nd < dist[w] and not done[w]:
+                dist[w] = nd
+                prev[w] = u
+                heapq.heappush(heap, (nd, w))
+    chain, u = [], goal
+    while u != -1 and math.isfinite(dist[goal]):
+        chain.append(u)
+        u = prev[u]
+    return dist[goal], chain[::-1]
+
+
+def shortest_path(
+    field: Field,
+    start: Sequence[float] | np.ndarray,
+    target: Sequence[float] | np.ndarray,
+    radius: float = 0.0,
+    clearance: float = 0.0,
+    goal_radius: float = 0.0,
+    circle_sides: int = CIRCLE_SIDES,
+) -> Plan:
+    """The shortest collision-free path of a disk robot on ``field`` (see the module docstring).
+
+    Args:
+        field: the field (local metres).
+        start, target: ``(x, y)`` in the field's local metres.
+        radius, clearance: the free space is :meth:`Field.grown` by ``radius + clearance``.
+        goal_radius: plan to the disk of this radius around the target (as the rectangle planner does).
+        circle_sides: sides of the polygon circumscribed about each grown circle.
+
+    Returns:
+        :class:`Plan` ``(length, path [P, 2])``: ``path`` runs from the start to the target through the graph's
+        nodes; ``length`` is to the goal disk. ``(inf, [0, 2])`` when the start or the target is not free
+        (outside the field or more than ``tol`` inside a grown obstacle) or no path joins them.
+    """
+    for name, val in (("radius", radius), ("clearance", clearance), ("goal_radius", goal_radius)):
+        if not (math.isfinite(val) and val >= 0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {val!r}")
+    g = field_graph(field, float(radius) + float(clearance), int(circle_sides))
+    s = np.asarray(start, dtype=np.float64).reshape(2)
+    t = np.asarray(target, dtype=np.float64).reshape(2)
+    fail = Plan(math.inf, np.zeros((0, 2)))
+    if g.free.is_empty or not shapely.intersects_xy(g.test, [s[0], t[0]], [s[1], t[1]]).all():
+        return fail
+    if float(np.linalg.norm(t - s)) <= goal_radius:
+        return Plan(0.0, np.stack([s, t]))
+    w_s, h0, direct = _end_costs(g, s, t, float(goal_radius))
+    length, chain = _dijkstra(g, w_s, h0, direct)
+    if not math.isfinite(length):
+        return fail
+    v = len(g.nodes)
+    pts = [s if u == v else t if u == v + 1 else g.nodes[u] for u in chain]
+    return Plan(float(length), np.asarray(pts, dtype=np.float64))
