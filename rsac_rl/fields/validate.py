@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
@@ -84,7 +85,10 @@ def clean_ring(coords: Sequence[Sequence[float]], what: str, source: str, *, req
         raise fail(source, f"{what}: a ring needs at least 3 distinct vertices, got {len(dedup)}")
     poly = shapely.Polygon(dedup)
     if not poly.is_valid:
-        raise fail(source, f"{what}: invalid ring: {explain_validity(poly)}")
+        why = re.sub(
+            r"\[(\S+) (\S+)\]$", lambda m: f" at ({float(m[1]):.9g}, {float(m[2]):.9g})", explain_validity(poly)
+        )
+        raise fail(source, f"{what}: invalid ring: {why}")
     if not poly.area > 0:
         raise fail(source, f"{what}: ring has zero area")
     if not poly.exterior.is_ccw:

@@ -144,6 +144,43 @@ def visible(
     return _covered(g.test, p2, q2)
 
 
+def _unit(v: np.ndarray) -> np.ndarray:
+    """Rows of ``v`` ``[N, 2]`` scaled to unit length (zero rows stay zero)."""
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.divide(v, n, out=np.zeros_like(v), where=n > 0)
+
+
+def _candidates(nodes: np.ndarray, prev: np.ndarray, nxt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Node pairs ``i < j`` whose segment is tangent at both ends (``[S]`` each), in row blocks of ``[b, V]``.
+
+    The same rule as :func:`_tangent` without square roots: with unit neighbour directions ``u``, a
+    neighbour is strictly on one side when ``|d x u| > SIN_TOL * (|dx| + |dy|)``.
+    """
+    v = len(nodes)
+    ua, ub = _unit(prev - nodes), _unit(nxt - nodes)
+    rows = max(1, _CHUNK // max(v, 1))
+    out_i, out_j = [], []
+    jj = np.arange(v)
+    for r0 in range(0, v, rows):
+        sl = slice(r0, min(v, r0 + rows))
+        dx = nodes[None, :, 0] - nodes[sl, None, 0]  # [b, V]: from node i (row) to node j
+        dy = nodes[None, :, 1] - nodes[sl, None, 1]
+        eps = _SIN_TOL * (np.abs(dx) + np.abs(dy))
+        ok = jj[None, :] > np.arange(sl.start, sl.stop)[:, None]
+        ca_i = dx * ua[sl, None, 1] - dy * ua[sl, None, 0]
+        cb_i = dx * ub[sl, None, 1] - dy * ub[sl, None, 0]
+        ok &= ~(((ca_i < -eps) & (cb_i > eps)) | ((ca_i > eps) & (cb_i < -eps)))
+        ca_j = dy * ua[None, :, 0] - dx * ua[None, :, 1]  # at node j the segment points back: d -> -d
+        cb_j = dy * ub[None, :, 0] - dx * ub[None, :, 1]
+        ok &= ~(((ca_j < -eps) & (cb_j > eps)) | ((ca_j > eps) & (cb_j < -eps)))
+        i, j = np.nonzero(ok)
+        out_i.append(i + r0)
+        out_j.append(j)
+    if not out_i:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return np.concatenate(out_i), np.concatenate(out_j)
+
+
 @lru_cache(maxsize=32)
 def field_graph(field: Field, grow: float, circle_sides: int = CIRCLE_SIDES) -> FieldGraph:
     """The visibility graph of ``field`` with everything grown by ``grow`` metres (cached per arguments)."""
@@ -152,22 +189,15 @@ def field_graph(field: Field, grow: float, circle_sides: int = CIRCLE_SIDES) -> 
     test = free.buffer(tol, join_style="mitre", mitre_limit=MITRE_LIMIT) if not free.is_empty else free
     shapely.prepare(test)
     nodes, prev, nxt = _reflex_vertices(free, tol)
-    v = len(nodes)
-    adj: list[list[tuple[float, int]]] = [[] for _ in range(v)]
-    iu, ju = np.triu_indices(v, 1)
-    for k in range(0, len(iu), _CHUNK):
-        i, j = iu[k : k + _CHUNK], ju[k : k + _CHUNK]
-        pi, pj = nodes[i], nodes[j]
-        cand = _tangent(pi, prev[i], nxt[i], pj) & _tangent(pj, prev[j], nxt[j], pi)
-        i, j = i[cand], j[cand]
-        ok = _covered(test, nodes[i], nodes[j])
-        i, j = i[ok], j[ok]
-        w = np.linalg.norm(nodes[i] - nodes[j], axis=1)
-        for a, b, c in zip(i.tolist(), j.tolist(), w.tolist(), strict=True):
-            adj[a].append((c, b))
-            adj[b].append((c, a))
-    frozen = tuple(tuple(a) for a in adj)
-    return FieldGraph(free, test, nodes, prev, nxt, frozen, tol)
+    adj: list[list[tuple[float, int]]] = [[] for _ in range(len(nodes))]
+    i, j = _candidates(nodes, prev, nxt)
+    ok = _covered(test, nodes[i], nodes[j])
+    i, j = i[ok], j[ok]
+    w = np.linalg.norm(nodes[i] - nodes[j], axis=1)
+    for a, b, c in zip(i.tolist(), j.tolist(), w.tolist(), strict=True):
+        adj[a].append((c, b))
+        adj[b].append((c, a))
+    return FieldGraph(free, test, nodes, prev, nxt, tuple(tuple(a) for a in adj), tol)
 
 
 def _end_costs(g: FieldGraph, s: np.ndarray, t: np.ndarray, goal_radius: float) -> tuple[np.ndarray, np.ndarray, float]:
