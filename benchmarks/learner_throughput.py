@@ -4,13 +4,15 @@ Prints ONE JSON object. Setup: batch 128, obs_dim 37, residual-like nets (hidden
 with delayed targets, learned temperature, one Adam over (actor, critic, alpha) groups (ours: fused, the
 config default; plain: torch's default), SoftUpdate(tau).
 Continuous SAC (2-D Tanh-Gaussian action) and discrete SAC (8 actions). "ours" is
-``rsac_rl.algorithms.Updater`` around ``make_sac_loss`` (SACLoss or DiscreteSACLoss); "plain" is the same
-update written in pure torch on the same ``ResidualMLP`` networks (two critic modules, one backward,
-critic weights detached in the actor loss, ``torch._foreach_lerp_`` target update). Both run eagerly and
-under ``torch.compile`` (mode default, the first call eager and the compile warm-up timed separately).
-``ours_eager_parallel`` and the in-loop default are ``algo.parallel_update=true`` (the critics' half of each
-update in a second thread, the same numbers); ``in_loop_one_thread`` is the same loop in one thread. The plain
-reference runs in one thread.
+``rsac_rl.algorithms.Updater`` around ``make_sac_loss`` (``BCSACLoss``: SACLoss' numbers computed on plain
+tensors, or DiscreteSACLoss); "plain" is the same update written in pure torch on the same ``ResidualMLP``
+networks (two critic modules, one backward, critic weights detached in the actor loss,
+``torch._foreach_lerp_`` target update). Both run eagerly and under ``torch.compile`` (mode default, the first
+call eager and the compile warm-up timed separately). ``ours_eager_parallel`` and ``in_loop_parallel`` are
+``algo.parallel_update=true`` (the critics' half of each update in a second thread, the same numbers);
+``in_loop_one_thread`` is the same loop in one thread (the default config since the lean loss). The plain
+reference runs in one thread. In-loop variants (``--in-loop``): see :data:`IN_LOOP`; the plain references are
+timed between the loop's collector batches (``*_interleaved``, the figures to quote).
 
 Timings interleave the variants in chunks and report medians (this box is shared and noisy). The default
 is ONE intra-op thread: with two OpenMP threads on the shared 2-vCPU box, updates intermittently slow
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import platform
@@ -251,10 +254,15 @@ def timed(fn: Callable[[TensorDict], object], batches: list[TensorDict], n: int,
     return time.perf_counter() - t0
 
 
-def in_loop(frames: int, chunks: int, chunk_updates: int, *overrides: str) -> dict[str, object]:
+def in_loop(frames: int, *overrides: str) -> dict[str, object]:
     """Seconds per update inside a real ``Trainer`` learner loop (R-SAC defaults: batch 128, 3x256 residual
     nets, n-step 5, prioritized replay, 50 % expert rows, BC term; sampling, loss, backward, optimizer,
-    priorities and target update all counted) vs the plain-torch update of the same networks, same process."""
+    priorities and target update all counted) vs the plain-torch update of the same networks, same process.
+
+    The plain references run interleaved with the loop: after each collector batch's updates, as many plain
+    updates and as many plain same-work updates; ``*_interleaved`` are medians over those batches (the first,
+    warm-up, batch left out) and ``ratio_*_interleaved`` the median of the per-batch ratios (until 2026-12-24
+    the plain chunks ran after the loop, minutes later on this shared box: 15.6 vs 23.9 ms within one run)."""
     from hydra import compose, initialize_config_dir
 
     from rsac_rl.configs import conf_dir
@@ -267,38 +275,96 @@ def in_loop(frames: int, chunks: int, chunk_updates: int, *overrides: str) -> di
     trainer = Trainer(cfg, tempfile.mkdtemp(prefix="bench_loop_"))
     trainer.expert_data()
     trainer.pretrain()
+    plain, batches = plain_fn(PlainSAC(False), False), make_batches(False)
+    same, same_batches = plain_fn(PlainSAC(False, same_work=True), False), make_batches(False, training_keys=True)
+    timed(plain, batches, 5)
+    timed(same, same_batches, 5)
+    pairs: list[tuple[float, float, float]] = []  # per collector batch: loop, plain, same-work (s per update)
+    iteration = trainer._learner_iteration
+
+    def interleaved(data: object) -> None:
+        calls, learn_s = trainer.updater._calls, trainer.state.learn_s
+        iteration(data)
+        n = trainer.updater._calls - calls
+        if n:
+            loop = (trainer.state.learn_s - learn_s) / n
+            pairs.append((loop, timed(plain, batches, n) / n, timed(same, same_batches, n) / n))
+
+    trainer._learner_iteration = interleaved  # type: ignore[method-assign]
     trainer.learn()
     updates = trainer.updater._calls
     loop_s = trainer.state.learn_s / max(updates, 1)
     learn = [v for _, v in trainer.logger.history["time/learn_s"]]  # cumulative, one entry per collector batch
     per_batch = updates / len(learn)
     steady_s = (learn[-1] - learn[1]) / (per_batch * (len(learn) - 2))  # without the first two (warm-up, compile)
-    plain, batches = plain_fn(PlainSAC(False), False), make_batches(False)
-    same, same_batches = plain_fn(PlainSAC(False, same_work=True), False), make_batches(False, training_keys=True)
-    timed(plain, batches, 5)
-    timed(same, same_batches, 5)
-    plain_t, same_t = [], []
-    for _ in range(chunks):  # interleaved
-        plain_t.append(timed(plain, batches, chunk_updates) / chunk_updates)
-        same_t.append(timed(same, same_batches, chunk_updates) / chunk_updates)
-    plain_s, same_s = statistics.median(plain_t), statistics.median(same_t)
+    steady = pairs[1:]
+    med = [statistics.median(col) for col in zip(*steady, strict=True)]
     return {
         "overrides": list(overrides),
         "updates": updates,
-        "ms_per_update_in_loop": round(1e3 * loop_s, 2),
+        "ms_per_update_in_loop_interleaved": round(1e3 * med[0], 2),
+        "ms_per_update_plain_interleaved": round(1e3 * med[1], 2),
+        # the same work in plain torch: IS weights, n-step discounts, BC term, grad clipping, fused Adam
+        "ms_per_update_plain_same_work_interleaved": round(1e3 * med[2], 2),
+        "ratio_in_loop_over_plain_interleaved": round(statistics.median(a / b for a, b, _ in steady), 3),
+        "ratio_in_loop_over_plain_same_work_interleaved": round(statistics.median(a / c for a, _, c in steady), 3),
+        "interleaved_batches": len(steady),
+        "ms_per_update_in_loop": round(1e3 * loop_s, 2),  # the whole run, warm-up included
         "ms_per_update_in_loop_steady": round(1e3 * steady_s, 2),
         "warmup_s": round(learn[1] - 2 * per_batch * steady_s, 2),
-        "ms_per_update_plain": round(1e3 * plain_s, 2),
-        "ratio_in_loop_over_plain": round(loop_s / plain_s, 3),
-        "ratio_in_loop_steady_over_plain": round(steady_s / plain_s, 3),
-        # the same work in plain torch: IS weights, n-step discounts, BC term, grad clipping, fused Adam
-        "ms_per_update_plain_same_work": round(1e3 * same_s, 2),
-        "ratio_in_loop_over_plain_same_work": round(loop_s / same_s, 3),
-        "ratio_in_loop_steady_over_plain_same_work": round(steady_s / same_s, 3),
     }
 
 
-def main() -> None:
+#: in-loop variants: their overrides of the default config
+IN_LOOP: dict[str, tuple[str, ...]] = {
+    "in_loop_one_thread": ("algo.parallel_update=false",),
+    "in_loop_parallel": ("algo.parallel_update=true",),
+    "in_loop_multi_tensor_adam": ("algo.fused=false", "algo.parallel_update=false"),
+    "in_loop_compiled": ("algo.compile=true",),
+    "in_loop": (),  # the default config as it is (not run unless asked for)
+}
+
+
+def isolated(discrete: bool, modes: list[str], args: argparse.Namespace) -> dict[str, object]:
+    """The isolated update (no loop around it): ours and plain, eager (and compiled), in interleaved chunks."""
+    batches = make_batches(discrete)
+    variants: dict[str, Callable[[TensorDict], object]] = {}
+    warm: dict[str, dict[str, float]] = {}
+    for mode in modes:
+        compile = mode == "compile"
+        variants[f"ours_{mode}"] = make_ours(discrete, compile)
+        if not discrete and not compile:  # algo.parallel_update: the critics' half in a second thread
+            variants["ours_eager_parallel"] = make_ours(discrete, False, parallel=True)
+        if not compile or args.compile_plain:
+            variants[f"plain_{mode}"] = plain_fn(PlainSAC(discrete), compile)
+    for name, fn in variants.items():  # warm-up (includes the compile of compiled variants)
+        first = timed(fn, batches, 1)
+        second = timed(fn, batches, 1, start=1)  # compiles here for compiled variants
+        rest = timed(fn, batches, args.warmup, start=2)
+        warm[name] = {"first_call_s": round(first, 3), "second_call_s": round(second, 3),
+                      "warmup_updates_s": round(rest, 3)}  # fmt: skip
+    per_update: dict[str, list[float]] = {name: [] for name in variants}
+    for _ in range(args.chunks):
+        for name, fn in variants.items():
+            per_update[name].append(timed(fn, batches, args.chunk_updates) / args.chunk_updates)
+    med = {name: statistics.median(v) for name, v in per_update.items()}
+    entry: dict[str, object] = {
+        name: {"updates_per_s": round(1.0 / med[name], 1), "ms_per_update": round(1e3 * med[name], 2),
+               "ms_per_update_chunks": [round(1e3 * x, 2) for x in per_update[name]], **warm[name]}
+        for name in variants
+    }  # fmt: skip
+    for mode in modes:
+        if f"plain_{mode}" in med:
+            entry[f"ratio_time_ours_over_plain_{mode}"] = round(med[f"ours_{mode}"] / med[f"plain_{mode}"], 3)
+    if "ours_eager_parallel" in med:
+        entry["ratio_time_ours_parallel_over_plain_eager"] = round(med["ours_eager_parallel"] / med["plain_eager"], 3)
+    if "compile" in modes:
+        entry["ratio_time_ours_compile_over_plain_eager"] = round(med["ours_compile"] / med["plain_eager"], 3)
+        entry["compile_warmup_s"] = {k: warm[k]["second_call_s"] for k in variants if k.endswith("_compile")}
+    return entry
+
+
+def _parse_args() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (0: leave default)")
     parser.add_argument("--chunks", type=int, default=7)
@@ -306,96 +372,42 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=10, help="post-compile warm-up updates per variant")
     parser.add_argument("--no-compile", action="store_true", help="eager variants only")
     parser.add_argument("--compile-plain", action="store_true", help="also compile the plain reference (+~1 min)")
-    parser.add_argument(
-        "--warm-cache", action="store_true", help="reuse the inductor cache (default: fresh, cold compile)"
-    )
+    parser.add_argument("--warm-cache", action="store_true", help="reuse the inductor cache (default: cold compile)")
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON to this file")
-    parser.add_argument("--in-loop-frames", type=int, default=2048, help="RL frames of the in-loop measurement")
+    parser.add_argument("--in-loop-frames", type=int, default=4096, help="RL frames of the in-loop measurement")
+    variants = ", ".join(IN_LOOP)
+    parser.add_argument("--in-loop", default=",".join(list(IN_LOOP)[:-1]), help=f"in-loop variants (of {variants})")
     parser.add_argument("--in-loop-only", action="store_true", help="only the in-loop measurement")
-    args = parser.parse_args()
+    return parser.parse_args()
+
+
+def main() -> None:
+    args = _parse_args()
     if not args.warm_cache:  # time a cold compile, as a fresh training run pays it
         os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="inductor_bench_")
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     warnings.filterwarnings("ignore")
+    logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines go to stdout: ONE JSON object there
     t_start = time.perf_counter()
-
     modes = ["eager"] if args.no_compile else ["eager", "compile"]
     result: dict[str, object] = {
         "benchmark": "learner_throughput",
         "commit": _git("rev-parse", "--short", "HEAD"),
         "dirty": bool(_git("status", "--porcelain", "--untracked-files=no")),
-        "torch": torch.__version__,
-        "torchrl": _version("torchrl"),
-        "tensordict": _version("tensordict"),
-        "python": platform.python_version(),
-        "device": "cpu",
-        "cpu": platform.processor() or platform.machine(),
-        "threads": torch.get_num_threads(),
-        "inductor_cache": "warm" if args.warm_cache else "cold",
-        "config": {
-            "batch": B,
-            "obs_dim": OBS,
-            "hidden": HIDDEN,
-            "depth": DEPTH,
-            "residual": True,
-            "twin_critics": True,
-            "discrete_actions": N_ACT,
-            "chunks": args.chunks,
-            "chunk_updates": args.chunk_updates,
-        },  # fmt: skip
+        "torch": torch.__version__, "torchrl": _version("torchrl"), "tensordict": _version("tensordict"),
+        "python": platform.python_version(), "device": "cpu", "cpu": platform.processor() or platform.machine(),
+        "threads": torch.get_num_threads(), "inductor_cache": "warm" if args.warm_cache else "cold",
+        "config": {"batch": B, "obs_dim": OBS, "hidden": HIDDEN, "depth": DEPTH, "residual": True,
+                   "twin_critics": True, "discrete_actions": N_ACT, "chunks": args.chunks,
+                   "chunk_updates": args.chunk_updates, "in_loop_frames": args.in_loop_frames},
         "unit": "updates/s (median over interleaved chunks)",
-    }
-    result["in_loop"] = in_loop(args.in_loop_frames, args.chunks, args.chunk_updates)  # algo.parallel_update=true
-    result["in_loop_one_thread"] = in_loop(
-        args.in_loop_frames, args.chunks, args.chunk_updates, "algo.parallel_update=false"
-    )
-    result["in_loop_multi_tensor_adam"] = in_loop(
-        args.in_loop_frames, args.chunks, args.chunk_updates, "algo.fused=false"
-    )
-    if not args.no_compile:
-        result["in_loop_compiled"] = in_loop(args.in_loop_frames, args.chunks, args.chunk_updates, "algo.compile=true")
+    }  # fmt: skip
+    for name in args.in_loop.split(","):
+        if name and (name != "in_loop_compiled" or not args.no_compile):
+            result[name] = in_loop(args.in_loop_frames, *IN_LOOP[name])
     for algo in () if args.in_loop_only else ("sac", "discrete_sac"):
-        discrete = algo == "discrete_sac"
-        batches = make_batches(discrete)
-        variants: dict[str, Callable[[TensorDict], object]] = {}
-        warm: dict[str, dict[str, float]] = {}
-        for mode in modes:
-            compile = mode == "compile"
-            ours = make_ours(discrete, compile)
-            variants[f"ours_{mode}"] = ours
-            if not discrete and not compile:  # algo.parallel_update: the critics' half in a second thread
-                variants["ours_eager_parallel"] = make_ours(discrete, False, parallel=True)
-            if not compile or args.compile_plain:
-                variants[f"plain_{mode}"] = plain_fn(PlainSAC(discrete), compile)
-        for name, fn in variants.items():  # warm-up (includes the compile of compiled variants)
-            first = timed(fn, batches, 1)
-            second = timed(fn, batches, 1, start=1)  # compiles here for compiled variants
-            rest = timed(fn, batches, args.warmup, start=2)
-            warm[name] = {"first_call_s": round(first, 3), "second_call_s": round(second, 3),
-                          "warmup_updates_s": round(rest, 3)}  # fmt: skip
-        per_update: dict[str, list[float]] = {name: [] for name in variants}
-        for _ in range(args.chunks):
-            for name, fn in variants.items():
-                dt = timed(fn, batches, args.chunk_updates)
-                per_update[name].append(dt / args.chunk_updates)
-        med = {name: statistics.median(v) for name, v in per_update.items()}
-        entry: dict[str, object] = {
-            name: {"updates_per_s": round(1.0 / med[name], 1), "ms_per_update": round(1e3 * med[name], 2),
-                   "ms_per_update_chunks": [round(1e3 * x, 2) for x in per_update[name]], **warm[name]}
-            for name in variants
-        }  # fmt: skip
-        for mode in modes:
-            if f"plain_{mode}" in med:
-                entry[f"ratio_time_ours_over_plain_{mode}"] = round(med[f"ours_{mode}"] / med[f"plain_{mode}"], 3)
-        if "ours_eager_parallel" in med:
-            entry["ratio_time_ours_parallel_over_plain_eager"] = round(
-                med["ours_eager_parallel"] / med["plain_eager"], 3
-            )
-        if "compile" in modes:
-            entry["ratio_time_ours_compile_over_plain_eager"] = round(med["ours_compile"] / med["plain_eager"], 3)
-            entry["compile_warmup_s"] = {k: warm[k]["second_call_s"] for k in variants if k.endswith("_compile")}
-        result[algo] = entry
+        result[algo] = isolated(algo == "discrete_sac", modes, args)
     result["total_wall_s"] = round(time.perf_counter() - t_start, 1)
     text = json.dumps(result, indent=1)
     print(text)

@@ -193,3 +193,179 @@ def test_bc_online_rejects_what_cannot_label():
         make_cfg("algo.bc_online=true", "algo.bc_weight=0")
     with pytest.raises(ConfigError, match="stateless expert"):
         make_cfg("algo.bc_online=true", "expert.kind=bug")
+
+
+# ---------------------------------------------------------------------------------------------------------
+# continuous (R-)SAC's forward on plain tensors == TorchRL's SACLoss.forward, bit for bit
+def _torchrl_bc_sac_loss():
+    """The reference: TorchRL 0.14.1's ``SACLoss.forward`` (TensorDicts, ``to_module``, vmapped critics) with the
+    BC term taken from its actor pass, as ``BCSACLoss`` computed it before its forward went to plain tensors."""
+    from tensordict import TensorDictBase
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    from torchrl.objectives import SACLoss
+    from torchrl.objectives.sac import compute_rsample_log_prob
+
+    from rsac_rl.algorithms.sac_bc import BCSACLoss
+
+    class TorchRLBCSACLoss(BCSACLoss):
+        def actor_loss(self, tensordict: TensorDictBase):
+            weights = self._maybe_get_priority_weight(tensordict)
+            with (
+                set_exploration_type(ExplorationType.RANDOM),
+                self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
+            ):
+                dist = self.actor_network.get_dist(tensordict)
+                a_reparm, log_prob = compute_rsample_log_prob(dist)
+            td_q = tensordict.select(*self.qvalue_network.in_keys, strict=False)
+            td_q.set(self.tensor_keys.action, a_reparm)
+            td_q = self._vmap_qnetworkN0(td_q, self._cached_detached_qvalue_params)
+            min_q = td_q.get(self.tensor_keys.state_action_value).min(0)[0].squeeze(-1)
+            if self._wants_bc(tensordict):
+                err = (dist.deterministic_sample - tensordict.get("expert_action")).pow(2).sum(-1)
+                self._bc_term(err, min_q, tensordict)
+            loss_actor = self._reduce_loss(self._alpha * log_prob - min_q, tensordict=tensordict, weights=weights)
+            return loss_actor, {"log_prob": log_prob.detach()}
+
+        def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+            return self._with_bc(SACLoss.forward(self, tensordict))
+
+    return TorchRLBCSACLoss
+
+
+def _sac_batch(i: int, batch: int, obs: int, training: bool):
+    from tensordict import TensorDict
+
+    g = torch.Generator().manual_seed(1000 + i)
+    term = torch.rand(batch, 1, generator=g) < 0.2
+    td = TensorDict(
+        {
+            "observation": torch.randn(batch, obs, generator=g),
+            "action": torch.rand(batch, 2, generator=g) * 2 - 1,
+            ("next", "observation"): torch.randn(batch, obs, generator=g),
+            ("next", "reward"): torch.randn(batch, 1, generator=g),
+            ("next", "done"): term.clone(),
+            ("next", "terminated"): term,
+        },
+        batch_size=[batch],
+    )
+    if training:  # what a training batch carries: IS weights, n-step counts, expert rows and their labels
+        td["priority_weight"] = torch.rand(batch, generator=g) + 0.5
+        td["steps_to_next_obs"] = torch.randint(1, 6, (batch, 1), generator=g)
+        td["is_expert"] = td["bc_label"] = torch.rand(batch, generator=g) < 0.5
+        td["expert_action"] = torch.rand(batch, 2, generator=g) * 2 - 1
+    return td
+
+
+@pytest.mark.parametrize(
+    ("residual", "depth", "vmap", "training", "alpha_bounds"),
+    [(True, 3, True, True, False), (False, 2, True, False, False), (True, 3, False, True, True)],
+    ids=["rsac-vmap", "plain_sac-vmap", "rsac-pseudo_vmap-bounded_alpha"],
+)
+def test_lean_sac_forward_gives_torchrl_s_numbers_bit_for_bit(residual, depth, vmap, training, alpha_bounds):
+    """``BCSACLoss.forward`` (plain tensors, stacked critics) against TorchRL's forward over 12 updates of the
+    Updater (clipping, fused Adam, soft targets): the same outputs, td_error, gradients and weights, bit for bit."""
+    from torchrl.data import Bounded
+
+    from rsac_rl.algorithms import Updater, make_optimizer
+    from rsac_rl.algorithms.sac import make_sac_loss
+    from rsac_rl.algorithms.sac_bc import BCSACLoss
+    from rsac_rl.models import make_sac_actor, make_sac_critic
+
+    spec, obs, hidden = Bounded(-1.0, 1.0, shape=(2,)), 9, 32
+    runs = {}
+    for name, cls in (("lean", BCSACLoss), ("torchrl", _torchrl_bc_sac_loss())):
+        torch.manual_seed(0)
+        actor, critic = (
+            make_sac_actor(obs, spec, hidden, depth, residual),
+            make_sac_critic(obs, spec, hidden, depth, residual),
+        )
+        kw = {"min_alpha": 0.02, "max_alpha": 5.0} if alpha_bounds else {}
+        loss, target = make_sac_loss(actor, critic, spec, 0.95, alpha_init=0.5, deactivate_vmap=not vmap, **kw)
+        loss.__class__ = cls  # the same construction, the reference's forward
+        loss.bc_weight = 0.4 if training else 0.0
+        up = Updater(loss, make_optimizer(loss, 1e-2, fused=True), target, max_grad_norm=1.0)
+        torch.manual_seed(7)
+        steps = []
+        for i in range(12):
+            sample = _sac_batch(i, 48, obs, training)
+            metrics = up(sample)
+            steps.append((metrics, sample["td_error"], [p.detach().clone() for p in loss.parameters()]))
+        runs[name] = (steps, loss.state_dict())
+    for (m_a, e_a, w_a), (m_b, e_b, w_b) in zip(runs["lean"][0], runs["torchrl"][0], strict=True):
+        assert list(m_a.keys()) == list(m_b.keys())
+        assert all(torch.equal(m_a[k], m_b[k]) for k in m_a.keys()), (m_a, m_b)
+        assert torch.equal(e_a, e_b) and all(torch.equal(a, b) for a, b in zip(w_a, w_b, strict=True))
+    assert ("loss_bc" in runs["lean"][0][-1][0].keys()) == training
+    lean, ref = runs["lean"][1], runs["torchrl"][1]
+    assert lean.keys() == ref.keys() and all(torch.equal(lean[k], ref[k]) for k in lean)
+
+
+@pytest.mark.parametrize("vmap", [True, False], ids=["vmap", "pseudo_vmap"])
+def test_stacked_critics_give_the_vmapped_critics_numbers(vmap):
+    """``ResidualMLP.forward_stacked`` against TorchRL's vmapped critic call (``_vmap_qnetworkN0``), values
+    and gradients (to the stacked weights, and to a shared input through every residual skip), bit for bit;
+    and the pre-training pieces (BC loss, every critic's Q) against their TensorDict forms."""
+    from tensordict import TensorDict
+    from torchrl.data import Bounded
+
+    from rsac_rl.algorithms.pretrain import _q_all, bc_loss
+    from rsac_rl.algorithms.sac import make_sac_loss
+    from rsac_rl.models import make_sac_actor, make_sac_critic
+
+    spec = Bounded(-1.0, 1.0, shape=(2,))
+    torch.manual_seed(0)
+    loss, _ = make_sac_loss(make_sac_actor(9, spec, 24, 3), make_sac_critic(9, spec, 24, 3), spec, 0.9)
+    loss.deactivate_vmap = not vmap
+    loss._make_vmap()
+    g = torch.Generator().manual_seed(3)
+    obs, action = torch.randn(40, 9, generator=g), (torch.rand(40, 2, generator=g) * 2 - 1).requires_grad_(True)
+    td = TensorDict({"observation": obs, "action": action, "expert_action": torch.rand(40, 2, generator=g)}, [40])
+    params = loss.critic_params()
+    for wrt, p_in, p_td in ((params, params, loss.qvalue_network_params), ([action], [p.detach() for p in params],
+                            loss.qvalue_network_params.detach())):  # fmt: skip
+        ref = loss._vmap_qnetworkN0(td.select("observation", "action"), p_td).get("state_action_value")
+        mine = loss.critics(p_in, td)
+        assert torch.equal(ref, mine)
+        grads = [torch.autograd.grad((q.pow(2) + q).sum(), wrt) for q in (ref, mine)]  # every copy gets a gradient
+        assert all(torch.equal(a, b) for a, b in zip(*grads, strict=True))
+    with loss.actor_network_params.to_module(loss.actor_network):
+        dist = loss.actor_network.get_dist(td)
+    assert torch.equal(bc_loss(loss, td, True), (dist.deterministic_sample - td["expert_action"]).pow(2).sum(-1))
+    ref = loss._vmap_qnetworkN0(td.select("observation", "action"), loss.qvalue_network_params)
+    assert torch.equal(_q_all(loss, td, True), ref.get("state_action_value").squeeze(-1))
+
+
+def test_discrete_sac_actor_loss_gives_torchrl_s_numbers_bit_for_bit():
+    """``BCDiscreteSACLoss.actor_loss`` (actor and detached critics on plain tensors) against its TensorDict
+    form (``to_module``, vmapped critics): the same loss and gradients, bit for bit."""
+    from tensordict import TensorDict
+    from torchrl.data import Categorical
+
+    from rsac_rl.algorithms.sac import make_sac_loss
+    from rsac_rl.models import make_discrete_actor, make_discrete_critic
+
+    spec = Categorical(5)
+    torch.manual_seed(0)
+    loss, _ = make_sac_loss(make_discrete_actor(9, spec, 24, 3), make_discrete_critic(9, spec, 24, 3), spec, 0.9)
+    loss.bc_weight = 0.4
+    g = torch.Generator().manual_seed(4)
+    td = TensorDict(
+        {"observation": torch.randn(40, 9, generator=g), "expert_action": torch.randint(0, 5, (40,), generator=g)},
+        [40],
+    )
+    td["is_expert"] = td["bc_label"] = torch.rand(40, generator=g) < 0.5
+    params = list(loss.actor_network_params.flatten_keys().values())
+    lean, _ = loss.actor_loss(td)
+    lean_bc, loss._bc = loss._bc, None
+    with loss.actor_network_params.to_module(loss.actor_network, preserve_module_state=False):
+        dist = loss.actor_network.get_dist(td.clone(False))  # the TensorDict form, in its order of ops
+    prob, log_prob = dist.probs, dist.logits
+    min_q = loss._vmap_qnetworkN0(td.select("observation"), loss._cached_detached_qvalue_params)["action_value"].min(0)[
+        0
+    ]
+    ce = torch.nn.functional.cross_entropy(log_prob.reshape(-1, 5), td["expert_action"].reshape(-1), reduction="none")
+    loss._bc_term(ce, (prob * min_q).sum(-1), td)
+    ref = loss._reduce_loss((prob * (loss._alpha * log_prob - min_q)).sum(-1), tensordict=td)
+    assert torch.equal(lean, ref) and torch.equal(lean_bc, loss._bc)
+    grads = [torch.autograd.grad(a + b, params) for a, b in ((lean, lean_bc), (ref, loss._bc))]
+    assert all(torch.equal(a, b) for a, b in zip(*grads, strict=True))

@@ -19,9 +19,10 @@ pretrain_lr: null        # learning rate of pre-training (null = lr)
 pretrain_cosine: false   # pre-training learning rate decays to 0 on a cosine
 pretrain_parallel: true  # the critics' MC pre-training runs in a second thread beside the actor's BC (same
                          # numbers; without DAgger rounds): uses a second core (false = one after the other)
-parallel_update: true    # continuous SAC: each RL update's critic half (target, critic loss, its backward) in a
+parallel_update: false   # continuous SAC: each RL update's critic half (target, critic loss, its backward) in a
                          # second thread beside the actor's half: the same numbers, bit for bit (sac_parallel.py);
-                         # not with compile=true; make's two-job grids turn it off (both cores are busy anyway)
+                         # pays only with a free second core (none on a shared box or a one-core grid job: one
+                         # thread is the default); not with compile=true
 expert_ratio: 0.5        # share of each RL batch drawn from the expert demonstrations (0 = none)
 bc_weight: 0.4           # BC term kept in the actor loss during RL, in units of mean|Q| (TD3+BC; 0 = pure SAC)
 bc_online: false         # DAgger during RL: the expert labels every collected state, the BC term covers them too

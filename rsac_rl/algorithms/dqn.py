@@ -31,7 +31,7 @@ from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
 from rsac_rl.algorithms.base import Algorithm, Relabel
 from rsac_rl.algorithms.pretrain import fit_supervised
-from rsac_rl.algorithms.updater import ForeachSoftUpdate, Updater, adam
+from rsac_rl.algorithms.updater import ForeachSoftUpdate, Updater, adam, copy_targets
 from rsac_rl.config_checks import check_epsilon, check_section
 from rsac_rl.configs import DQNConfig
 from rsac_rl.data.expert_dataset import mc_returns
@@ -249,7 +249,7 @@ class DQN(Algorithm):
         g = mc_returns(demos, a.gamma).reshape(-1)
         keep = demos["episode_complete"].reshape(-1)
         ql = pretrain_qnet(self.loss, demos.reshape(-1), g, keep, a.pretrain_steps, a.batch_size, a.lr, a.margin, seed)
-        self.target_updater.init_()  # the target network starts as a copy of the pre-trained one
+        copy_targets(self.target_updater)  # the target network starts as a copy of the pre-trained one
         return demos, [{"pretrain/q_loss": ql[-1]}]
 
     def extra_state(self) -> dict[str, Any]:

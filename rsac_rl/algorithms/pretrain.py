@@ -14,22 +14,21 @@ from collections.abc import Callable
 import torch
 from tensordict import TensorDictBase
 from torch import nn
-from torchrl.objectives import LossModule
 
+from rsac_rl.algorithms.sac_bc import SACLosses
 from rsac_rl.algorithms.updater import adam
 from rsac_rl.progress import progress_bar
 
 log = logging.getLogger(__name__)
 
 
-def bc_loss(loss: LossModule, td: TensorDictBase, continuous: bool) -> torch.Tensor:
+def bc_loss(loss: SACLosses, td: TensorDictBase, continuous: bool) -> torch.Tensor:
     """Per-sample behaviour-cloning loss ``[B]`` of ``loss``'s actor against ``td["expert_action"]``.
 
     Continuous: squared error of the deterministic action (``tanh`` of the mean) to the expert action;
     discrete: cross-entropy of the action logits with the expert heading.
     """
-    with loss.actor_network_params.to_module(loss.actor_network):
-        dist = loss.actor_network.get_dist(td)
+    dist = loss._policy(td)  # the actor on plain tensors (BCSACLoss / BCDiscreteSACLoss): get_dist's numbers
     target = td.get("expert_action")
     if continuous:
         return (dist.deterministic_sample - target).pow(2).sum(-1)
@@ -77,7 +76,7 @@ def fit_supervised(
 
 
 def pretrain_actor(
-    loss: LossModule,
+    loss: SACLosses,
     demos: TensorDictBase,
     steps: int,
     batch_size: int,
@@ -111,18 +110,17 @@ def pretrain_actor(
     )
 
 
-def _q_all(loss: LossModule, td: TensorDictBase, continuous: bool) -> torch.Tensor:
-    """Every critic's value ``[n_q, B]`` of the action in ``td`` (one vmapped pass, as the loss runs them)."""
-    out = loss._vmap_qnetworkN0(td.select(*loss.qvalue_network.in_keys, strict=False), loss.qvalue_network_params)
+def _q_all(loss: SACLosses, td: TensorDictBase, continuous: bool) -> torch.Tensor:
+    """Every critic's value ``[n_q, B]`` of the action in ``td`` (one stacked pass: the vmapped critics' numbers)."""
+    q = loss.critics(loss.critic_params(), td)
     if continuous:
-        return out.get("state_action_value").squeeze(-1)
-    q = out.get("action_value")
+        return q.squeeze(-1)
     idx = td.get("action").long().reshape(1, -1, 1).expand(q.shape[0], -1, 1)
     return q.gather(-1, idx).squeeze(-1)
 
 
 def pretrain_critic(
-    loss: LossModule,
+    loss: SACLosses,
     demos: TensorDictBase,
     returns: torch.Tensor,
     steps: int,

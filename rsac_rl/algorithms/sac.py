@@ -1,7 +1,8 @@
 """SAC losses (continuous R-SAC and discrete SAC), their optimizer and target updater.
 
-The losses are TorchRL's ``SACLoss`` (v2: twin Q, no V network) and ``DiscreteSACLoss``; the residual-like
-networks come from :mod:`rsac_rl.models.builders`. Both losses bootstrap through a TD(0) value estimator
+The losses are TorchRL's ``SACLoss`` (v2: twin Q, no V network; its forward computed on plain tensors with
+the same numbers, ``sac_bc.py``) and ``DiscreteSACLoss``; the residual-like networks come from
+:mod:`rsac_rl.models.builders`. Both losses bootstrap through a TD(0) value estimator
 that reads ``steps_to_next_obs`` written by ``MultiStepTransform``: with n-step replay the Q target is
 ``R_n + gamma**k * (1 - terminated) * V(s_{t+k})`` (paper §3.3, eq. 18-19), where ``gamma`` MUST equal the
 transform's gamma. Both write the per-sample ``td_error`` (``max_q |Q_q(s,a) - target|``, shape ``[B]``)
@@ -26,7 +27,7 @@ from torchrl.objectives import DiscreteSACLoss, LossModule, SACLoss
 from rsac_rl.algorithms.base import Algorithm, Relabel
 from rsac_rl.algorithms.pretrain import pretrain_actor, pretrain_critic
 from rsac_rl.algorithms.sac_bc import BCDiscreteSACLoss, BCSACLoss
-from rsac_rl.algorithms.updater import ForeachSoftUpdate, Updater, adam
+from rsac_rl.algorithms.updater import ForeachSoftUpdate, Updater, adam, copy_targets
 from rsac_rl.data.expert_dataset import mc_returns
 from rsac_rl.models.builders import make_discrete_critic, make_sac_critic, num_actions_from, per_robot_action_spec
 from rsac_rl.models.policy import build_policy
@@ -207,6 +208,6 @@ class SAC(Algorithm):
         finally:
             if pool is not None:
                 pool.shutdown(wait=True)
-        self.target_updater.init_()  # target critics start as copies of the pre-trained critics
+        copy_targets(self.target_updater)  # target critics start as copies of the pre-trained critics
         logs.append({"pretrain/bc_loss": bc[-1], "pretrain/critic_loss": qc[-1]})
         return demos, logs

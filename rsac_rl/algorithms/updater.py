@@ -32,7 +32,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import LossModule, SoftUpdate
 from torchrl.objectives.utils import TargetNetUpdater
 
-__all__ = ["ForeachSoftUpdate", "Updater", "adam", "sum_terms"]
+__all__ = ["ForeachSoftUpdate", "Updater", "adam", "copy_targets", "sum_terms"]
 
 
 def adam(params: Any, lr: float, *, eps: float = 1e-8, fused: bool | None = None, **kw: Any) -> torch.optim.Adam:
@@ -48,6 +48,13 @@ def sum_terms(terms: Sequence[torch.Tensor]) -> torch.Tensor:
     for term in terms[1:]:
         total = total + term
     return total
+
+
+def copy_targets(updater: TargetNetUpdater) -> None:
+    """Start the target networks again as copies of the online ones (``init_()``'s copy, e.g. after
+    pre-training) without TorchRL's "Updated already initialized." warning for a second ``init_()``."""
+    updater.initialized = False
+    updater.init_()
 
 
 class ForeachSoftUpdate(SoftUpdate):

@@ -9,6 +9,8 @@ gradient path in deep actor / critic networks.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 from torch import nn
 
@@ -79,6 +81,43 @@ class ResidualMLP(nn.Module):
         for layer, act in zip(self.layers[1:], self.activations[1:], strict=True):
             h = act(layer(torch.cat([h, x], dim=-1) if self.residual else h))
         return self.out(h)
+
+    def forward_stacked(
+        self, params: Sequence[torch.Tensor], *inputs: torch.Tensor, loop: bool = False
+    ) -> torch.Tensor:
+        """``K`` copies of this network on shared inputs: ``params`` are its parameters in ``named_parameters()``
+        order, each with a leading ``K`` dim (TorchRL's stacked twin critics); returns ``[K, B, out_features]``.
+
+        The numbers are, op for op, those of ``torch.func.vmap`` over the parameters with the inputs shared
+        (``in_dims=(None, 0)``: what ``SACLoss`` computes for its critics, a linear layer becoming ``matmul(x,
+        W.mT) + b`` on the stacked tensors, i.e. ``bmm``) and with ``loop=True`` those of TorchRL's
+        ``deactivate_vmap`` (one ordinary call per copy, stacked), without swapping parameters into the module.
+        Inputs are ``[B, d_i]`` (one batch dim, as in a loss); the module itself is not used for its parameters.
+        """
+        if loop:  # TorchRL's pseudo-vmap: params unbound, the module called once per copy, outputs stacked
+            copies = zip(*(p.unbind(0) for p in params), strict=True)
+            return torch.stack([self._forward_with(list(c), *inputs) for c in copies], 0)
+        x = inputs[0] if len(inputs) == 1 else torch.cat(inputs, dim=-1)
+        if x.dim() != 2:
+            raise ValueError(f"forward_stacked takes [B, d] inputs, got {tuple(x.shape)}")
+        k = params[0].shape[0]
+
+        def linear(h: torch.Tensor, i: int) -> torch.Tensor:  # vmap's addmm: mm as matmul, then the bias added
+            out = torch.matmul(h, params[i].mT)
+            return params[i + 1].unsqueeze(1) + out
+
+        h = self.activations[0](linear(x, 0))
+        for j, act in enumerate(self.activations[1:], start=1):  # vmap's cat expands the shared input each time
+            h = act(linear(torch.cat([h, x.expand(k, *x.shape)], dim=-1) if self.residual else h, 2 * j))
+        return h if self.out_features is None else linear(h, 2 * self.depth)
+
+    def _forward_with(self, params: Sequence[torch.Tensor], *inputs: torch.Tensor) -> torch.Tensor:
+        """:meth:`forward` with ``params`` (``named_parameters()`` order) in place of the module's own."""
+        x = inputs[0] if len(inputs) == 1 else torch.cat(inputs, dim=-1)
+        h = self.activations[0](nn.functional.linear(x, params[0], params[1]))
+        for j, act in enumerate(self.activations[1:], start=1):
+            h = act(nn.functional.linear(torch.cat([h, x], dim=-1) if self.residual else h, *params[2 * j : 2 * j + 2]))
+        return h if self.out_features is None else nn.functional.linear(h, *params[2 * self.depth : 2 * self.depth + 2])
 
     def extra_repr(self) -> str:
         return (
