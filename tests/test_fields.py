@@ -3,6 +3,7 @@ polygon planner checked against an independent shapely + networkx visibility gra
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 from pathlib import Path
@@ -82,6 +83,50 @@ def test_field_arrays_and_contains() -> None:
     inside = f.contains(np.asarray(f.discs)[:, :2])
     assert not inside.any()
     assert f.contains(np.array([[85.0, 5.0], [-1.0, 5.0]])).tolist() == [True, False]
+
+
+def test_named_crs_projected_coordinates_and_local_crs(tmp_path: Path) -> None:
+    """A file whose ``crs`` member names a projected CRS is read in that frame; ``local_crs`` picks the frame."""
+    src = ROOT / "conf/fields/f2c_test_parcel.geojson"
+    f = read_field(src)
+    data = json.loads(src.read_text())
+    for feat in data["features"]:
+        geom = feat["geometry"]
+        if geom["type"] == "Polygon":
+            xy = f.from_lonlat(np.asarray(geom["coordinates"][0])[:, :2]) + f.origin
+            geom["coordinates"] = [xy.tolist()]
+        elif geom["type"] == "Point":
+            geom["coordinates"] = (f.from_lonlat(np.asarray(geom["coordinates"][:2])) + f.origin).tolist()
+    data["crs"] = {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::32632"}}
+    path = tmp_path / "utm.geojson"
+    path.write_text(json.dumps(data))
+    g = read_field(path)
+    assert g.crs == f.crs and np.abs(np.asarray(g.boundary) - np.asarray(f.boundary)).max() < 1e-6
+    assert np.abs(g.circles() - f.circles()).max() < 1e-3
+    rd = read_field(src, local_crs="EPSG:28992")  # the Dutch national grid instead of UTM 32N
+    assert rd.crs == "EPSG:28992" and rd.shape.area == pytest.approx(f.shape.area, rel=5e-3)
+
+
+def test_farmyard_fence_gate_is_the_only_way_north() -> None:
+    """The fence (LineStrings with a width) closes the yard but for its 4 m gate at x in [40, 44], y = 45."""
+    f = read_field(ROOT / "conf/fields/farmyard.geojson")
+    plan = shortest_path(f, (10.0, 30.0), (10.0, 50.0), radius=0.5)
+    assert plan.ok and plan.length > 40.0  # 20 m as the crow flies
+    crossing = shapely.LineString(plan.path).intersection(shapely.LineString([(0, 45), (70, 45)]))
+    assert 40.0 < crossing.x < 44.0
+    assert not shortest_path(f, (10.0, 30.0), (10.0, 50.0), radius=2.2).ok  # too wide for the gate
+
+
+def test_optional_readers_and_unknown_suffix(tmp_path: Path) -> None:
+    ogr = "cannot read the layer" if importlib.util.find_spec("pyogrio") else "needs the optional package pyogrio"
+    for name, needle in (("f.gpkg", ogr), ("f.kml", "unknown field file type")):
+        path = tmp_path / name
+        path.write_bytes(b"not a field")
+        with pytest.raises(FieldError) as err:
+            read_field(path)
+        assert str(err.value).startswith(f"{path}:") and needle in str(err.value)
+    with pytest.raises(FieldError, match="no such file"):
+        read_field(tmp_path / "missing.geojson")
 
 
 # ---------------------------------------------------------------------------------------------- malformed input

@@ -126,7 +126,9 @@ def _parse(feats: list[Any], source: str) -> dict[str, list]:
         if not isinstance(f, Mapping) or f.get("type") != "Feature":
             raise fail(source, f"{what} is not a GeoJSON Feature")
         props = f.get("properties") or {}
-        role = props.get("role") if isinstance(props, Mapping) else None
+        if not isinstance(props, Mapping):
+            raise fail(source, f"{what}: 'properties' must be an object")
+        role = props.get("role")
         if role is not None and role not in ROLES:
             raise fail(source, f"{what}: unknown role {role!r} (use 'boundary' or 'obstacle')")
         geom = f.get("geometry")
