@@ -12,12 +12,14 @@ Sections (:data:`SECTIONS`, in this order; ``--skip`` leaves one out and the JSO
 - ``busy_core``: while a second process (``python -c 'while True: pass'``) keeps one core busy, the rate of
   ``FieldEnv`` at 4,096 robots (``step_and_maybe_reset``, dynamic, random starts and targets) and of the
   README's ``make_vec`` with 256 robots, each in a fresh process with no thread variable set (the library's
-  default) and with ``OMP_NUM_THREADS=1``, alternated, medians; ``ratio_default_over_one_thread`` wants
-  >= 0.8. ``torch_default`` (``RSAC_THREADS=keep``: torch's own thread count, what the library did before)
-  is measured once each, unless ``--no-cliff``.
+  default) and with ``OMP_NUM_THREADS=1``, alternated (``--rounds``), each run the median of 10 windows,
+  medians of the runs; ``ratio_default_over_one_thread`` wants >= 0.8. ``torch_default``
+  (``RSAC_THREADS=keep``: torch's own thread count, what the library did before) is measured once each,
+  unless ``--no-cliff``.
 - ``sb3_snippet``: the README's Stable-Baselines3 snippet (``SAC("MlpPolicy", env).learn(...)`` on
   ``gymnasium.make("rsac_rl/AgriField-v0", dynamic=True, target=[500, 500])``) for 2,000 steps in a fresh
-  process, default threads, one core busy: wall seconds (and the same with ``OMP_NUM_THREADS=1``).
+  process, default threads, one core busy: wall seconds (and the same with ``OMP_NUM_THREADS=1``, alternated,
+  ``--sb3-rounds`` pairs).
 - ``cli``: seconds to the answer of ``rsac-plan --help`` and of ``rsac-eval`` given a missing checkpoint
   (median of 3 runs each, in a scratch directory, no busy core).
 
@@ -71,15 +73,29 @@ def child_field_env(seconds: float) -> dict:
     td = env.reset()
     g = torch.Generator().manual_seed(0)
     actions = [torch.rand(4096, 2, generator=g) * 2 - 1 for _ in range(8)]
+    box = [td]
+
+    def step(i: int) -> None:
+        box[0]["action"] = actions[i % 8]
+        box[0] = env.step_and_maybe_reset(box[0])[1]
+
+    rate = _windowed(step, seconds)
+    return {"robot_steps_per_s": rate * 4096, "threads": torch.get_num_threads()}
+
+
+def _windowed(step: Callable[[int], None], seconds: float, windows: int = 10) -> float:
+    """Calls/s of ``step(i)``: the median over ``windows`` windows of ``seconds / windows`` (after 3 warm-up
+    calls), so that a burst of another process's load moves one window, not the figure."""
     for i in range(3):
-        td["action"] = actions[i]
-        _, td = env.step_and_maybe_reset(td)
-    steps, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        td["action"] = actions[steps % 8]
-        _, td = env.step_and_maybe_reset(td)
-        steps += 1
-    return {"robot_steps_per_s": steps * 4096 / (time.perf_counter() - t0), "threads": torch.get_num_threads()}
+        step(i)
+    rates, i = [], 0
+    for _ in range(windows):
+        n, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds / windows:
+            step(i)
+            n, i = n + 1, i + 1
+        rates.append(n / (time.perf_counter() - t0))
+    return statistics.median(rates)
 
 
 def child_make_vec(seconds: float) -> dict:
@@ -94,13 +110,8 @@ def child_make_vec(seconds: float) -> dict:
     venv.reset(seed=0)
     rng = np.random.default_rng(0)
     actions = [rng.uniform(-1, 1, (256, 2)).astype(np.float32) for _ in range(8)]
-    for i in range(3):
-        venv.step(actions[i])
-    steps, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        venv.step(actions[steps % 8])
-        steps += 1
-    return {"vec_steps_per_s": steps / (time.perf_counter() - t0), "threads": torch.get_num_threads()}
+    rate = _windowed(lambda i: venv.step(actions[i % 8]), seconds)
+    return {"vec_steps_per_s": rate, "threads": torch.get_num_threads()}
 
 
 def child_sb3(steps: int) -> dict:
@@ -230,12 +241,13 @@ def busy_core(seconds: float, rounds: int, cliff: bool) -> dict:
         for name, key in (("field_env_4096", "robot_steps_per_s"), ("make_vec_256", "vec_steps_per_s")):
             child = "field_env" if name.startswith("field") else "make_vec"
             runs: dict[str, list[dict]] = {"default": [], "one_thread": []}
-            for _ in range(rounds):
-                for variant in runs:
+            for r in range(rounds):  # alternated A B, B A, ...
+                for variant in ("default", "one_thread") if r % 2 == 0 else ("one_thread", "default"):
                     runs[variant].append(run_child(child, seconds, VARIANTS[variant], timeout=300))
             med = {v: statistics.median(r[key] for r in rs) for v, rs in runs.items()}
             res = {f"{key}_{v}": round(m) for v, m in med.items()} | {
-                "threads": {v: rs[0]["threads"] for v, rs in runs.items()}
+                "runs": {v: [round(r[key]) for r in rs] for v, rs in runs.items()},
+                "threads": {v: rs[0]["threads"] for v, rs in runs.items()},
             }
             res["ratio_default_over_one_thread"] = round(med["default"] / med["one_thread"], 3)
             if cliff:
@@ -248,18 +260,26 @@ def busy_core(seconds: float, rounds: int, cliff: bool) -> dict:
     return out
 
 
-def sb3_snippet(steps: int, reference: bool) -> dict:
-    """The README's SB3 snippet, default threads, one core busy (and with OMP_NUM_THREADS=1)."""
+def sb3_snippet(steps: int, rounds: int) -> dict:
+    """The README's SB3 snippet, default threads, one core busy; with ``rounds`` > 0 also alternated with
+    ``OMP_NUM_THREADS=1`` runs (A B, B A, ...: the default first), medians and every run's seconds."""
     try:
         import stable_baselines3
     except ImportError:
         return {"error": "stable_baselines3 is not installed"}
     out: dict = {"steps": steps, "stable_baselines3": stable_baselines3.__version__, "env": README_ENV}
+    runs: dict[str, list[dict]] = {"default": [], "one_thread": []}
     with BusyCore():
-        variants = ("default", "one_thread") if reference else ("default",)
-        for v in variants:
-            r = run_child("sb3", steps, VARIANTS[v], timeout=600)
-            out[v] = {k: round(x, 1) if isinstance(x, float) else x for k, x in r.items()}
+        order = [("default", "one_thread") if r % 2 == 0 else ("one_thread", "default") for r in range(rounds)]
+        for v in [v for pair in order for v in pair] or ["default"]:
+            runs[v].append(run_child("sb3", steps, VARIANTS[v], timeout=600))
+    for v, rs in runs.items():
+        if rs and not any(r.get("timed_out") for r in rs):
+            out[v] = {"learn_s": round(statistics.median(r["learn_s"] for r in rs), 1), "threads": rs[0]["threads"]}
+            out[v] |= {"process_wall_s": round(statistics.median(r["process_wall_s"] for r in rs), 1)}
+            out[v]["runs_learn_s"] = [round(r["learn_s"], 1) for r in rs]
+        elif rs:
+            out[v] = {"timed_out": True, "runs": rs}
     return out
 
 
@@ -299,6 +319,8 @@ def main() -> None:
     ap.add_argument("--skip", nargs="*", default=[], choices=SECTIONS, help="sections to leave out")
     ap.add_argument("--merge", nargs="*", default=[], metavar="NAME=PATH", help=f"merge {sorted(MERGEABLE)}")
     ap.add_argument("--no-cliff", action="store_true", help="no busy-core run at torch's own thread count")
+    ap.add_argument("--rounds", type=int, default=5, help="busy-core rounds per variant (alternated)")
+    ap.add_argument("--sb3-rounds", type=int, default=1, help="SB3 rounds of (default, one thread); 0: default only")
     ap.add_argument("--out", type=Path, help="also write the JSON here")
     ap.add_argument("--child", choices=sorted(CHILDREN), help=argparse.SUPPRESS)
     ap.add_argument("--arg", type=float, default=3.0, help=argparse.SUPPRESS)
@@ -306,13 +328,13 @@ def main() -> None:
     if a.child:
         print(json.dumps(CHILDREN[a.child](a.arg)))
         return
-    secs, rounds = (1.0, 1) if a.quick else (3.0, 3)
+    secs, rounds = (1.0, 1) if a.quick else (3.0, a.rounds)
     out: dict = {"benchmark": "first_contact", **_commit(), "machine": platform.processor() or platform.machine()}
     out |= {"python": platform.python_version(), "cores": os.cpu_count(), "skipped": list(a.skip), "sections": {}}
     runs = {
-        "gym_one_robot": lambda: gym_one_robot(3 * secs, 5 * rounds),
+        "gym_one_robot": lambda: gym_one_robot(3 * secs, 3 * rounds),
         "busy_core": lambda: busy_core(secs, rounds, cliff=not a.no_cliff),
-        "sb3_snippet": lambda: sb3_snippet(200 if a.quick else 2000, reference=not a.quick),
+        "sb3_snippet": lambda: sb3_snippet(200 if a.quick else 2000, 0 if a.quick else a.sb3_rounds),
         "cli": lambda: cli(1 if a.quick else 3),
     }
     for name in SECTIONS:
