@@ -86,10 +86,11 @@ def _run(cfg: DictConfig) -> None:
     except (ConfigError, ValueError) as e:  # an unreadable or foreign checkpoint: nothing written yet
         fail(str(e))
     from rsac_rl.safety import safety_record, wear
+    from rsac_rl.threads import set_threads
 
     policy = wear(policy, cfg.eval.shield, cfg.eval.recovery, cfg.eval.recovery_by)
     if cfg.threads:
-        torch.set_num_threads(cfg.threads)
+        set_threads(cfg.threads)  # the process's decision: the envs' thread rule keeps it (rsac_rl.threads)
     torch.manual_seed(cfg.seed)  # sampled actions (eval.deterministic=false): the same seed, the same episodes
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     result = evaluate(

@@ -30,13 +30,13 @@ def check_inputs(cfg: DictConfig) -> None:
 
 def _collect(cfg: DictConfig) -> None:
     """Collect ``expert.frames`` transitions and save them as ``<run dir>/expert_dataset``."""
-    import torch
     from hydra.core.hydra_config import HydraConfig
 
     from rsac_rl.data.expert_dataset import collect_expert_data, dataset_meta, save_dataset
+    from rsac_rl.threads import set_threads
 
     if cfg.threads:
-        torch.set_num_threads(cfg.threads)
+        set_threads(cfg.threads)  # the process's decision: the envs' thread rule keeps it (rsac_rl.threads)
     kw = env_kwargs(cfg.env)
     out = Path(HydraConfig.get().runtime.output_dir) / "expert_dataset"
     data = collect_expert_data(

@@ -56,9 +56,13 @@ def aot_compiled(
     ``list -> list`` call, cached per process (``key``) and on disk (``path``)."""
     if key in _COMPILED:
         return _COMPILED[key]
-    try:
-        runner = torch._inductor.aoti_load_package(str(path))
-    except Exception:  # absent, partial or from an incompatible build: compile it (again)
+    runner = None
+    if path.is_file():  # torch's loader logs "Loading outdated pt2 file" for a missing file too: ask first
+        try:
+            runner = torch._inductor.aoti_load_package(str(path))
+        except Exception:  # partial or from an incompatible build: compile it again
+            runner = None
+    if runner is None:
         log.info("compiling %s with AOTInductor into %s (~15-30 s, once)", type(module).__name__, path)
         path.parent.mkdir(parents=True, exist_ok=True)
         with torch.no_grad():

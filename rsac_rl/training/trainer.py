@@ -42,6 +42,7 @@ from rsac_rl.evaluation.checkpoint import atomic_save, load_policy
 from rsac_rl.evaluation.env_record import eval_env_record
 from rsac_rl.evaluation.evaluate import evaluate, write_eval_json
 from rsac_rl.progress import progress_bar
+from rsac_rl.threads import set_threads
 from rsac_rl.training import shared_pretraining as shared
 from rsac_rl.training.checkpointing import Checkpointing
 from rsac_rl.training.logger import RunLogger, episode_metrics, shield_metrics
@@ -93,7 +94,7 @@ class Trainer(Checkpointing):
     def __init__(self, cfg: DictConfig, run_dir: str | Path) -> None:
         self.t_start = time.perf_counter()
         if cfg.threads:
-            torch.set_num_threads(cfg.threads)
+            set_threads(cfg.threads)  # the process's decision: the envs' thread rule keeps it (rsac_rl.threads)
         seed_everything(cfg.seed)
         self.cfg, self.run_dir = cfg, Path(run_dir)
         self.env = make_env(cfg.env, cfg.collector.num_envs, cfg.seed, cfg.device)
