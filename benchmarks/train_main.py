@@ -29,6 +29,8 @@ def main() -> None:
         json.dumps(
             {
                 "benchmark": "train_main",
+                "commit": _git("rev-parse", "--short", "HEAD"),
+                "dirty": bool(_git("status", "--porcelain", "--untracked-files=no")),
                 "overrides": sys.argv[1:],
                 "command_wall_s": round(wall, 1),
                 "phases_s": phases,
@@ -37,6 +39,15 @@ def main() -> None:
             indent=1,
         )
     )
+
+
+def _git(*cmd: str) -> str:
+    """``git *cmd``'s output in this checkout ("unknown" outside one)."""
+    try:
+        out = subprocess.run(["git", *cmd], capture_output=True, text=True, check=True, cwd=Path(__file__).parent)
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return out.stdout.strip()
 
 
 if __name__ == "__main__":

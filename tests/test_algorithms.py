@@ -196,16 +196,16 @@ def test_bc_online_rejects_what_cannot_label():
 
 
 # ---------------------------------------------------------------------------------------------------------
-# continuous (R-)SAC's forward on plain tensors == TorchRL's SACLoss.forward, bit for bit
-def _torchrl_bc_sac_loss():
-    """The reference: TorchRL 0.14.1's ``SACLoss.forward`` (TensorDicts, ``to_module``, vmapped critics) with the
-    BC term taken from its actor pass, as ``BCSACLoss`` computed it before its forward went to plain tensors."""
+# the SAC losses' forward on plain tensors == TorchRL's forward, bit for bit
+def _torchrl_reference(discrete: bool):
+    """The reference: TorchRL 0.14.1's forward (TensorDicts, ``to_module``, vmapped critics) with the BC term
+    taken from its actor pass, as ``BCSACLoss`` / ``BCDiscreteSACLoss`` computed it before the plain tensors."""
     from tensordict import TensorDictBase
     from torchrl.envs.utils import ExplorationType, set_exploration_type
-    from torchrl.objectives import SACLoss
+    from torchrl.objectives import DiscreteSACLoss, SACLoss
     from torchrl.objectives.sac import compute_rsample_log_prob
 
-    from rsac_rl.algorithms.sac_bc import BCSACLoss
+    from rsac_rl.algorithms.sac_bc import BCDiscreteSACLoss, BCSACLoss
 
     class TorchRLBCSACLoss(BCSACLoss):
         def actor_loss(self, tensordict: TensorDictBase):
@@ -229,18 +229,45 @@ def _torchrl_bc_sac_loss():
         def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
             return self._with_bc(SACLoss.forward(self, tensordict))
 
-    return TorchRLBCSACLoss
+    class TorchRLBCDiscreteSACLoss(BCDiscreteSACLoss):
+        _compute_target = DiscreteSACLoss._compute_target
+        qvalue_loss = DiscreteSACLoss.qvalue_loss
+
+        def actor_loss(self, tensordict: TensorDictBase):
+            weights = self._maybe_get_priority_weight(tensordict)
+            with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
+                dist = self.actor_network.get_dist(tensordict.clone(False))
+            prob, log_prob = dist.probs, dist.logits
+            td_q = tensordict.select(*self.qvalue_network.in_keys, strict=False)
+            td_q = self._vmap_qnetworkN0(td_q, self._cached_detached_qvalue_params)
+            min_q = td_q.get(self.tensor_keys.action_value).min(0)[0]
+            if self._wants_bc(tensordict):
+                target = tensordict.get("expert_action").reshape(-1).long()
+                ce = torch.nn.functional.cross_entropy(
+                    log_prob.reshape(-1, log_prob.shape[-1]), target, reduction="none"
+                )
+                self._bc_term(ce, (prob * min_q).sum(-1), tensordict)
+            loss = (prob * (self._alpha * log_prob - min_q)).sum(-1)
+            loss = self._reduce_loss(loss, tensordict=tensordict, weights=weights)
+            return loss, {"log_prob": (log_prob * prob).sum(-1).detach()}
+
+    return TorchRLBCDiscreteSACLoss if discrete else TorchRLBCSACLoss
 
 
-def _sac_batch(i: int, batch: int, obs: int, training: bool):
+def _sac_batch(i: int, batch: int, obs: int, training: bool, discrete: bool):
     from tensordict import TensorDict
 
     g = torch.Generator().manual_seed(1000 + i)
     term = torch.rand(batch, 1, generator=g) < 0.2
+    act = (
+        (lambda: torch.randint(0, 5, (batch,), generator=g))
+        if discrete
+        else (lambda: torch.rand(batch, 2, generator=g) * 2 - 1)
+    )  # noqa: E731
     td = TensorDict(
         {
             "observation": torch.randn(batch, obs, generator=g),
-            "action": torch.rand(batch, 2, generator=g) * 2 - 1,
+            "action": act(),
             ("next", "observation"): torch.randn(batch, obs, generator=g),
             ("next", "reward"): torch.randn(batch, 1, generator=g),
             ("next", "done"): term.clone(),
@@ -252,42 +279,46 @@ def _sac_batch(i: int, batch: int, obs: int, training: bool):
         td["priority_weight"] = torch.rand(batch, generator=g) + 0.5
         td["steps_to_next_obs"] = torch.randint(1, 6, (batch, 1), generator=g)
         td["is_expert"] = td["bc_label"] = torch.rand(batch, generator=g) < 0.5
-        td["expert_action"] = torch.rand(batch, 2, generator=g) * 2 - 1
+        td["expert_action"] = act()
     return td
 
 
 @pytest.mark.parametrize(
-    ("residual", "depth", "vmap", "training", "alpha_bounds"),
-    [(True, 3, True, True, False), (False, 2, True, False, False), (True, 3, False, True, True)],
-    ids=["rsac-vmap", "plain_sac-vmap", "rsac-pseudo_vmap-bounded_alpha"],
+    ("discrete", "residual", "depth", "vmap", "training", "alpha_bounds"),
+    [
+        (False, True, 3, True, True, False),
+        (False, False, 2, True, False, False),
+        (False, True, 3, False, True, True),
+        (True, True, 3, True, True, False),
+        (True, True, 2, False, False, True),
+    ],
+    ids=["rsac-vmap", "plain_sac-vmap", "rsac-pseudo_vmap-bounded_alpha", "discrete-vmap", "discrete-pseudo_vmap"],
 )
-def test_lean_sac_forward_gives_torchrl_s_numbers_bit_for_bit(residual, depth, vmap, training, alpha_bounds):
-    """``BCSACLoss.forward`` (plain tensors, stacked critics) against TorchRL's forward over 12 updates of the
+def test_lean_sac_forward_gives_torchrl_s_numbers_bit_for_bit(discrete, residual, depth, vmap, training, alpha_bounds):
+    """The SAC losses' forward (plain tensors, stacked critics) against TorchRL's forward over 12 updates of the
     Updater (clipping, fused Adam, soft targets): the same outputs, td_error, gradients and weights, bit for bit."""
-    from torchrl.data import Bounded
+    from torchrl.data import Bounded, Categorical
 
     from rsac_rl.algorithms import Updater, make_optimizer
     from rsac_rl.algorithms.sac import make_sac_loss
-    from rsac_rl.algorithms.sac_bc import BCSACLoss
-    from rsac_rl.models import make_sac_actor, make_sac_critic
+    from rsac_rl.models import make_discrete_actor, make_discrete_critic, make_sac_actor, make_sac_critic
 
-    spec, obs, hidden = Bounded(-1.0, 1.0, shape=(2,)), 9, 32
+    spec, obs, hidden = (Categorical(5) if discrete else Bounded(-1.0, 1.0, shape=(2,))), 9, 32
+    actor_fn, critic_fn = (make_discrete_actor, make_discrete_critic) if discrete else (make_sac_actor, make_sac_critic)
     runs = {}
-    for name, cls in (("lean", BCSACLoss), ("torchrl", _torchrl_bc_sac_loss())):
+    for name in ("lean", "torchrl"):
         torch.manual_seed(0)
-        actor, critic = (
-            make_sac_actor(obs, spec, hidden, depth, residual),
-            make_sac_critic(obs, spec, hidden, depth, residual),
-        )
+        actor, critic = actor_fn(obs, spec, hidden, depth, residual), critic_fn(obs, spec, hidden, depth, residual)
         kw = {"min_alpha": 0.02, "max_alpha": 5.0} if alpha_bounds else {}
         loss, target = make_sac_loss(actor, critic, spec, 0.95, alpha_init=0.5, deactivate_vmap=not vmap, **kw)
-        loss.__class__ = cls  # the same construction, the reference's forward
+        if name == "torchrl":
+            loss.__class__ = _torchrl_reference(discrete)  # the same construction, the reference's forward
         loss.bc_weight = 0.4 if training else 0.0
         up = Updater(loss, make_optimizer(loss, 1e-2, fused=True), target, max_grad_norm=1.0)
         torch.manual_seed(7)
         steps = []
         for i in range(12):
-            sample = _sac_batch(i, 48, obs, training)
+            sample = _sac_batch(i, 48, obs, training, discrete)
             metrics = up(sample)
             steps.append((metrics, sample["td_error"], [p.detach().clone() for p in loss.parameters()]))
         runs[name] = (steps, loss.state_dict())
@@ -333,39 +364,3 @@ def test_stacked_critics_give_the_vmapped_critics_numbers(vmap):
     assert torch.equal(bc_loss(loss, td, True), (dist.deterministic_sample - td["expert_action"]).pow(2).sum(-1))
     ref = loss._vmap_qnetworkN0(td.select("observation", "action"), loss.qvalue_network_params)
     assert torch.equal(_q_all(loss, td, True), ref.get("state_action_value").squeeze(-1))
-
-
-def test_discrete_sac_actor_loss_gives_torchrl_s_numbers_bit_for_bit():
-    """``BCDiscreteSACLoss.actor_loss`` (actor and detached critics on plain tensors) against its TensorDict
-    form (``to_module``, vmapped critics): the same loss and gradients, bit for bit."""
-    from tensordict import TensorDict
-    from torchrl.data import Categorical
-
-    from rsac_rl.algorithms.sac import make_sac_loss
-    from rsac_rl.models import make_discrete_actor, make_discrete_critic
-
-    spec = Categorical(5)
-    torch.manual_seed(0)
-    loss, _ = make_sac_loss(make_discrete_actor(9, spec, 24, 3), make_discrete_critic(9, spec, 24, 3), spec, 0.9)
-    loss.bc_weight = 0.4
-    g = torch.Generator().manual_seed(4)
-    td = TensorDict(
-        {"observation": torch.randn(40, 9, generator=g), "expert_action": torch.randint(0, 5, (40,), generator=g)},
-        [40],
-    )
-    td["is_expert"] = td["bc_label"] = torch.rand(40, generator=g) < 0.5
-    params = list(loss.actor_network_params.flatten_keys().values())
-    lean, _ = loss.actor_loss(td)
-    lean_bc, loss._bc = loss._bc, None
-    with loss.actor_network_params.to_module(loss.actor_network, preserve_module_state=False):
-        dist = loss.actor_network.get_dist(td.clone(False))  # the TensorDict form, in its order of ops
-    prob, log_prob = dist.probs, dist.logits
-    min_q = loss._vmap_qnetworkN0(td.select("observation"), loss._cached_detached_qvalue_params)["action_value"].min(0)[
-        0
-    ]
-    ce = torch.nn.functional.cross_entropy(log_prob.reshape(-1, 5), td["expert_action"].reshape(-1), reduction="none")
-    loss._bc_term(ce, (prob * min_q).sum(-1), td)
-    ref = loss._reduce_loss((prob * (loss._alpha * log_prob - min_q)).sum(-1), tensordict=td)
-    assert torch.equal(lean, ref) and torch.equal(lean_bc, loss._bc)
-    grads = [torch.autograd.grad(a + b, params) for a, b in ((lean, lean_bc), (ref, loss._bc))]
-    assert all(torch.equal(a, b) for a, b in zip(*grads, strict=True))

@@ -71,6 +71,7 @@ class _Networks:
 
     actor_network: Any
     qvalue_network: Any
+    value_estimator: Any
     actor_network_params: Any
     qvalue_network_params: Any
     target_qvalue_network_params: Any
@@ -129,6 +130,22 @@ class _Networks:
         inputs = [action if action is not None and k == self.tensor_keys.action else source.get(k) for k in keys]
         return self.qvalue_network.module.forward_stacked(params, *inputs, loop=self.deactivate_vmap)
 
+    def _td0_target(self, td: TensorDictBase, next_value: Tensor) -> Tensor:
+        """``TD0Estimator.value_estimate`` given the next state's value (n-step discount from
+        ``steps_to_next_obs``)."""
+        est = self.value_estimator
+        if type(est) is not TD0Estimator or est.average_rewards:
+            raise TypeError("the SAC losses compute the TD(0) target (make_value_estimator(gamma=...), no averaging)")
+        keys = est.tensor_keys
+        reward = td.get(("next", keys.reward))
+        gamma = est.gamma if est.gamma.device == reward.device else est.gamma.to(reward.device)
+        steps = td.get(keys.steps_to_next_obs, None)
+        if steps is not None:
+            gamma = gamma ** steps.view_as(reward)
+        done = td.get(("next", keys.done))
+        terminated = td.get(("next", keys.terminated), default=done)
+        return td0_return_estimate(gamma=gamma, next_state_value=next_value, reward=reward, terminated=terminated)
+
 
 class BCSACLoss(_BCTerm, _Networks, SACLoss):
     """TorchRL's ``SACLoss`` (v2) plus ``loss_bc`` (module docstring); same constructor.
@@ -176,24 +193,6 @@ class BCSACLoss(_BCTerm, _Networks, SACLoss):
         loss = distance_loss(pred, target.expand_as(pred), loss_function=self.loss_function).sum(0)
         return self._reduce_loss(loss, tensordict=td, weights=weights), td_error.detach().max(0)[0]
 
-    def _td0_target(self, td: TensorDictBase, next_value: Tensor) -> Tensor:
-        """``TD0Estimator.value_estimate`` given the next state's value (n-step discount from
-        ``steps_to_next_obs``)."""
-        est = self.value_estimator
-        if type(est) is not TD0Estimator or est.average_rewards:
-            raise TypeError(
-                "BCSACLoss computes the TD(0) target (make_value_estimator(gamma=...), no reward averaging)"
-            )
-        keys = est.tensor_keys
-        reward = td.get(("next", keys.reward))
-        gamma = est.gamma if est.gamma.device == reward.device else est.gamma.to(reward.device)
-        steps = td.get(keys.steps_to_next_obs, None)
-        if steps is not None:
-            gamma = gamma ** steps.view_as(reward)
-        done = td.get(("next", keys.done))
-        terminated = td.get(("next", keys.terminated), default=done)
-        return td0_return_estimate(gamma=gamma, next_state_value=next_value, reward=reward, terminated=terminated)
-
     def actor_terms(
         self, td: TensorDictBase, dist: Any, action: Tensor, log_prob: Tensor, alpha: Tensor
     ) -> dict[str, Tensor]:
@@ -234,7 +233,40 @@ class BCDiscreteSACLoss(_BCTerm, _Networks, DiscreteSACLoss):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
+        if self.skip_done_states:
+            raise TypeError("BCDiscreteSACLoss computes DiscreteSACLoss with skip_done_states=False")
         self._check_networks()
+
+    def _compute_target(self, tensordict: TensorDictBase) -> Tensor:
+        """TorchRL 0.14's ``DiscreteSACLoss._compute_target`` (exact expectation over the next actions) on
+        plain tensors: the same numbers."""
+        with torch.no_grad():
+            nxt = tensordict.get("next")
+            next_prob = self._policy(nxt).probs
+            next_log_prob = torch.log(torch.where(next_prob == 0, 1e-8, next_prob))
+            next_action_value = self.critics(self.critic_params(target=True), nxt)
+            next_value = next_action_value.min(0)[0] - self._alpha * next_log_prob
+            next_value = (next_prob * next_value).sum(-1).unsqueeze(-1)
+            return self._td0_target(tensordict, next_value).squeeze(-1)
+
+    def qvalue_loss(self, tensordict: TensorDictBase) -> tuple[Tensor, dict[str, Tensor]]:
+        """TorchRL 0.14's ``DiscreteSACLoss.qvalue_loss`` with the critics on plain tensors: the same numbers."""
+        weights = self._maybe_get_priority_weight(tensordict)
+        target_value = self._compute_target(tensordict)
+        action_value = self.critics(self.critic_params(), tensordict)
+        action = tensordict.get(self.tensor_keys.action)
+        action = action.expand((action_value.shape[0], *action.shape))  # the critics' dim
+        if self.action_space == "categorical":
+            if action.shape != action_value.shape:
+                action = action.unsqueeze(-1)
+            chosen_action_value = torch.gather(action_value, -1, index=action).squeeze(-1)
+        else:
+            chosen_action_value = (action_value * action.to(torch.float)).sum(-1)
+        td_error = torch.abs(chosen_action_value - target_value)
+        target = target_value.expand_as(chosen_action_value)
+        loss = distance_loss(chosen_action_value, target, loss_function=self.loss_function).sum(0)
+        loss = self._reduce_loss(loss, tensordict=tensordict, weights=weights)
+        return loss, {"td_error": td_error.detach().max(0)[0]}
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[Tensor, dict[str, Tensor]]:
         """TorchRL 0.14's ``DiscreteSACLoss.actor_loss``, keeping the distribution for the BC term (the actor and
