@@ -1,0 +1,96 @@
+"""Issue 27's generators, ``rsac-plan --layout FILE`` on real fields, and the field pictures.
+
+Generators: every kind over 20 seeds is a valid Field (its own data rebuilds it through the validation),
+deterministic per seed, distinct across seeds, and connected for the robot: ``grown(radius)`` is one
+polygon and the exact planner joins sampled free points.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+
+from rsac_rl.fields import Field
+from rsac_rl.fields.generators import KINDS, free_points, generate
+from rsac_rl.planning.polygon_planner import shortest_path
+
+ROOT = Path(__file__).resolve().parents[1]
+SEEDS = range(20)
+RADIUS = 0.5
+
+
+def _rebuilt(f: Field) -> Field:
+    """``f`` built again from its plain data (so the validation runs on exactly what the generator returned)."""
+    return Field(f.boundary, f.polygons, f.discs, f.rectangles, f.name, f.crs, f.origin, f.contain_body)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_generators_valid_deterministic_distinct_connected(kind: str) -> None:
+    fields = [generate(kind, s, radius=RADIUS) for s in SEEDS]
+    assert len({f.boundary for f in fields}) == len(SEEDS)  # distinct across seeds
+    assert len({(f.discs, f.polygons) for f in fields}) == len(SEEDS)
+    for s, f in zip(SEEDS, fields, strict=True):
+        assert generate(kind, s, radius=RADIUS) == f  # deterministic
+        assert _rebuilt(f) == f and f.name == f"{kind}:{s}" and f.contain_body
+        assert f.shape.bounds[:2] == (0.0, 0.0) and 35 <= max(f.width, f.height) <= 310
+        assert f.grown(RADIUS).geom_type == "Polygon"  # one connected piece for the robot
+        assert f.polygons or f.discs or f.rectangles
+        edges = f.edge_segments()
+        assert np.array_equal(edges.astype(np.float64) * 64, np.round(edges.astype(np.float64) * 64))  # on the grid
+
+
+def test_generators_kinds_have_their_shapes() -> None:
+    polys = [generate("polygons", s) for s in SEEDS]
+    assert any(not f.shape.convex_hull.equals(f.shape) for f in polys)  # non-convex boundaries
+    rings = [shapely.Polygon(p) for f in polys for p in f.polygons]
+    assert any(r.convex_hull.area > r.area * 1.05 for r in rings) and any(r.convex_hull.equals(r) for r in rings)
+    assert all(f.discs for f in polys[:10]) or sum(len(f.discs) for f in polys) > 20
+    orchards = [generate("orchard", s) for s in SEEDS]
+    assert all(len(f.discs) >= 40 and not f.polygons for f in orchards)
+    yards = [generate("farmyard", s) for s in SEEDS]
+    assert all(len(f.polygons) + len(f.rectangles) >= 3 for f in yards)  # 2 fence pieces + buildings / pond
+
+
+def test_farmyard_gate_is_the_only_way_through() -> None:
+    """The fence pieces (the polygons that touch the boundary) split the yard; the gap between them is the gate."""
+    for s in range(5):
+        f = generate("farmyard", s)
+        fence = [p for p in f.polygons if f.shape.exterior.distance(shapely.Polygon(p)) < 0.02]
+        assert len(fence) == 2
+        a, b = (shapely.Polygon(p) for p in fence)
+        gate = shapely.shortest_line(a, b)
+        closed = Field(f.boundary, (*f.polygons, tuple(gate.buffer(0.5).exterior.coords)[:-1]), f.discs, f.rectangles)
+        assert closed.grown(0.0).geom_type == "MultiPolygon"  # shut the gate: two pieces even for a point robot
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_planner_joins_sampled_free_points(kind: str) -> None:
+    """Orchards: 4 seeds with 8-sided circles (their 32-gon graphs have up to ~8k nodes, seconds to build)."""
+    seeds, sides = (range(4), 8) if kind == "orchard" else (SEEDS, 32)
+    for s in seeds:
+        f = generate(kind, s)
+        pts = free_points(f, 40, seed=s, radius=RADIUS)
+        free = f.grown(RADIUS, sides)
+        pts = pts[shapely.intersects_xy(free, pts[:, 0], pts[:, 1])][:6]
+        for a, b in zip(pts[:3], pts[3:], strict=True):
+            plan = shortest_path(f, a, b, radius=RADIUS, circle_sides=sides)
+            assert plan.ok and plan.length >= np.linalg.norm(b - a) - 1e-9
+
+
+def test_generators_fast_and_seed_streams_independent() -> None:
+    for kind in KINDS:
+        t = time.perf_counter()
+        for s in range(100, 110):
+            generate(kind, s)
+        assert (time.perf_counter() - t) / 10 < 0.1  # ~2-20 ms each here; 0.1 s leaves room on a busy machine
+    assert generate("polygons", 3, radius=1.5).grown(1.5).geom_type == "Polygon"
+    with pytest.raises(ValueError, match="orchard"):
+        generate("meadow", 0)
+    with pytest.raises(ValueError):
+        generate("polygons", 0, radius=-1)
+    assert not math.isnan(free_points(generate("orchard", 1), 5).sum())
