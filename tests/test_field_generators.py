@@ -94,3 +94,53 @@ def test_generators_fast_and_seed_streams_independent() -> None:
     with pytest.raises(ValueError):
         generate("polygons", 0, radius=-1)
     assert not math.isnan(free_points(generate("orchard", 1), 5).sum())
+
+
+# ---------------------------------------------------------------------------------------------- pictures
+def test_field_picture_one_patch_per_obstacle_and_a_scale_bar() -> None:
+    from matplotlib.figure import Figure
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+    from rsac_rl.analysis.field_figures import draw_field_shapes, field_figure, nice_length
+
+    f = next(g for g in (generate("farmyard", s) for s in SEEDS) if g.rectangles)
+    ax = Figure().add_subplot()
+    drawn = draw_field_shapes(ax, f)
+    by_gid = {k: [p for p in ax.patches if p.get_gid() == k] for k in ("boundary", "polygon", "circle", "rectangle")}
+    assert [len(by_gid[k]) for k in by_gid] == [1, len(f.polygons), len(f.discs), len(f.rectangles)]
+    assert len(ax.patches) == 1 + len(f.polygons) + len(f.discs) + len(f.rectangles)
+    assert [p.get_radius() for p in by_gid["circle"]] == [d[2] for d in f.discs]
+    assert np.allclose(by_gid["polygon"][0].get_xy()[: len(f.polygons[0])], f.polygons[0])
+    (bar,) = [a for a in ax.artists if isinstance(a, AnchoredSizeBar)]
+    assert bar is drawn["scalebar"][0] and bar.get_gid() == "scalebar"
+    label = bar.txt_label.get_text()
+    assert label == f"{nice_length(max(f.width, f.height)):g} m" and label.split()[0] in ("10", "20", "50")
+    assert ax.get_aspect() == 1.0 and ax.get_xlabel() == "x (m)"
+    assert [nice_length(v) for v in (7, 60, 230, 1000)] == [1, 10, 20, 200]
+    fig = field_figure(f, planned=[[1, 1], [5, 5]], robot=[[1, 1], [3, 2], [5, 5]])
+    assert [line.get_gid() for line in fig.axes[0].lines].count("path") == 2
+
+
+def test_plot_field_file_writes_a_nontrivial_png(tmp_path: Path) -> None:
+    from matplotlib.image import imread
+
+    from rsac_rl.analysis.field_figures import plot_field_file
+    from rsac_rl.fields import read_field
+
+    path = ROOT / "conf/fields/f2c_test_parcel.geojson"
+    f = read_field(path)
+    s, t = free_points(f, 2, seed=1)
+    pic = plot_field_file(path, s, t, tmp_path / "pics" / "f2c.png")
+    assert pic.plan.ok and pic.plan.length == shortest_path(f, s, t, radius=0.5).length
+    assert pic.png.stat().st_size > 20_000 and pic._repr_png_()[:8] == b"\x89PNG\r\n\x1a\n"
+    img = imread(pic.png)
+    assert img.shape[0] > 300 and img.shape[1] > 300
+    assert len(np.unique(img.reshape(-1, img.shape[-1]), axis=0)) > 20 and img.std() > 0.05
+    ax = pic.figure.axes[0]
+    assert len([p for p in ax.patches if p.get_gid() in ("polygon", "circle", "rectangle")]) == len(f.polygons) + len(
+        f.discs
+    ) + len(f.rectangles)
+    assert "optimum" in ax.get_legend_handles_labels()[1][0]
+    ll = pic.field.to_lonlat(np.stack([s, t]))
+    again = plot_field_file(path, ll[0], ll[1], tmp_path / "ll.png", lonlat=True)
+    assert again.plan.length == pytest.approx(pic.plan.length, rel=1e-9)

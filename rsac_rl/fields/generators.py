@@ -4,16 +4,17 @@
 True, no CRS, name ``"<kind>:<seed>"``):
 
 * ``polygons``: an irregular, usually non-convex star-shaped boundary (6-14 vertices, about 60-300 m a
-  side, sometimes a deep notch) with 4-12 obstacles: convex polygons (hulls of random points),
-  non-convex star polygons and circles (trees, poles).
+  side, sometimes a deep notch) with 5-14 obstacles drawn (fewer placed when they do not fit): convex
+  polygons (hulls of random points), non-convex star polygons and circles (trees, poles).
 * ``orchard``: a block (rotated up to 25 degrees, corners pushed out irregularly) of 4-10 rows of 10-30
-  trees (circles, canopy radius 0.6-1.5 m, 3-7 m apart in a row), rows 5-9 m apart (always wide enough
-  for the robot), a 6-12 m headland all round, 2-10 % of the trees missing and often a cross alley
-  through every row. At least 60 m along the rows and 40 m across, at most about 230 x 110 m.
-* ``farmyard``: a yard (60-150 m, often L-shaped) cut in two by a fence line (0.3 m thick, ending 0.1 m past
-  the yard's edge, posts on it) with a single gate, so the gate is the only way between the halves; 2-5 buildings
-  (axis-aligned rectangles, rotated or L-shaped polygons), a pond (a smooth blob), silos and trees
-  (circles).
+  trees (circles 2.5-6 m apart in a row, canopy radius 0.3-0.48 of that, 0.5-2.5 m: often nearly
+  touching), rows 5-9 m apart (always wide enough for the robot), a 6-12 m headland all round, 2-10 % of
+  the trees missing and often a cross alley through every row. At least 60 m along the rows and 40 m
+  across, at most about 210 x 110 m.
+* ``farmyard``: a yard (60-150 m, often L-shaped) cut in two by a fence line (0.3 m thick, ending 0.1 m
+  past the yard's edge, posts on it) with a single gate, so the gate is the only way between the halves;
+  2-5 buildings (axis-aligned rectangles, rotated or L-shaped polygons), a pond (a smooth blob), silos and
+  trees (circles).
 
 Seed stream: each kind draws from its own ``numpy.random.Generator`` seeded by a SHA-256 hash of the
 kind and the seed (as :mod:`rsac_rl.envs.generators` does for the rectangle generators), so the same
@@ -182,7 +183,7 @@ def _polygons(rng: np.random.Generator, seed: int, radius: float, passage: float
     scale = min(w, h)
 
     def draw(c: np.ndarray) -> tuple[str, object]:
-        u, size = rng.random(), max(2.0, scale * rng.uniform(0.04, 0.15))
+        u, size = rng.random(), max(2.0, scale * rng.uniform(0.06, 0.22))
         if u < 0.35:
             pts = c + _rot(rng.uniform(-0.5, 0.5, (7, 2)) * [size, size * rng.uniform(0.3, 1)], rng.uniform(0, 3.2))
             return "polygons", np.asarray(shapely.MultiPoint(pts).convex_hull.exterior.coords)[:-1]
@@ -191,15 +192,15 @@ def _polygons(rng: np.random.Generator, seed: int, radius: float, passage: float
         r = rng.uniform(0.5, 3.0) if rng.random() < 0.7 else rng.uniform(0.1, 0.4)
         return "discs", (float(c[0]), float(c[1]), float(r))
 
-    for _ in range(int(rng.integers(4, 13))):
+    for _ in range(int(rng.integers(5, 15))):
         lay.place(rng, draw)
     return _field("polygons", seed, ring, lay)
 
 
 def _orchard(rng: np.random.Generator, seed: int, radius: float, passage: float) -> Field | None:
     """One draw of an ``orchard`` field."""
-    st = rng.uniform(3.0, 7.0)  # tree spacing in a row
-    rc = rng.uniform(0.6, min(1.5, 0.45 * st))  # canopy radius
+    st = rng.uniform(2.5, 6.0)  # tree spacing in a row
+    rc = float(np.clip(st * rng.uniform(0.3, 0.48), 0.5, 2.5))  # canopy radius: neighbours often nearly touch
     sr = max(rng.uniform(5.0, 9.0), 2 * rc + 2 * radius + passage)  # row spacing: alleys always passable
     head = max(rng.uniform(6.0, 12.0), 2 * radius + passage)
     rows = max(int(rng.integers(4, 11)), math.ceil((40 - 2 * (head + rc)) / sr) + 1)  # at least 40 m wide
