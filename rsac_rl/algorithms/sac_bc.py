@@ -19,7 +19,9 @@ what costs as much as the arithmetic at batch 128 on a CPU: swapping parameters 
 (``to_module``) for each of the five network calls, ``vmap``'s TensorDict plumbing around the twin critics
 (:meth:`~rsac_rl.models.residual.ResidualMLP.forward_stacked` runs vmap's ops directly), and TensorDict
 copies, selects and key look-ups. Its two halves (:meth:`BCSACLoss.critic_terms`, :meth:`BCSACLoss.actor_terms`)
-are also what ``algo.parallel_update`` runs on two threads (``sac_parallel.py``).
+are also what ``algo.parallel_update`` runs on two threads (``sac_parallel.py``). Discrete SAC's critic and actor
+losses (:class:`BCDiscreteSACLoss`) are ``DiscreteSACLoss``'s on plain tensors the same way, and pre-training's
+BC and critic regression use the same pieces (``pretrain.py``).
 """
 
 from __future__ import annotations
