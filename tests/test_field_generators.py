@@ -7,7 +7,10 @@ polygon and the exact planner joins sampled free points.
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -15,7 +18,8 @@ import numpy as np
 import pytest
 import shapely
 
-from rsac_rl.fields import Field
+from rsac_rl.cli.plan import main as plan_main
+from rsac_rl.fields import Field, read_field
 from rsac_rl.fields.generators import KINDS, free_points, generate
 from rsac_rl.planning.polygon_planner import shortest_path
 
@@ -144,3 +148,112 @@ def test_plot_field_file_writes_a_nontrivial_png(tmp_path: Path) -> None:
     ll = pic.field.to_lonlat(np.stack([s, t]))
     again = plot_field_file(path, ll[0], ll[1], tmp_path / "ll.png", lonlat=True)
     assert again.plan.length == pytest.approx(pic.plan.length, rel=1e-9)
+
+
+# ---------------------------------------------------------------------------------------------- rsac-plan --layout FILE
+F2C = ROOT / "conf/fields/f2c_test_parcel.geojson"
+FARMYARD = ROOT / "conf/fields/farmyard.geojson"
+
+
+def _plan(capsys: pytest.CaptureFixture, *argv: object) -> tuple[int, dict | None, str]:
+    code = plan_main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, (json.loads(out) if out else None), err
+
+
+def test_rsac_plan_on_a_shipped_field_gives_the_linestring(capsys: pytest.CaptureFixture) -> None:
+    f = read_field(F2C)
+    s, t = (4.3, 124.0), (205.4, 57.3)
+    code, out, err = _plan(capsys, "--layout", F2C, "--start", *s, "--target", *t, "--radius", 0.5)
+    assert code == 0 and err == "" and out["ok"] and out["frame"] == "local" and out["crs"] == f.crs
+    ref = shortest_path(f, s, t, radius=0.5)
+    assert out["length"] == ref.length == out["length_to_point"] and out["length_to_goal_disk"] < ref.length
+    assert np.array_equal(out["waypoints"], ref.path) and out["waypoints_local"] == out["waypoints"]
+    feat = out["path"]
+    assert feat["type"] == "Feature" and feat["geometry"]["type"] == "LineString"
+    assert feat["properties"]["length_m"] == ref.length and "lon/lat" in feat["properties"]["frame"]
+    assert np.allclose(feat["geometry"]["coordinates"], f.to_lonlat(ref.path), rtol=0, atol=1e-12)
+    assert out["layout"] == str(F2C) and out["width"] == f.width and out["start_local"] == list(s)
+
+
+def test_rsac_plan_lonlat_round_trip(capsys: pytest.CaptureFixture) -> None:
+    f = read_field(F2C)
+    s, t = np.array([4.3, 124.0]), np.array([205.4, 57.3])
+    ll = f.to_lonlat(np.stack([s, t]))
+    _, local, _ = _plan(capsys, "--layout", F2C, "--start", *s, "--target", *t, "--goal-radius", 3)
+    code, out, err = _plan(
+        capsys, "--layout", F2C, "--lonlat", "--start", *ll[0], "--target", *ll[1], "--goal-radius", 3
+    )
+    assert code == 0 and err == "" and out["frame"] == "lonlat" and out["start"] == ll[0].tolist()
+    assert np.abs(np.array([out["start_local"], out["target_local"]]) - [s, t]).max() < 1e-6  # metres
+    assert out["length"] == pytest.approx(local["length"], rel=1e-9)
+    assert np.abs(f.from_lonlat(np.array(out["waypoints"])) - out["waypoints_local"]).max() < 1e-6
+    assert out["path"]["geometry"]["coordinates"] == out["waypoints"]  # lon/lat in, lon/lat out
+    assert np.abs(np.array(out["waypoints_local"]) - local["waypoints_local"]).max() < 1e-6
+
+
+def test_rsac_plan_yaml_and_generated_fields_and_no_path(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
+    y = tmp_path / "u.yaml"
+    y.write_text(
+        "boundary: [[0, 0], [60, 0], [60, 40], [40, 40], [40, 10], [20, 10], [20, 40], [0, 40]]\n"
+        "circles: [[50, 20, 2]]\n"
+    )
+    code, out, _ = _plan(capsys, "--layout", y, "--start", 10, 35, "--target", 50, 35)
+    assert code == 0 and out["crs"] is None and "local metres" in out["path"]["properties"]["frame"]
+    assert out["path"]["geometry"]["coordinates"] == out["waypoints"]
+    assert out["length"] == pytest.approx(2 * math.hypot(10, 25) + 20)  # round the U's two reflex corners
+    f = generate("farmyard", 3)
+    s, t = free_points(f, 2, seed=0)
+    code, out, _ = _plan(capsys, "--layout", "farmyard:3", "--start", *s, "--target", *t, "--radius", 0.5)
+    assert code == 0 and out["length"] == shortest_path(f, s, t, radius=0.5).length and out["layout"] == "farmyard:3"
+    code, out, _ = _plan(capsys, "--layout", FARMYARD, "--start", 10, 30, "--target", 10, 50, "--radius", 2.2)
+    assert code == 1 and out["ok"] is False and out["length"] is None and out["path"] is None and out["message"]
+
+
+def _bad_files(tmp_path: Path) -> dict[str, tuple[Path, str]]:
+    """Bad field files and what their one error line must say."""
+    bowtie = {
+        "type": "Polygon",
+        "coordinates": [[[5.0, 52.0], [5.001, 52.001], [5.001, 52.0], [5.0, 52.001], [5.0, 52.0]]],
+    }
+    files = {
+        "invalid.geojson": ("{not json", "invalid JSON"),
+        "bowtie.geojson": (json.dumps({"type": "Feature", "properties": {}, "geometry": bowtie}), "invalid ring"),
+        "nopoly.json": (json.dumps({"type": "FeatureCollection", "features": []}), "no polygon"),
+        "circle.yaml": ("width: 10\nheight: 10\ncircles: [[50, 50, 1]]\n", "outside the field boundary"),
+        "typo.yaml": ("boundary: [[0, 0], [9, 0], [9, 9]]\ncircle: [[5, 5, 1]]\n", "unknown key"),
+    }
+    out = {}
+    for name, (text, says) in files.items():
+        (tmp_path / name).write_text(text)
+        out[name] = (tmp_path / name, says)
+    return out
+
+
+def test_rsac_plan_bad_field_file_one_line_exit_2(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
+    for path, says in _bad_files(tmp_path).values():
+        code, out, err = _plan(capsys, "--layout", path, "--start", 1, 1, "--target", 2, 2)
+        assert code == 2 and out is None and len(err.strip().splitlines()) == 1, err
+        assert err.startswith(f"[rsac_rl] ERROR: rsac-plan: --layout: {path}: ") and says in err
+    y = tmp_path / "local.yaml"
+    y.write_text("boundary: [[0, 0], [20, 0], [20, 20], [0, 20]]\n")
+    for argv, says in (
+        (("--layout", F2C, "--start", 0, 0, "--target", 100, 100), "--start: "),  # outside the parcel
+        (("--layout", F2C, "--start", 100, 100, "--target", 0, 0, "--lonlat"), "(lon lat)"),
+        (("--layout", y, "--start", 1, 1, "--target", 5, 5, "--lonlat"), "has no CRS"),
+        (("--layout", "polygons:x", "--target", 5, 5), "integer seed"),
+        (("--target", 500, 500, "--lonlat"), "--lonlat needs a map field"),
+    ):
+        code, out, err = _plan(capsys, *argv)
+        assert code == 2 and out is None and len(err.strip().splitlines()) == 1 and says in err, err
+
+
+def test_rsac_plan_bad_field_answers_before_torch(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.geojson"
+    bad.write_text("{")
+    code = (
+        "import sys; from rsac_rl.cli.plan import main; "
+        f"c = main(['--layout', {str(bad)!r}, '--target', '1', '1']); print(c, 'torch' in sys.modules)"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert p.stdout.split() == ["2", "False"] and p.stderr.count("\n") == 1 and str(bad) in p.stderr
