@@ -142,7 +142,7 @@ class AlgoConfig:
     fused: bool = MISSING
     compile: bool = MISSING
     prefetch: int | None = num(lo=0)
-    parallel_update: bool = True  # continuous SAC: each update's critic half in a second thread (others: one)
+    parallel_update: bool = False  # continuous SAC: each update's critic half in a second thread (others: one)
     shield: bool = False  # collection policy (random warm-up frames too) wears the safety shield
 
 

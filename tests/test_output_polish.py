@@ -59,14 +59,10 @@ def test_training_prints_no_numpy_array_copy_warning(tiny_run):
     assert NUMPY_WARNING not in tiny_run
 
 
-@pytest.mark.xfail(reason="avoided by sac.py / dqn.py (init_ again on purpose), not yet applied", strict=False)
 def test_training_prints_no_target_updater_warning(tiny_run):
     assert UPDATER_WARNING not in tiny_run
 
 
-@pytest.mark.xfail(
-    reason="avoided by replay.py + trainer.py (buffers without a batch size), not yet applied", strict=False
-)
 def test_training_prints_no_replay_batch_size_warning(tiny_run):
     assert BATCH_WARNING not in tiny_run
 

@@ -49,7 +49,7 @@ _BETA_START: weakref.WeakKeyDictionary[PrioritizedSampler, float] = weakref.Weak
 
 def make_replay_buffer(
     capacity: int,
-    batch_size: int,
+    batch_size: int | None,
     n_step: int = 1,
     gamma: float = 0.99,
     prioritized: bool = False,
@@ -67,7 +67,9 @@ def make_replay_buffer(
     Args:
         capacity: maximum number of stored transitions (frames, all robots together); rounded up to a
             multiple of ``num_envs``.
-        batch_size: transitions per ``sample()``.
+        batch_size: transitions per ``sample()``; None: every ``sample(n)`` names its size (as
+            :class:`~rsac_rl.data.batches.MixedBatches` does; TorchRL warns when a call overrides a given one).
+            ``prefetch`` needs one.
         n_step: n of the n-step return; ``1`` adds no transform.
         gamma: discount of the n-step return (must equal the loss' value-estimator gamma).
         prioritized: proportional prioritized replay (Schaul et al. 2016) on ``"td_error"``.
@@ -83,7 +85,7 @@ def make_replay_buffer(
         A ``TensorDictReplayBuffer`` (uniform) or ``TensorDictPrioritizedReplayBuffer`` with
         ``priority_key="td_error"``; after a loss call, ``buffer.update_tensordict_priority(sample)``.
     """
-    if capacity < 1 or batch_size < 1 or n_step < 1 or num_envs < 1:
+    if capacity < 1 or (batch_size is not None and batch_size < 1) or n_step < 1 or num_envs < 1:
         raise ValueError(
             f"capacity, batch_size, n_step and num_envs must be >= 1, got {capacity}, {batch_size}, "
             f"{n_step}, {num_envs}"

@@ -321,9 +321,11 @@ class Trainer(Checkpointing):
         """The updater, the online replay and the expert replay (same n-step transform) and their mixing."""
         a, n_envs = self.cfg.algo, self.cfg.collector.num_envs
         self.updater = self.algo.make_updater(with_demos=self.demos is not None)
+        # MixedBatches samples every buffer with an explicit size (the chunk of a collector batch's updates):
+        # a buffer batch size would only be overridden (TorchRL warns), except that prefetch needs one
         self.replay = make_replay_buffer(
             a.buffer_size,
-            a.batch_size,
+            a.batch_size if a.prefetch else None,
             a.n_step,
             a.gamma,
             a.prioritized,
@@ -335,7 +337,7 @@ class Trainer(Checkpointing):
         demo_rb = None
         if self.demos is not None and a.expert_ratio > 0:
             demo_rb = make_replay_buffer(
-                self.demos.numel(), a.batch_size, a.n_step, a.gamma, False, num_envs=self.demos.shape[0]
+                self.demos.numel(), None, a.n_step, a.gamma, False, num_envs=self.demos.shape[0]
             )
             demo_rb.extend(self.demos.select(*LOSS_KEYS, "expert_action"))
         self.batches = MixedBatches(self.replay, demo_rb, a.batch_size, a.expert_ratio, device=self.cfg.device)
