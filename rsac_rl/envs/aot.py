@@ -35,12 +35,13 @@ def package_path(name: str, key: tuple, tables: StepTables, sources: Iterable[st
     (baked into the package) and, besides the step's own modules, the modules named in ``sources``."""
     from torch._inductor.runtime.cache_dir_utils import cache_dir
 
-    from rsac_rl.envs import geometry, physics, reward, step
+    from rsac_rl.envs import geometry, physics, polygon_geometry, polygon_physics, reward, step
 
     h = hashlib.sha256(f"{key!r} {torch.__version__}".encode())
-    for t in (*tables.rays, tables.field, tables.headings):
+    for t in (*tables.rays, tables.field, tables.headings, *(tables.poly or ())):
         h.update(t.cpu().numpy().tobytes() if isinstance(t, torch.Tensor) else repr(t).encode())
-    for mod in (geometry, physics, reward, step, sys.modules[__name__], *(sys.modules[m] for m in sources)):
+    mods = (geometry, physics, polygon_geometry, polygon_physics, reward, step, sys.modules[__name__])
+    for mod in (*mods, *(sys.modules[m] for m in sources)):
         h.update(Path(mod.__file__ or "").read_bytes())
     return Path(cache_dir()) / "rsac_rl_aoti" / f"{name}_{h.hexdigest()[:24]}.pt2"
 

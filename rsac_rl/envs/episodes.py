@@ -18,6 +18,8 @@ import torch
 
 from rsac_rl.envs.geometry import inflate, ray_cast_table
 from rsac_rl.envs.physics import observation
+from rsac_rl.envs.polygon_env import sample_poly_points
+from rsac_rl.envs.polygon_physics import poly_lidar
 from rsac_rl.envs.sampling import sample_free_points
 
 if TYPE_CHECKING:
@@ -93,7 +95,11 @@ def draw_episodes(env: FieldEnv, m: int) -> dict[str, torch.Tensor]:
             rows["obstacles"] = boxes
     gap = max(env.min_target_distance, 2 * env.goal_radius)
 
+    poly = env._tables.poly
+
     def free(avoid: torch.Tensor | None) -> torch.Tensor:
+        if poly is not None:  # a polygon field (fixed): its own sampler
+            return sample_poly_points(env, m, avoid, gap)
         return sample_free_points(boxes, avoid, env._field, env.rng, env.robot_radius, gap, env.edge_target_prob)
 
     fixed_start, fixed_target = env._start, env._target
@@ -101,7 +107,9 @@ def draw_episodes(env: FieldEnv, m: int) -> dict[str, torch.Tensor]:
     tgt = (free(start) if fixed_target is None else torch.tensor(fixed_target, device=dev)).expand(m, 2)
     rows |= {"position": start, "target": tgt, "dist": (tgt - start).norm(dim=-1)}
     lidar = start.new_zeros(m, 0)
-    if env.lidar_rays:
+    if env.lidar_rays and poly is not None:
+        rows["lidar"] = lidar = poly_lidar(start, None, poly, env._cfg.poly, env.lidar_range)  # type: ignore[arg-type]
+    elif env.lidar_rays:
         grown = inflate(boxes, env.robot_radius)
         rows["lidar"] = lidar = ray_cast_table(start, env._tables.rays, grown, env.lidar_range)
     rows["observation"] = observation(start, tgt, lidar, lidar, env._field, env._geom)

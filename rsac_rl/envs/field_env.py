@@ -30,6 +30,7 @@ from rsac_rl.envs.episodes import EpisodePool, draw_episodes
 from rsac_rl.envs.geometry import inflate, points_in_boxes, ray_table
 from rsac_rl.envs.layouts import Layout, RandomLayoutSpec, as_point, load_layout
 from rsac_rl.envs.physics import _clean_unit, _Geometry, check_action, observation
+from rsac_rl.envs.polygon_env import check_poly_point, polygon_parts
 from rsac_rl.envs.reward import RewardConfig
 from rsac_rl.envs.sampling import LayoutCache
 from rsac_rl.envs.specs import field_specs
@@ -65,7 +66,8 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
     Args:
         num_envs: number of robots ``N`` (each with its own field copy).
         layout: ``"paper"``, ``"random"`` (a seeded field per episode, drawn from ``layout_seeds``), a
-            :class:`~rsac_rl.envs.layouts.Layout` or the path of a YAML layout file.
+            :class:`~rsac_rl.envs.layouts.Layout`, a :class:`~rsac_rl.fields.Field` or the path of a YAML
+            layout or GeoJSON field (polygon fields: :mod:`rsac_rl.envs.polygon_physics`).
         start, target: ``[x, y]`` or ``"random"`` (sampled collision-free at every reset).
         dynamic: obstacles move every step.
         obstacle_speed: distance an obstacle moves per step in dynamic mode.
@@ -151,8 +153,8 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         self._target = as_point(target, "env.target")
 
         self._init_layout(layout, random_layout, layout_seeds)
-        self._check_fixed_point(self._start, "env.start")
-        self._check_fixed_point(self._target, "env.target")
+        for pt, name in ((self._start, "env.start"), (self._target, "env.target")):
+            self._check_fixed_point(pt, name)
         if self._start is not None and self._target is not None:
             if math.dist(self._start, self._target) <= self.goal_radius:
                 raise ValueError("env.target lies within goal_radius of env.start: nothing to do")
@@ -201,11 +203,12 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         hang = torch.arange(self.num_headings, dtype=torch.float64) * (2 * math.pi / self.num_headings)
         self._headings = _clean_unit(hang).to(dev)
         self._field = torch.tensor([self.width, self.height], device=dev)
-        self._tables = StepTables(ray_table(self._ray_dirs, self.width, self.height), self._field, self._headings)
+        poly, poly_geom = polygon_parts(self)  # (None, None): the rectangle step (the paper map, rectangle layouts)
+        self._tables = StepTables(ray_table(self._ray_dirs, self.width, self.height), self._field, self._headings, poly)
         sizes = (float(self.width), float(self.height), self.step_length, self.goal_radius, self.robot_radius)
         geom = self._geom = _Geometry(*sizes, self.obstacle_speed, self.lidar_range)
         discrete = self.action_mode == "discrete"
-        self._cfg = StepConfig(geom, self.reward_cfg, int(self.max_steps), discrete, self.dynamic and K > 0)
+        self._cfg = StepConfig(geom, self.reward_cfg, int(self.max_steps), discrete, self.dynamic and K > 0, poly_geom)
         self._check_headings = self.num_headings if discrete else None
         self._layout_cache = None if self.layout is not None else LayoutCache(self.layout_spec, self.layout_seeds)
         self._pool = EpisodePool(functools.partial(draw_episodes, self), max(_POOL_MIN, 2 * N))
@@ -254,13 +257,8 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
             return torch.compile(env_step, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
 
     # state views kept for tests and notebooks: [N, 2] positions, [N, R] lidar, [N] layout seeds
-    @property
-    def _pos(self) -> torch.Tensor:
-        return self._s["position"]
-
-    @property
-    def _lidar(self) -> torch.Tensor:
-        return self._s["lidar"]
+    _pos = property(lambda self: self._s["position"])
+    _lidar = property(lambda self: self._s["lidar"])
 
     @property
     def _layout_seed(self) -> torch.Tensor:
@@ -273,7 +271,7 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
 
     # ------------------------------------------------------------------ helpers
     def _check_fixed_point(self, pt: tuple[float, float] | None, name: str) -> None:
-        if pt is None:
+        if pt is None or check_poly_point(self, pt, name):  # a polygon field checks its own (FieldError)
             return
         x, y = pt
         if not (0 <= x <= self.width and 0 <= y <= self.height):

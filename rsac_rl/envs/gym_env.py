@@ -139,8 +139,10 @@ class AgriFieldGymEnv(gym.Env):
         fe = self._env
         if backend is None:
             backend = "aot" if compile else self._eager_backend()
-        if backend not in BACKENDS or (backend == "numpy" and fe.device.type != "cpu"):
-            raise ValueError(f"backend must be one of {BACKENDS} ('numpy' on the CPU only), got {backend!r}")
+        if backend not in BACKENDS or (backend == "numpy" and (fe.device.type != "cpu" or fe._cfg.poly is not None)):
+            raise ValueError(
+                f"backend must be one of {BACKENDS} ('numpy' on the CPU and rectangle fields only), got {backend!r}"
+            )
         self.render_mode = render_mode
         self.observation_space = gym.spaces.Box(-2.0, 2.0, shape=(fe.obs_dim,), dtype=np.float32)
         self._continuous = fe.action_mode == "continuous"
@@ -167,9 +169,9 @@ class AgriFieldGymEnv(gym.Env):
 
     def _eager_backend(self) -> str:
         """``"numpy"`` where it gives FieldEnv's bits on this machine (:func:`~rsac_rl.envs.lean_check.
-        matches_torch`, a few ms), else ``"torch"``."""
+        matches_torch`, a few ms), else ``"torch"`` (and always for polygon fields, without a check)."""
         fe = self._env
-        if fe.device.type != "cpu":
+        if fe.device.type != "cpu" or fe._cfg.poly is not None:  # the numpy step knows only rectangle fields
             return "torch"
         if matches_torch(fe):
             return "numpy"

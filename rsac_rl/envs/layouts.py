@@ -4,6 +4,10 @@
 A layout is static geometry: the field size and a set of axis-aligned rectangular obstacles, each given
 by its lower-left corner, width and height ``(x, y, w, h)`` in field units. Per-episode state (robot and
 moving-obstacle positions) lives in :class:`~rsac_rl.envs.FieldEnv`, never here.
+
+A real field (GeoJSON, or a YAML layout with ``boundary`` / ``polygons`` / ``circles``; :mod:`rsac_rl.fields`)
+is a layout with its :class:`~rsac_rl.fields.Field` attached: its ``obstacles`` are then the obstacles'
+bounding boxes (polygons, rectangles, circles, in that order), what the env reports as ``obstacles``.
 """
 
 from __future__ import annotations
@@ -19,6 +23,10 @@ import yaml
 
 from rsac_rl import paper
 from rsac_rl.envs.generators import GENERATORS, generate
+from rsac_rl.fields import Field, field_from_layout, read_field
+
+#: YAML keys that make a layout a real field (read by :func:`rsac_rl.fields.field_from_layout`).
+FIELD_KEYS = ("boundary", "polygons", "circles", "contain_body", "name")
 
 
 @dataclass(frozen=True)
@@ -29,12 +37,14 @@ class Layout:
         width, height: field size; the robot's centre stays in ``[0, width] x [0, height]``.
         obstacles: ``K`` tuples ``(x, y, w, h)``, lower-left corner and size (``w, h > 0``).
         name: where the layout came from (``"paper"``, a file path, ``"random:<seed>"``).
+        field: the real field this layout stands for (None: the rectangles are the whole geometry).
     """
 
     width: float
     height: float
     obstacles: tuple[tuple[float, float, float, float], ...]
     name: str = "custom"
+    field: Field | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.width) and self.width > 0):
@@ -71,8 +81,25 @@ def paper_layout() -> Layout:
     return Layout(*paper.FIELD_SIZE, obstacles=obs, name="paper")  # type: ignore[arg-type]
 
 
+def field_bounding_boxes(field: Field) -> tuple[tuple[float, float, float, float], ...]:
+    """``(x, y, w, h)`` bounding boxes of ``field``'s obstacles: polygons, rectangles, then circles."""
+    boxes = []
+    for ring in field.polygons:
+        xs, ys = [p[0] for p in ring], [p[1] for p in ring]
+        boxes.append((min(xs), min(ys), max(xs) - min(xs), max(ys) - min(ys)))
+    boxes += [tuple(r) for r in field.rectangles]
+    boxes += [(cx - r, cy - r, 2 * r, 2 * r) for cx, cy, r in field.discs]
+    return tuple(tuple(float(v) for v in b) for b in boxes)  # type: ignore[misc]
+
+
+def layout_from_field(field: Field) -> Layout:
+    """The layout of a real field: its bounding box, its obstacles' bounding boxes and the field itself."""
+    return Layout(field.width, field.height, field_bounding_boxes(field), name=field.name, field=field)
+
+
 def layout_from_yaml(path: str | Path) -> Layout:
-    """Read ``width``, ``height`` and ``obstacles: [[x, y, w, h], ...]`` from a YAML file.
+    """Read ``width``, ``height`` and ``obstacles: [[x, y, w, h], ...]`` from a YAML file; a file with any of
+    :data:`FIELD_KEYS` is a real field (:func:`rsac_rl.fields.read_field`, errors as one-line ``FieldError``).
 
     Raises:
         ValueError: the file is missing, unreadable or malformed (the message names the file and the key).
@@ -86,6 +113,8 @@ def layout_from_yaml(path: str | Path) -> Layout:
         raise ValueError(f"env.layout: cannot read layout file {str(p)!r}: {e}") from None
     if not isinstance(data, dict):
         raise ValueError(f"env.layout: {str(p)!r} must be a mapping with width, height, obstacles")
+    if any(k in data for k in FIELD_KEYS):
+        return layout_from_field(field_from_layout(data, str(p)))
     missing = [k for k in ("width", "height", "obstacles") if k not in data]
     if missing:
         raise ValueError(f"env.layout: {str(p)!r} lacks key(s) {missing}")
@@ -167,15 +196,20 @@ def random_layout(seed: int, spec: RandomLayoutSpec = RandomLayoutSpec()) -> Lay
     return Layout(spec.width, spec.height, tuple(obs), name=f"random:{seed}")
 
 
-def load_layout(spec: str | Path | Layout | None) -> Layout:
-    """``"paper"`` (or None), a :class:`Layout`, or the path of a YAML file."""
+def load_layout(spec: str | Path | Layout | Field | None) -> Layout:
+    """``"paper"`` (or None), a :class:`Layout`, a :class:`~rsac_rl.fields.Field`, or the path of a YAML,
+    GeoJSON (``.geojson`` / ``.json``), shapefile or GeoPackage file."""
     if spec is None or isinstance(spec, str) and spec == "paper":
         return paper_layout()
     if isinstance(spec, Layout):
         return spec
+    if isinstance(spec, Field):
+        return layout_from_field(spec)
     if isinstance(spec, str | Path):
-        return layout_from_yaml(spec)
-    raise ValueError(f"env.layout must be 'paper', 'random' or a YAML path, got {spec!r}")
+        if Path(spec).suffix.lower() in (".yaml", ".yml", ""):
+            return layout_from_yaml(spec)
+        return layout_from_field(read_field(spec))
+    raise ValueError(f"env.layout must be 'paper', 'random', a YAML or GeoJSON path, got {spec!r}")
 
 
 def as_point(value: Sequence[float] | str | None, name: str) -> tuple[float, float] | None:

@@ -24,6 +24,8 @@ import torch
 
 from rsac_rl.envs.geometry import RayTable
 from rsac_rl.envs.physics import _Geometry, displacement, observation, physics_step
+from rsac_rl.envs.polygon_geometry import PolyGeometry, PolyTables
+from rsac_rl.envs.polygon_physics import poly_physics_step
 from rsac_rl.envs.reward import RewardConfig, step_reward
 
 __all__ = ["COMPILE_OPTIONS", "OUTPUT_KEYS", "STATE_KEYS", "StepConfig", "StepTables", "env_step"]
@@ -57,7 +59,8 @@ class StepConfig:
     """The constants of :func:`env_step` (hashable: a compiled step specialises on them).
 
     Attributes: ``geometry`` (field size, radii, speeds), ``reward`` (magnitudes), ``max_steps``
-    (truncation), ``discrete`` (heading-index actions) and ``moving`` (obstacles move: ``theta`` given).
+    (truncation), ``discrete`` (heading-index actions), ``moving`` (obstacles move: ``theta`` given) and
+    ``poly`` (a polygon field: :mod:`rsac_rl.envs.polygon_physics` steps it; None: the rectangle step).
     """
 
     geometry: _Geometry
@@ -65,15 +68,18 @@ class StepConfig:
     max_steps: int
     discrete: bool
     moving: bool
+    poly: PolyGeometry | None = None
 
 
 class StepTables(NamedTuple):
     """Constant tensors of :func:`env_step`: the lidar's rays, ``field`` ``[2]`` (width, height) and the
-    discrete actions' unit vectors ``headings`` ``[H, 2]``."""
+    discrete actions' unit vectors ``headings`` ``[H, 2]``; ``poly``: a polygon field's pieces, edges and
+    circles (None for rectangle fields)."""
 
     rays: RayTable
     field: torch.Tensor
     headings: torch.Tensor
+    poly: PolyTables | None = None
 
 
 def env_step(
@@ -98,9 +104,12 @@ def env_step(
     p0 = state["position"]
     headings = tables.headings if cfg.discrete else None
     disp = displacement(action, p0.shape[0], g.step_length, headings)
-    new_pos, new_xywh, step_len, success, collision, left, dist, lidar = physics_step(
-        p0, disp, state["obstacles"], state["target"], theta if cfg.moving else None, tables.rays, tables.field, g
-    )
+    theta = theta if cfg.moving else None
+    if cfg.poly is not None and tables.poly is not None:
+        phys = poly_physics_step(p0, disp, state["obstacles"], state["target"], theta, tables.poly, g, cfg.poly)
+    else:
+        phys = physics_step(p0, disp, state["obstacles"], state["target"], theta, tables.rays, tables.field, g)
+    new_pos, new_xywh, step_len, success, collision, left, dist, lidar = phys
     reward, out_now = step_reward(cfg.reward, state["dist"], dist, success, collision, left, g.step_length)
     terminated = (success | collision).unsqueeze(-1)
     steps = state["steps"] + 1

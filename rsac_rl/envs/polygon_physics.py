@@ -1,0 +1,195 @@
+"""The pure tensor step of a polygon field (:func:`poly_physics_step`): the rules of
+:mod:`rsac_rl.envs.physics` on convex pieces, edges and circles (:mod:`rsac_rl.envs.polygon_geometry`).
+
+Differences from the rectangle step, all forced by the geometry:
+
+* **Leaving the field**: the step is tested against the boundary's outside (convex pieces grown by the robot
+  radius when the field keeps the body inside); a step that would cross it stops ``back_off`` before the
+  crossing (held at the boundary), ``left`` is set and the episode goes on. So a step never cuts through a
+  non-convex corner, and a robot never slides along a wall (the rectangle step's coordinate clip does).
+* **Obstacles** are convex pieces (a round robot's: grown by its radius, bevelled at the corners) and exact
+  disks; moving ones are rigid bodies translated by their offsets, clipped to their allowed offset box, with
+  the rectangle step's rule that a move whose sweep would cover the robot or the target is cancelled.
+* **Lidar** reads the true surfaces (edges and circles; the robot radius is not subtracted).
+
+Every function here is branch-free tensor math on ``N`` robots (compiles in one graph).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from rsac_rl.envs.geometry import segment_goal_time
+from rsac_rl.envs.physics import _Geometry
+from rsac_rl.envs.polygon_geometry import PolyGeometry, PolyTables
+
+__all__ = ["convex_entry", "disk_entry", "inside_pieces", "poly_lidar", "poly_physics_step"]
+
+#: Displacements below this are no motion (as :data:`rsac_rl.envs.geometry.AXIS_EPS`).
+_EPS = 1e-9
+#: The margin (beyond the robot radius) within which a moving obstacle may not sweep the robot or target.
+_BLOCK = 1e-3
+
+
+def convex_entry(px, py, dx, dy, planes: torch.Tensor, grow: float) -> torch.Tensor:  # noqa: ANN001
+    """First time ``t`` in ``[0, 1]`` at which ``p + t d`` is in the open interior of convex pieces grown by
+    ``grow`` (Cyrus-Beck; touching is no hit), ``inf`` where never.
+
+    Args:
+        px, py, dx, dy: ``[..., 1]`` segment planes (broadcast against the pieces' planes).
+        planes: ``[..., Q, 3]`` (nx, ny, c) half-planes ``n . x < c + grow``.
+
+    Returns:
+        ``[...]`` entry times.
+    """
+    nx, ny, c = planes.unbind(-1)
+    num = (c + grow) - (nx * px + ny * py)
+    den = nx * dx + ny * dy
+    den = den * (den.abs() > _EPS) + 0.0  # +0.0: a parallel plane is "inside for all t" or "never" by num's sign
+    t = num / den
+    enter = torch.where(den < 0, t, -math.inf).amax(-1).clamp(min=0.0)
+    leave = torch.where(den < 0, math.inf, t).amin(-1).clamp(max=1.0)  # NaN (on a face, parallel): no hit
+    return torch.where(enter < leave, enter, math.inf)
+
+
+def inside_pieces(x: torch.Tensor, y: torch.Tensor, planes: torch.Tensor, grow: float) -> torch.Tensor:
+    """Whether points ``[..., 1]`` lie in the open interior of pieces ``[..., Q, 3]`` grown by ``grow``: ``[...]``."""
+    nx, ny, c = planes.unbind(-1)
+    return (nx * x + ny * y < c + grow).all(-1)
+
+
+def disk_entry(fx, fy, dx, dy, radius: torch.Tensor) -> torch.Tensor:  # noqa: ANN001
+    """First time ``t`` in ``[0, 1]`` at which ``f + t d`` (relative to a disk's centre) is inside the open
+    disk of ``radius`` (all broadcastable); ``inf`` where never (touching is no hit)."""
+    a = dx * dx + dy * dy
+    b = fx * dx + fy * dy
+    cc = fx * fx + fy * fy - radius * radius
+    disc = b * b - a * cc
+    sq = disc.clamp(min=0.0).sqrt()
+    safe = torch.where(a > 0, a, 1.0)
+    t1, t2 = (-b - sq) / safe, (-b + sq) / safe
+    hit = (cc < 0) | ((a > 0) & (disc > 0) & (t1 < 1) & (t2 > 0))
+    return torch.where(hit, torch.where(cc < 0, 0.0, t1.clamp(min=0.0)), math.inf)
+
+
+def _obstacle_hits(
+    start: torch.Tensor, rel: torch.Tensor, t: PolyTables, pg: PolyGeometry, grow: float
+) -> torch.Tensor:
+    """Entry times ``[N, K]`` of segments ``start + s rel`` (``[N, K, 2]``, in each obstacle's frame) into the
+    obstacles grown by ``grow`` (polygons: their pieces; circles: disks)."""
+    n, kp = start.shape[0], pg.num_polygons
+    parts = []
+    if kp:
+        pk = t.planes.shape[0] // kp
+        sx, sy = (start[:, :kp, None, None, i] for i in (0, 1))  # [N, Kp, 1, 1]
+        dx, dy = (rel[:, :kp, None, None, i] for i in (0, 1))
+        planes = t.planes.view(kp, pk, *t.planes.shape[1:])
+        parts.append(convex_entry(sx, sy, dx, dy, planes, grow).amin(-1))  # [N, Kp]
+    if pg.num_circles:
+        f = start[:, kp:] - t.circles[:, :2]
+        parts.append(disk_entry(f[..., 0], f[..., 1], rel[:, kp:, 0], rel[:, kp:, 1], t.circles[:, 2] + grow))
+    return parts[0] if len(parts) == 1 else torch.cat(parts, 1) if parts else start.new_zeros(n, 0)
+
+
+def _move(
+    p0: torch.Tensor, target: torch.Tensor, offsets: torch.Tensor, theta: torch.Tensor, t: PolyTables,
+    pg: PolyGeometry, g: _Geometry,
+) -> torch.Tensor:  # fmt: skip
+    """The obstacles' moves ``[N, K, 2]`` this step: ``obstacle_speed`` along ``theta`` ``[N, K]``, clipped to
+    the offset boxes, cancelled where the sweep would cover the robot ``p0`` or the ``target`` ``[N, 2]``."""
+    ang = theta * (2 * math.pi)
+    want = offsets + torch.stack([ang.cos(), ang.sin()], -1) * g.obstacle_speed
+    v = torch.minimum(torch.maximum(want, t.lo), t.hi) - offsets
+    grow = g.robot_radius + _BLOCK
+    covers = _obstacle_hits(p0[:, None] - offsets, -v, t, pg, grow).isfinite()
+    covers |= _obstacle_hits(target[:, None] - offsets, -v, t, pg, grow).isfinite()
+    return torch.where(covers[..., None], 0.0, v)
+
+
+def poly_lidar(
+    pos: torch.Tensor, offsets: torch.Tensor | None, t: PolyTables, pg: PolyGeometry, rng: float
+) -> torch.Tensor:
+    """Lidar ``[N, R]``: distance along each ray to the first front-facing edge or circle, capped at ``rng``.
+
+    Args:
+        pos: ``[N, 2]``; offsets: ``[N, K, 2]`` obstacle offsets (None: at their laid-out places).
+    """
+    ax, ay, ex, ey = t.edges.unbind(-1)  # [E]
+    qx, qy = ax - pos[:, :1], ay - pos[:, 1:]  # [N, E]
+    if offsets is not None:
+        full = torch.cat([offsets, offsets.new_zeros(offsets.shape[0], 1, 2)], 1)  # boundary: owner K, no offset
+        o = full.index_select(1, t.edge_owner)
+        qx, qy = qx + o[..., 0], qy + o[..., 1]
+    ux, uy = t.rays[:, 0], t.rays[:, 1]  # [R]
+    cqe = (qx * ey - qy * ex)[..., None]  # [N, E, 1]
+    cqu = qx[..., None] * uy - qy[..., None] * ux  # [N, E, R]
+    tt, s = cqe * t.edge_inv, cqu * t.edge_inv
+    hit = (tt >= 0) & (s >= 0) & (s <= 1)
+    best = torch.where(hit, tt, math.inf).amin(1)  # [N, R]
+    if pg.num_circles:
+        c = t.circles[:, :2] + (0.0 if offsets is None else offsets[:, pg.num_polygons :])
+        fx, fy = pos[:, None, 0] - c[..., 0], pos[:, None, 1] - c[..., 1]  # [N, C]
+        ff = (fx * fx + fy * fy - t.circles[:, 2] ** 2)[..., None]
+        b = fx[..., None] * ux + fy[..., None] * uy  # [N, C, R]
+        tc = -b - (b * b - ff).sqrt()  # NaN where the ray misses: compares false
+        best = torch.minimum(best, torch.where(tc >= 0, tc, math.inf).amin(1))
+    return best.clamp(max=rng)
+
+
+def poly_physics_step(
+    p0: torch.Tensor,
+    disp: torch.Tensor,
+    xywh: torch.Tensor,
+    target: torch.Tensor,
+    theta: torch.Tensor | None,
+    t: PolyTables,
+    g: _Geometry,
+    pg: PolyGeometry,
+) -> tuple[torch.Tensor, ...]:
+    """:func:`rsac_rl.envs.physics.physics_step` for a polygon field (same arguments and returns, with the
+    field's tables ``t`` and facts ``pg``; ``xywh`` ``[N, K, 4]`` are the obstacles' bounding boxes)."""
+    ox, oy, odx, ody = (v[:, None, None] for v in (*p0.unbind(-1), *disp.unbind(-1)))
+    t_out = convex_entry(ox, oy, odx, ody, t.out_planes, pg.wall_growth).amin(-1)  # [N]
+    left = t_out.isfinite()
+    back = pg.back_off / disp.norm(dim=-1).clamp(min=_EPS)
+    d = disp * torch.where(left, (t_out - back).clamp(min=0.0), 1.0)[:, None]
+    K = xywh.shape[1]
+    offsets = None
+    if K and theta is not None:
+        offsets = xywh[..., :2] - t.base[:, :2]
+        v = _move(p0, target, offsets, theta, t, pg, g)
+        t_hit = _obstacle_hits(p0[:, None] - offsets, d[:, None] - v, t, pg, g.robot_radius).amin(-1)
+        offsets = offsets + v
+        xywh = torch.cat([xywh[..., :2] + v, xywh[..., 2:]], -1)
+    elif K:
+        rel = d[:, None].expand(-1, K, 2)
+        t_hit = _obstacle_hits(p0[:, None].expand(-1, K, 2), rel, t, pg, g.robot_radius).amin(-1)
+    else:
+        t_hit = torch.full_like(t_out, math.inf)
+    t_goal = segment_goal_time(p0, d, target, g.goal_radius)
+    success = t_goal.isfinite() & (t_goal <= t_hit)
+    collision = t_hit.isfinite() & ~success
+    tt = torch.where(success, t_goal, torch.where(collision, 0.0, 1.0))
+    new_pos = p0 + d * tt[:, None]
+    step_len = (new_pos - p0).norm(dim=-1)
+    dist = (target - new_pos).norm(dim=-1)
+    if t.rays.shape[0]:
+        lidar = poly_lidar(new_pos, offsets, t, pg, g.lidar_range)
+    else:
+        lidar = new_pos.new_zeros(new_pos.shape[0], 0)
+    return new_pos, xywh, step_len, success, collision, left, dist, lidar
+
+
+def free_points(points: torch.Tensor, t: PolyTables, pg: PolyGeometry, grow: float) -> torch.Tensor:
+    """Whether points ``[M, 2]`` are free: outside every obstacle grown by ``grow`` and outside the boundary's
+    outside grown by ``wall_growth`` (the laid-out obstacles): ``[M]`` bool."""
+    x, y = points[:, 0, None, None], points[:, 1, None, None]
+    bad = inside_pieces(x, y, t.out_planes, pg.wall_growth).any(-1)
+    if pg.num_polygons:
+        bad |= inside_pieces(x, y, t.planes, grow).any(-1)
+    if pg.num_circles:
+        f = points[:, None] - t.circles[:, :2]
+        bad |= (f.square().sum(-1) < (t.circles[:, 2] + grow) ** 2).any(-1)
+    return ~bad
