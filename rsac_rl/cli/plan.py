@@ -6,7 +6,7 @@ Examples::
     rsac-plan --start 10 10 --target 600 300 --layout my_field.yaml --radius 5 --clearance 2
     rsac-plan --target 500 500 --layout random:17 --goal-radius 10
     rsac-plan --layout conf/fields/farmyard.geojson --start 5 60 --target 80 10 --radius 0.5
-    rsac-plan --layout conf/fields/farmyard.geojson --lonlat --start 5.6421 51.9512 --target 5.6432 51.9507
+    rsac-plan --layout conf/fields/farmyard.geojson --lonlat --start 5.625306 52.051867 --target 5.626372 52.051393
 
 ``length`` is the path to ``--goal-radius`` of the target (default 0: to the point). Both optima are
 printed beside it, labelled: ``length_to_point`` (to the target point) and ``length_to_goal_disk`` (to the
