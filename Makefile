@@ -29,7 +29,7 @@ train: $(STAMP)
 	$(BIN)/rsac-train $(ARGS)
 
 test: $(STAMP)
-	OMP_NUM_THREADS=1 $(BIN)/pytest -q -m "not slow" -n 2 $(ARGS)
+	OMP_NUM_THREADS=1 $(BIN)/pytest -q -m "not slow" -n 2 --dist loadgroup $(ARGS)
 
 test-slow: $(STAMP)
 	$(BIN)/pytest -q -m slow $(ARGS)

@@ -195,6 +195,7 @@ def test_plain_step_and_maybe_reset_gives_torchrls_tensordicts():
     assert finished >= 16  # every robot was reset at least once (max_steps 12)
 
 
+@pytest.mark.slow  # an AOTInductor build and a torch.compile from a cold cache (~90 s): make test-slow
 def test_the_aot_compiled_step_gives_torch_compiles_numbers_and_falls_back(monkeypatch):
     """``FieldEnv(compile=True)`` steps through an AOTInductor package (rsac_rl.envs.aot.batched_step): the same
     bits as ``torch.compile(env_step, options=COMPILE_OPTIONS)``; if AOTInductor fails, torch.compile is used."""

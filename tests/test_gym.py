@@ -159,6 +159,7 @@ def compiled_env():
     return gymnasium.make("rsac_rl/AgriField-v0", compile=True, **KW).unwrapped
 
 
+@pytest.mark.slow  # an AOTInductor build from a cold cache (~20-90 s): make test-slow
 def test_compiled_one_robot_env_equals_field_env(compiled_env):
     """Same math as env_step: 4 seeds x 250 random steps (some beyond the action box, resets at the
     40-step time limit and on collisions) against the eager FieldEnv."""
@@ -167,6 +168,7 @@ def test_compiled_one_robot_env_equals_field_env(compiled_env):
     assert ends >= 4 * 6  # at least the time limits: 250 steps at max_steps=40
 
 
+@pytest.mark.slow  # an AOTInductor build from a cold cache (~20-90 s): make test-slow
 def test_compiled_env_outputs_stay_valid_and_sync_back(compiled_env):
     """Returned observations are views of a step's own buffer (the next step never overwrites them), and
     the FieldEnv under the gym env sees the compiled path's state."""
@@ -184,6 +186,7 @@ def test_compiled_env_outputs_stay_valid_and_sync_back(compiled_env):
         compiled_env.step(np.array([np.nan, 0.0], dtype=np.float32))
 
 
+@pytest.mark.slow  # an AOTInductor build from a cold cache (~20-90 s): make test-slow
 def test_compiled_env_without_the_private_boxed_call_gives_the_same_steps(compiled_env, monkeypatch):
     """``loader.boxed_run`` is not public API: without it the package's own call is used, same outputs."""
     from rsac_rl.envs import aot
@@ -210,6 +213,7 @@ def test_compiled_env_without_the_private_boxed_call_gives_the_same_steps(compil
             public.reset(seed=5), compiled_env.reset(seed=5)
 
 
+@pytest.mark.slow  # an AOTInductor build from a cold cache (~20-90 s): make test-slow
 def test_compiled_env_passes_checker(compiled_env):
     check_env(compiled_env, skip_render_check=True)
 

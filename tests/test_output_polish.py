@@ -24,6 +24,8 @@ from rsac_rl.evaluation.evaluate import write_eval_json
 from rsac_rl.evaluation.metrics import METRIC_DEFINITIONS, summarize
 
 ROOT = Path(__file__).resolve().parent.parent
+#: one xdist worker runs this module (``make test`` uses ``--dist loadgroup``): the tiny run below once, not per worker
+pytestmark = pytest.mark.xdist_group("output_polish")
 
 #: The three third-party warnings issue 26 saw in every training run, and who avoids or filters each.
 UPDATER_WARNING = "Updated already initialized."  # TorchRL's TargetNetUpdater.init_ called a second time

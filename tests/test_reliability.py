@@ -58,8 +58,8 @@ def test_sigkill_then_resume_continues_counters(tmp_path):
     curves = json.loads((run / "curves.json").read_text())
     assert [s for s, _ in curves["train/loss"]] == list(range(64, 641, 64))
     # and it continued the robots' episodes where they were: the numbers of the run never killed, bit for bit
-    whole = tmp_path / "whole"
-    p = subprocess.run([*cmd[:-1], f"hydra.run.dir={whole}"], env=ENV, capture_output=True, text=True, timeout=300)
+    whole = tmp_path / "whole"  # in this process (no third torch import): a process and main() give the same
+    p = run_cli("rsac-train", whole, *TINY)  # numbers (test_same_seed_same_numbers)
     assert p.returncode == 0, p.stderr[-3000:]
     assert _numbers(run) == _numbers(whole)
 
@@ -96,7 +96,7 @@ def test_a_crash_mid_episode_resumes_bit_for_bit(tmp_path, monkeypatch, override
     from rsac_rl.configs import conf_dir
     from rsac_rl.training.trainer import Trainer
 
-    budget = tiny(collector__total_frames=640, checkpoint_interval=1, eval__max_steps=100)
+    budget = tiny(collector__total_frames=384, checkpoint_interval=1, eval__max_steps=100)  # 6 batches, dies after 4
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
         cfg = compose("config", overrides=[*budget, "logger.backend=''", "eval.plots=false", *overrides])
     Trainer(cfg, tmp_path / "whole").run()
@@ -116,14 +116,15 @@ def test_a_crash_mid_episode_resumes_bit_for_bit(tmp_path, monkeypatch, override
 
 
 def test_same_seed_same_numbers(tmp_path):
-    outs = []
-    for name in ("a", "b"):
-        run = tmp_path / name
-        cmd = [str(BIN / "rsac-train"), *TINY, "collector.total_frames=256", f"hydra.run.dir={run}"]
-        p = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=300)
-        assert p.returncode == 0, p.stderr[-3000:]
-        outs.append(_numbers(run))
-    assert outs[0] == outs[1]
+    """A ``rsac-train`` process and the same command run in this process (its ``main()``, after whatever
+    this test process ran before) give the same eval.json and curves."""
+    overrides = [*TINY, "collector.total_frames=256"]
+    cmd = [str(BIN / "rsac-train"), *overrides, f"hydra.run.dir={tmp_path / 'a'}"]
+    p = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    p = run_cli("rsac-train", tmp_path / "b", *overrides)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert _numbers(tmp_path / "a") == _numbers(tmp_path / "b")
 
 
 def test_truncate_csv_logs(tmp_path):
