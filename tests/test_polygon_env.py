@@ -236,3 +236,24 @@ def test_compiled_polygon_step_equals_eager(dynamic):
         sb, b = compiled.step_and_maybe_reset(b.set("action", act.clone()))
         for k in ("position", "observation", "reward", "obstacles", "done"):
             torch.testing.assert_close(sa["next", k], sb["next", k], atol=1e-4, rtol=1e-5)
+
+
+def test_near_pair_forms_equal_the_dense_step(monkeypatch):
+    """The eager CPU step computes only near pairs (rsac_rl.envs.polygon_near); the dense form (what the
+    compiled step runs) gives the same numbers."""
+    from rsac_rl.envs import polygon_physics
+
+    field = random_field(7)
+    kw = dict(num_envs=32, layout=field, start="random", target="random", dynamic=True, robot_radius=0.5, seed=2)
+    kw |= dict(step_length=4.0, goal_radius=2.0, lidar_range=40.0, obstacle_speed=1.5, min_target_distance=10.0)
+    outs = []
+    for dense in (False, True):
+        if dense:
+            monkeypatch.setattr(polygon_physics, "_eager_cpu", lambda x: False)
+        env, g = FieldEnv(**kw), torch.Generator().manual_seed(0)
+        td, rows = env.reset(), []
+        for _ in range(15):
+            cur, td = env.step_and_maybe_reset(td.set("action", torch.rand(32, 2, generator=g) * 2 - 1))
+            rows.append(cur["next"].select("position", "observation", "obstacles", "reward", "done").clone())
+        outs.append(torch.stack(rows))
+    torch.testing.assert_close(outs[0], outs[1], atol=1e-5, rtol=1e-6)

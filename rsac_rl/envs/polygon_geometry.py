@@ -58,11 +58,14 @@ class PolyGeometry:
 class PolyTables(NamedTuple):
     """Constant tensors of a polygon field (``K = Kp + C`` obstacles, ``R`` rays).
 
-    ``planes`` ``[Kp * Pk, Q, 3]`` (nx, ny, c) of the obstacles' convex pieces, ``Pk`` per obstacle in order;
-    ``out_planes`` ``[Pb, Q, 3]``: the outside of the boundary; ``piece_box`` ``[Kp * Pk, 4]`` and
+    ``planes`` ``[3, Kp * Pk, Q]`` (nx, ny, c planes, each contiguous: a compiled loop vectorises them) of the
+    obstacles' convex pieces, ``Pk`` per obstacle in order; ``out_planes`` ``[3, Pb, Q]``: the outside of
+    the boundary; ``piece_box`` ``[Kp * Pk, 4]`` and
     ``out_box`` ``[Pb, 4]``: their bounding boxes (x0, y0, x1, y1) before growth; ``edges`` ``[E, 4]``
     (ax, ay, ex, ey): start and direction; ``edge_owner`` ``[E]`` int64 (obstacle index, ``K`` for the
-    boundary); ``edge_inv`` ``[E, R]`` (``1 / (u x e)``, NaN for back faces); ``circles`` ``[C, 3]``;
+    boundary) and ``edge_onehot`` ``[K + 1, E]`` (its one-hot matrix: offsets ``[N, K + 1] @ onehot`` are the
+    edges' offsets, exactly, without a gather); ``edge_inv`` ``[E, R]`` (``1 / (u x e)``, NaN for back
+    faces); ``circles`` ``[C, 3]``;
     ``rays`` ``[R, 2]`` unit vectors; ``base`` ``[K, 4]`` obstacles' bounding boxes (x, y, w, h) as laid
     out; ``lo``, ``hi`` ``[K, 2]`` the allowed offsets.
     """
@@ -73,6 +76,7 @@ class PolyTables(NamedTuple):
     out_box: torch.Tensor
     edges: torch.Tensor
     edge_owner: torch.Tensor
+    edge_onehot: torch.Tensor
     edge_inv: torch.Tensor
     circles: torch.Tensor
     rays: torch.Tensor
@@ -214,7 +218,8 @@ def poly_tables(
     out_group = [_piece_planes(v) for v in out_rings]
     q = max([len(p) for g in [*groups, out_group] for p in g] or [3])
     pk = max([len(g) for g in groups] or [1])
-    planes, out_planes = _pad_planes(groups, q, pk), _pad_planes([out_group], q, len(out_group))
+    planes = _pad_planes(groups, q, pk).transpose(2, 0, 1)
+    out_planes = _pad_planes([out_group], q, len(out_group)).transpose(2, 0, 1)
 
     def boxes(pieces: list[np.ndarray], count: int) -> np.ndarray:
         b = np.tile([[np.inf, np.inf, -np.inf, -np.inf]], (count, 1))
@@ -236,10 +241,10 @@ def poly_tables(
         shapely.prepare(field.shape)
         for i, s in enumerate(all_shapes):
             lo[i], hi[i] = offset_box(s, field.shape, max(w, h))
-    f32 = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
+    f32 = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32)  # noqa: E731
     tables = PolyTables(
         f32(planes), f32(out_planes), f32(piece_box), f32(out_box), f32(edges), torch.as_tensor(owner).long(),
-        f32(inv), f32(circ.reshape(-1, 3)), rays.float(), f32(base), f32(lo), f32(hi),
+        f32(np.eye(k + 1)[:, owner]), f32(inv), f32(circ.reshape(-1, 3)), rays.float(), f32(base), f32(lo), f32(hi),
     )  # fmt: skip
     wall = float(robot_radius) if field.contain_body else 0.0
     back_off = max(1e-5 * max(w, h), 1e-4)

@@ -24,6 +24,7 @@ import torch
 from rsac_rl.envs.geometry import segment_goal_time
 from rsac_rl.envs.physics import _Geometry
 from rsac_rl.envs.polygon_geometry import PolyGeometry, PolyTables
+from rsac_rl.envs.polygon_near import near_lidar, near_obstacle_hits, near_piece_entry
 
 __all__ = ["convex_entry", "disk_entry", "inside_pieces", "poly_lidar", "poly_physics_step"]
 
@@ -33,21 +34,29 @@ _EPS = 1e-9
 _BLOCK = 1e-3
 
 
+def _eager_cpu(x: torch.Tensor) -> bool:
+    """Whether the near-pair forms (:mod:`rsac_rl.envs.polygon_near`) apply: eager on the CPU, where they are
+    exact and several times cheaper (compiled or on a GPU, one dense fused loop with no sync is better)."""
+    return x.device.type == "cpu" and not torch.compiler.is_compiling()
+
+
 def convex_entry(px, py, dx, dy, planes: torch.Tensor, grow: float) -> torch.Tensor:  # noqa: ANN001
     """First time ``t`` in ``[0, 1]`` at which ``p + t d`` is in the open interior of convex pieces grown by
     ``grow`` (Cyrus-Beck; touching is no hit), ``inf`` where never.
 
     Args:
         px, py, dx, dy: ``[..., 1]`` segment planes (broadcast against the pieces' planes).
-        planes: ``[..., Q, 3]`` (nx, ny, c) half-planes ``n . x < c + grow``.
+        planes: ``[3, ..., Q]`` (nx, ny, c) half-planes ``n . x < c + grow``.
 
     Returns:
         ``[...]`` entry times.
     """
-    nx, ny, c = planes.unbind(-1)
+    nx, ny, c = planes.unbind(0)
     num = (c + grow) - (nx * px + ny * py)
     den = nx * dx + ny * dy
-    den = den * (den.abs() > _EPS) + 0.0  # +0.0: a parallel plane is "inside for all t" or "never" by num's sign
+    # a parallel plane gets den = +0.0 exactly (so num / den is +-inf by num's sign: "inside for all t" or
+    # "never"); a where, not den * mask + 0.0, as the compiler folds "+ 0.0" away and keeps -0.0
+    den = torch.where(den.abs() > _EPS, den, 0.0)
     t = num / den
     enter = torch.where(den < 0, t, -math.inf).amax(-1).clamp(min=0.0)
     leave = torch.where(den < 0, math.inf, t).amin(-1).clamp(max=1.0)  # NaN (on a face, parallel): no hit
@@ -55,8 +64,8 @@ def convex_entry(px, py, dx, dy, planes: torch.Tensor, grow: float) -> torch.Ten
 
 
 def inside_pieces(x: torch.Tensor, y: torch.Tensor, planes: torch.Tensor, grow: float) -> torch.Tensor:
-    """Whether points ``[..., 1]`` lie in the open interior of pieces ``[..., Q, 3]`` grown by ``grow``: ``[...]``."""
-    nx, ny, c = planes.unbind(-1)
+    """Whether points ``[..., 1]`` lie in the open interior of pieces ``[3, ..., Q]`` grown by ``grow``: ``[...]``."""
+    nx, ny, c = planes.unbind(0)
     return (nx * x + ny * y < c + grow).all(-1)
 
 
@@ -74,37 +83,43 @@ def disk_entry(fx, fy, dx, dy, radius: torch.Tensor) -> torch.Tensor:  # noqa: A
     return torch.where(hit, torch.where(cc < 0, 0.0, t1.clamp(min=0.0)), math.inf)
 
 
-def _obstacle_hits(
-    start: torch.Tensor, rel: torch.Tensor, t: PolyTables, pg: PolyGeometry, grow: float
-) -> torch.Tensor:
-    """Entry times ``[N, K]`` of segments ``start + s rel`` (``[N, K, 2]``, in each obstacle's frame) into the
-    obstacles grown by ``grow`` (polygons: their pieces; circles: disks)."""
-    n, kp = start.shape[0], pg.num_polygons
+def _obstacle_hits(sx, sy, rx, ry, t: PolyTables, pg: PolyGeometry, grow: float) -> torch.Tensor:  # noqa: ANN001
+    """Entry times ``[N, K]`` of segments ``s + u r`` (planes ``sx, sy, rx, ry`` ``[N, K]``, in each
+    obstacle's frame) into the obstacles grown by ``grow`` (polygons: their pieces; circles: disks)."""
+    if _eager_cpu(sx):
+        return near_obstacle_hits(sx, sy, rx, ry, t, pg, grow)
+    n, kp = sx.shape[0], pg.num_polygons
     parts = []
     if kp:
-        pk = t.planes.shape[0] // kp
-        sx, sy = (start[:, :kp, None, None, i] for i in (0, 1))  # [N, Kp, 1, 1]
-        dx, dy = (rel[:, :kp, None, None, i] for i in (0, 1))
-        planes = t.planes.view(kp, pk, *t.planes.shape[1:])
-        parts.append(convex_entry(sx, sy, dx, dy, planes, grow).amin(-1))  # [N, Kp]
+        planes = t.planes.view(3, kp, -1, t.planes.shape[-1])  # [3, Kp, Pk, Q]
+        s_x, s_y, r_x, r_y = (v[:, :kp, None, None] for v in (sx, sy, rx, ry))  # [N, Kp, 1, 1]
+        parts.append(convex_entry(s_x, s_y, r_x, r_y, planes, grow).amin(-1))  # [N, Kp]
     if pg.num_circles:
-        f = start[:, kp:] - t.circles[:, :2]
-        parts.append(disk_entry(f[..., 0], f[..., 1], rel[:, kp:, 0], rel[:, kp:, 1], t.circles[:, 2] + grow))
-    return parts[0] if len(parts) == 1 else torch.cat(parts, 1) if parts else start.new_zeros(n, 0)
+        fx, fy = sx[:, kp:] - t.circles[:, 0], sy[:, kp:] - t.circles[:, 1]
+        parts.append(disk_entry(fx, fy, rx[:, kp:], ry[:, kp:], t.circles[:, 2] + grow))
+    return parts[0] if len(parts) == 1 else torch.cat(parts, 1) if parts else sx.new_zeros(n, 0)
 
 
 def _move(
-    p0: torch.Tensor, target: torch.Tensor, offsets: torch.Tensor, theta: torch.Tensor, t: PolyTables,
-    pg: PolyGeometry, g: _Geometry,
-) -> torch.Tensor:  # fmt: skip
+    p0: torch.Tensor, target: torch.Tensor, xywh: torch.Tensor, theta: torch.Tensor, t: PolyTables, g: _Geometry
+) -> torch.Tensor:
     """The obstacles' moves ``[N, K, 2]`` this step: ``obstacle_speed`` along ``theta`` ``[N, K]``, clipped to
-    the offset boxes, cancelled where the sweep would cover the robot ``p0`` or the ``target`` ``[N, 2]``."""
+    the offset boxes, cancelled where the robot ``p0`` or the ``target`` ``[N, 2]`` lies in the obstacle's
+    bounding box (``xywh`` ``[N, K, 4]``) swept by the move and grown by ``robot_radius`` + 1 mm (for a
+    rectangle: the rectangle step's rule; for other shapes a superset of the exact sweep, cheap)."""
     ang = theta * (2 * math.pi)
+    offsets = xywh[..., :2] - t.base[:, :2]
     want = offsets + torch.stack([ang.cos(), ang.sin()], -1) * g.obstacle_speed
     v = torch.minimum(torch.maximum(want, t.lo), t.hi) - offsets
-    grow = g.robot_radius + _BLOCK
-    covers = _obstacle_hits(p0[:, None] - offsets, -v, t, pg, grow).isfinite()
-    covers |= _obstacle_hits(target[:, None] - offsets, -v, t, pg, grow).isfinite()
+    m = g.robot_radius + _BLOCK
+    x0, y0, w, h = xywh.unbind(-1)
+    vx, vy = v.unbind(-1)
+    box = (x0 + vx.clamp(max=0.0) - m, y0 + vy.clamp(max=0.0) - m, x0 + w + vx.clamp(min=0.0) + m)
+    box += (y0 + h + vy.clamp(min=0.0) + m,)
+    covers = torch.zeros_like(vx, dtype=torch.bool)
+    for q in (p0, target):
+        qx, qy = q[:, :1], q[:, 1:]
+        covers |= (qx > box[0]) & (qy > box[1]) & (qx < box[2]) & (qy < box[3])
     return torch.where(covers[..., None], 0.0, v)
 
 
@@ -116,12 +131,15 @@ def poly_lidar(
     Args:
         pos: ``[N, 2]``; offsets: ``[N, K, 2]`` obstacle offsets (None: at their laid-out places).
     """
+    if _eager_cpu(pos):
+        return near_lidar(pos, offsets, t, pg, rng)
     ax, ay, ex, ey = t.edges.unbind(-1)  # [E]
     qx, qy = ax - pos[:, :1], ay - pos[:, 1:]  # [N, E]
-    if offsets is not None:
-        full = torch.cat([offsets, offsets.new_zeros(offsets.shape[0], 1, 2)], 1)  # boundary: owner K, no offset
-        o = full.index_select(1, t.edge_owner)
-        qx, qy = qx + o[..., 0], qy + o[..., 1]
+    if offsets is None:  # zero offsets, the same loops: compiled, ~2x faster than the static form's fusion
+        offsets = pos.new_zeros(pos.shape[0], t.edge_onehot.shape[0] - 1, 2)
+    # the edges' offsets by the one-hot owner matrix (the boundary's row K: none)
+    full = torch.cat([offsets, offsets.new_zeros(offsets.shape[0], 1, 2)], 1)
+    qx, qy = qx + full[..., 0] @ t.edge_onehot, qy + full[..., 1] @ t.edge_onehot
     ux, uy = t.rays[:, 0], t.rays[:, 1]  # [R]
     cqe = (qx * ey - qy * ex)[..., None]  # [N, E, 1]
     cqu = qx[..., None] * uy - qy[..., None] * ux  # [N, E, R]
@@ -129,7 +147,7 @@ def poly_lidar(
     hit = (tt >= 0) & (s >= 0) & (s <= 1)
     best = torch.where(hit, tt, math.inf).amin(1)  # [N, R]
     if pg.num_circles:
-        c = t.circles[:, :2] + (0.0 if offsets is None else offsets[:, pg.num_polygons :])
+        c = t.circles[:, :2] + offsets[:, pg.num_polygons :]
         fx, fy = pos[:, None, 0] - c[..., 0], pos[:, None, 1] - c[..., 1]  # [N, C]
         ff = (fx * fx + fy * fy - t.circles[:, 2] ** 2)[..., None]
         b = fx[..., None] * ux + fy[..., None] * uy  # [N, C, R]
@@ -150,22 +168,26 @@ def poly_physics_step(
 ) -> tuple[torch.Tensor, ...]:
     """:func:`rsac_rl.envs.physics.physics_step` for a polygon field (same arguments and returns, with the
     field's tables ``t`` and facts ``pg``; ``xywh`` ``[N, K, 4]`` are the obstacles' bounding boxes)."""
-    ox, oy, odx, ody = (v[:, None, None] for v in (*p0.unbind(-1), *disp.unbind(-1)))
-    t_out = convex_entry(ox, oy, odx, ody, t.out_planes, pg.wall_growth).amin(-1)  # [N]
+    if _eager_cpu(p0):
+        t_out = near_piece_entry(p0, disp, t.out_planes, t.out_box, pg.wall_growth)
+    else:
+        ox, oy, odx, ody = (v[:, None, None] for v in (*p0.unbind(-1), *disp.unbind(-1)))
+        t_out = convex_entry(ox, oy, odx, ody, t.out_planes, pg.wall_growth).amin(-1)  # [N]
     left = t_out.isfinite()
     back = pg.back_off / disp.norm(dim=-1).clamp(min=_EPS)
     d = disp * torch.where(left, (t_out - back).clamp(min=0.0), 1.0)[:, None]
-    K = xywh.shape[1]
+    n, K = xywh.shape[:2]
     offsets = None
+    px, py, dx, dy = (v[:, None].expand(n, K) for v in (*p0.unbind(-1), *d.unbind(-1)))
     if K and theta is not None:
+        v = _move(p0, target, xywh, theta, t, g)
         offsets = xywh[..., :2] - t.base[:, :2]
-        v = _move(p0, target, offsets, theta, t, pg, g)
-        t_hit = _obstacle_hits(p0[:, None] - offsets, d[:, None] - v, t, pg, g.robot_radius).amin(-1)
+        t_hit = _obstacle_hits(px - offsets[..., 0], py - offsets[..., 1], dx - v[..., 0], dy - v[..., 1], t, pg,
+                               g.robot_radius).amin(-1)  # fmt: skip
         offsets = offsets + v
         xywh = torch.cat([xywh[..., :2] + v, xywh[..., 2:]], -1)
     elif K:
-        rel = d[:, None].expand(-1, K, 2)
-        t_hit = _obstacle_hits(p0[:, None].expand(-1, K, 2), rel, t, pg, g.robot_radius).amin(-1)
+        t_hit = _obstacle_hits(px, py, dx, dy, t, pg, g.robot_radius).amin(-1)
     else:
         t_hit = torch.full_like(t_out, math.inf)
     t_goal = segment_goal_time(p0, d, target, g.goal_radius)
