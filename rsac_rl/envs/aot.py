@@ -116,7 +116,9 @@ def batched_step(
     args = (*(state[k] for k in STATE_KEYS), action, *(() if theta is None else (theta,)))
     shapes = tuple((tuple(a.shape), a.dtype) for a in args)
     key = ("batched_step", cfg, shapes, str(action.device))
-    run = aot_compiled(BatchedStep(tables, cfg), args, key, package_path("batched_step", key, tables), COMPILE_OPTIONS)
+    # the rectangle step's tiling option slows the polygon step's plane loops (~1.3x): inductor's defaults there
+    options = COMPILE_OPTIONS if cfg.poly is None else {}
+    run = aot_compiled(BatchedStep(tables, cfg), args, key, package_path("batched_step", key, tables), options)
     n, dtype = len(STATE_KEYS), action.dtype
 
     def step(state, action, theta, tables=None, cfg=None):  # noqa: ANN001, ANN202  (env_step's signature)

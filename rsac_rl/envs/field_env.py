@@ -61,7 +61,7 @@ class _FieldEnvMeta(type(EnvBase)):  # type: ignore[misc]
 
 
 class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
-    """``N`` robots in rectangular fields with rectangular obstacles, static or moving.
+    """``N`` robots in fields with obstacles, static or moving: rectangles (the paper) or real fields.
 
     Args:
         num_envs: number of robots ``N`` (each with its own field copy).
@@ -97,10 +97,10 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         its length (divided by the field's longer side), lidar ranges divided by ``lidar_range``, and
         their change since the previous step divided by ``2 * step_length`` (what moving obstacles need;
         zero in static fields); ``position`` ``[N, 2]``, ``target`` ``[N, 2]``, ``obstacles``
-        ``[N, K, 4]`` (x, y, w, h) in field units; ``path_length`` ``[N, 1]``, ``steps`` ``[N, 1]``
-        int64; ``success``, ``collision``, ``out_of_field`` ``[N, 1]`` bool (for the episode so far);
-        ``layout_seed`` ``[N, 1]`` int64 (-1 for a fixed layout); ``reward`` ``[N, 1]``; ``done``,
-        ``terminated``, ``truncated`` ``[N, 1]`` bool.
+        ``[N, K, 4]`` (x, y, w, h; a polygon field's: bounding boxes) in field units; ``path_length``
+        ``[N, 1]``, ``steps`` ``[N, 1]`` int64; ``success``, ``collision``, ``out_of_field`` ``[N, 1]`` bool
+        (for the episode so far); ``layout_seed`` ``[N, 1]`` int64 (-1 for a fixed layout); ``reward``
+        ``[N, 1]``; ``done``, ``terminated``, ``truncated`` ``[N, 1]`` bool.
     """
 
     def __init__(
