@@ -16,8 +16,9 @@ if TYPE_CHECKING:
 
 __all__ = ["check_poly_point", "polygon_parts", "sample_poly_points"]
 
-#: Candidates per point and round of the rejection sampling, and rounds before giving up.
-_CANDIDATES, _ROUNDS = 8, 400
+#: Candidates per point and round of the rejection sampling (one: most points are free, and each test is
+#: a few hundred plane tests), and rounds before giving up.
+_CANDIDATES, _ROUNDS = 1, 2000
 
 
 def polygon_parts(env: FieldEnv) -> tuple[PolyTables | None, PolyGeometry | None]:

@@ -8,11 +8,15 @@ Differences from the rectangle step, all forced by the geometry:
   crossing (held at the boundary), ``left`` is set and the episode goes on. So a step never cuts through a
   non-convex corner, and a robot never slides along a wall (the rectangle step's coordinate clip does).
 * **Obstacles** are convex pieces (a round robot's: grown by its radius, bevelled at the corners) and exact
-  disks; moving ones are rigid bodies translated by their offsets, clipped to their allowed offset box, with
-  the rectangle step's rule that a move whose sweep would cover the robot or the target is cancelled.
-* **Lidar** reads the true surfaces (edges and circles; the robot radius is not subtracted).
+  disks; moving ones are rigid bodies translated by their offsets, clipped to their allowed offset box. A
+  move is cancelled when the robot or the target lies in the obstacle's bounding box swept by the move and
+  grown by the robot radius (for a rectangle the rectangle step's rule; otherwise a cheap superset of it),
+  so every collision is the robot's doing.
+* **Lidar** reads the true surfaces (edges and circles; the robot radius is not subtracted; in rectangle
+  fields it reads the boxes grown by the radius).
 
-Every function here is branch-free tensor math on ``N`` robots (compiles in one graph).
+Every function here is branch-free tensor math on ``N`` robots (compiles in one graph); eager on the CPU the
+heavy parts run on the near pairs only (:mod:`rsac_rl.envs.polygon_near`, the same numbers).
 """
 
 from __future__ import annotations
