@@ -7,6 +7,8 @@ import subprocess
 import pytest
 from smoke import BIN, ENV, tiny
 
+from rsac_rl.cli.report import main as report_main
+
 TINY = tiny(collector__total_frames=128, algo__pretrain_steps=10, expert__frames=256)
 # two jobs per grid (command-line sweeps override the experiment's own sweep axes); one grid in the fast suite:
 # joblib, two algorithms and the report (a grid costs ~30-60 s of process starts, the trainings ~3 s)
@@ -44,11 +46,8 @@ def test_smoke_grid_through_joblib_and_report(tmp_path, grid):
     p = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     assert sorted(f.parent.name for f in sweep.glob("*/eval.json")) == ["0", "1"]
-    out = tmp_path / "report"
-    p = subprocess.run(
-        [str(BIN / "rsac-report"), str(sweep), "--out", str(out)], env=ENV, capture_output=True, text=True, timeout=300
-    )
-    assert p.returncode == 0, p.stderr[-3000:]
+    out = tmp_path / "report"  # the report in this process (its main(); a process start costs ~8 s here)
+    assert report_main([str(sweep), "--out", str(out)]) == 0
     md = (out / "report.md").read_text()
     assert "Path length" in md or "Path Length" in md
     pngs = sorted(f.name for f in out.glob("*.png"))
