@@ -26,6 +26,10 @@ log = logging.getLogger(__name__)
 
 __all__ = ["BatchedStep", "aot_compiled", "batched_step", "package_path"]
 
+#: Inductor options of a polygon field's compiled step: buffers read more than once are written out (not
+#: recomputed inside the lidar's and the pieces' loops; 4,096 robots ~7.4 -> ~6.0 ms a step here).
+POLY_COMPILE_OPTIONS: dict[str, Any] = {**COMPILE_OPTIONS, "realize_reads_threshold": 1}
+
 # one runner per key and process
 _COMPILED: dict[tuple, Callable[[list[torch.Tensor]], list[torch.Tensor]]] = {}
 
@@ -115,9 +119,9 @@ def batched_step(
     options=COMPILE_OPTIONS)``, without dynamo's per-call entry and guards."""
     args = (*(state[k] for k in STATE_KEYS), action, *(() if theta is None else (theta,)))
     shapes = tuple((tuple(a.shape), a.dtype) for a in args)
-    key = ("batched_step", cfg, shapes, str(action.device))
-    # the rectangle step's tiling option slows the polygon step's plane loops (~1.3x): inductor's defaults there
-    options = COMPILE_OPTIONS if cfg.poly is None else {}
+    # a polygon field's step has its own options (in the key: the package's path does not hash options)
+    options = COMPILE_OPTIONS if cfg.poly is None else POLY_COMPILE_OPTIONS
+    key = ("batched_step", cfg, shapes, str(action.device)) + (() if cfg.poly is None else (repr(options),))
     run = aot_compiled(BatchedStep(tables, cfg), args, key, package_path("batched_step", key, tables), options)
     n, dtype = len(STATE_KEYS), action.dtype
 

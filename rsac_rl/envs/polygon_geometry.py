@@ -67,7 +67,10 @@ class PolyTables(NamedTuple):
     edges' offsets, exactly, without a gather); ``edge_inv`` ``[E, R]`` (``1 / (u x e)``, NaN for back
     faces); ``circles`` ``[C, 3]``;
     ``rays`` ``[R, 2]`` unit vectors; ``base`` ``[K, 4]`` obstacles' bounding boxes (x, y, w, h) as laid
-    out; ``lo``, ``hi`` ``[K, 2]`` the allowed offsets.
+    out; ``lo``, ``hi`` ``[K, 2]`` the allowed offsets. The same edges for the dense (compiled) lidar:
+    ``obs_edges`` ``[Kp, Emax, 4]`` and ``obs_inv`` ``[Kp, Emax, R]`` per polygon obstacle (padded with
+    zero edges, NaN: never hit), ``wall_edges`` ``[Eb, 4]`` and ``wall_inv`` ``[Eb, R]`` of the boundary
+    (offsets then broadcast, with no gather: a compiled loop vectorises it).
     """
 
     planes: torch.Tensor
@@ -83,6 +86,10 @@ class PolyTables(NamedTuple):
     base: torch.Tensor
     lo: torch.Tensor
     hi: torch.Tensor
+    obs_edges: torch.Tensor
+    obs_inv: torch.Tensor
+    wall_edges: torch.Tensor
+    wall_inv: torch.Tensor
 
 
 def uses_polygons(field: Field | None, robot_radius: float) -> bool:
@@ -241,10 +248,16 @@ def poly_tables(
         shapely.prepare(field.shape)
         for i, s in enumerate(all_shapes):
             lo[i], hi[i] = offset_box(s, field.shape, max(w, h))
+    emax = max([int((owner == i).sum()) for i in range(kp)] or [1])
+    obs_edges, obs_inv = np.zeros((kp, emax, 4)), np.full((kp, emax, len(u)), np.nan)
+    for i in range(kp):
+        obs_edges[i, : int((owner == i).sum())] = edges[owner == i]
+        obs_inv[i, : int((owner == i).sum())] = inv[owner == i]
     f32 = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32)  # noqa: E731
     tables = PolyTables(
         f32(planes), f32(out_planes), f32(piece_box), f32(out_box), f32(edges), torch.as_tensor(owner).long(),
         f32(np.eye(k + 1)[:, owner]), f32(inv), f32(circ.reshape(-1, 3)), rays.float(), f32(base), f32(lo), f32(hi),
+        f32(obs_edges), f32(obs_inv), f32(edges[owner == k]), f32(inv[owner == k]),
     )  # fmt: skip
     wall = float(robot_radius) if field.contain_body else 0.0
     back_off = max(1e-5 * max(w, h), 1e-4)

@@ -127,6 +127,20 @@ def _move(
     return torch.where(covers[..., None], 0.0, v)
 
 
+def _edge_hits(edges, px, py, inv: torch.Tensor, rays: torch.Tensor, off=None) -> torch.Tensor:  # noqa: ANN001
+    """Ray hits ``[..., E, R]`` (``inf``: none) on edges ``(ax, ay, ex, ey)`` ``[..., E]`` translated by
+    ``off`` (``(ox, oy)`` broadcastable, or None) from points ``px, py`` (broadcastable to ``[..., 1]``), with
+    ``inv`` ``[..., E, R]`` (``1 / (u x e)``, NaN: back face)."""
+    ax, ay, ex, ey = edges
+    qx, qy = ax - px, ay - py
+    if off is not None:  # (a - p) + o, as the near-pair form rounds it
+        qx, qy = qx + off[0], qy + off[1]
+    cqe = (qx * ey - qy * ex)[..., None]
+    cqu = qx[..., None] * rays[:, 1] - qy[..., None] * rays[:, 0]
+    tt, s = cqe * inv, cqu * inv
+    return torch.where((tt >= 0) & (s >= 0) & (s <= 1), tt, math.inf)
+
+
 def poly_lidar(
     pos: torch.Tensor, offsets: torch.Tensor | None, t: PolyTables, pg: PolyGeometry, rng: float
 ) -> torch.Tensor:
@@ -137,21 +151,16 @@ def poly_lidar(
     """
     if _eager_cpu(pos):
         return near_lidar(pos, offsets, t, pg, rng)
-    ax, ay, ex, ey = t.edges.unbind(-1)  # [E]
-    qx, qy = ax - pos[:, :1], ay - pos[:, 1:]  # [N, E]
-    if offsets is None:  # zero offsets, the same loops: compiled, ~2x faster than the static form's fusion
-        offsets = pos.new_zeros(pos.shape[0], t.edge_onehot.shape[0] - 1, 2)
-    # the edges' offsets by the one-hot owner matrix (the boundary's row K: none)
-    full = torch.cat([offsets, offsets.new_zeros(offsets.shape[0], 1, 2)], 1)
-    qx, qy = qx + full[..., 0] @ t.edge_onehot, qy + full[..., 1] @ t.edge_onehot
-    ux, uy = t.rays[:, 0], t.rays[:, 1]  # [R]
-    cqe = (qx * ey - qy * ex)[..., None]  # [N, E, 1]
-    cqu = qx[..., None] * uy - qy[..., None] * ux  # [N, E, R]
-    tt, s = cqe * t.edge_inv, cqu * t.edge_inv
-    hit = (tt >= 0) & (s >= 0) & (s <= 1)
-    best = torch.where(hit, tt, math.inf).amin(1)  # [N, R]
+    px, py = pos[:, :1], pos[:, 1:]
+    best = _edge_hits(t.wall_edges.unbind(-1), px, py, t.wall_inv, t.rays).amin(1)  # [N, R]
+    if pg.num_polygons:  # per obstacle [N, Kp, Emax], its offset broadcast over its edges
+        kp = pg.num_polygons
+        off = None if offsets is None else (offsets[:, :kp, :1], offsets[:, :kp, 1:])  # [N, Kp, 1]
+        hits = _edge_hits(t.obs_edges.unbind(-1), px[..., None], py[..., None], t.obs_inv, t.rays, off)
+        best = torch.minimum(best, hits.flatten(1, 2).amin(1))  # one reduction (two: a slow compiled loop)
     if pg.num_circles:
-        c = t.circles[:, :2] + offsets[:, pg.num_polygons :]
+        ux, uy = t.rays[:, 0], t.rays[:, 1]  # [R]
+        c = t.circles[:, :2] + (0.0 if offsets is None else offsets[:, pg.num_polygons :])
         fx, fy = pos[:, None, 0] - c[..., 0], pos[:, None, 1] - c[..., 1]  # [N, C]
         ff = (fx * fx + fy * fy - t.circles[:, 2] ** 2)[..., None]
         b = fx[..., None] * ux + fy[..., None] * uy  # [N, C, R]
