@@ -27,6 +27,7 @@ __all__ = [
     "STUCK_WINDOW",
     "no_progress",
     "optimal_lengths",
+    "polygon_optimal_lengths",
     "stuck",
     "summarize",
 ]
@@ -71,8 +72,14 @@ def optimal_lengths(res: TensorDictBase, env: FieldEnv) -> torch.Tensor:
     """Exact shortest path length ``[N]`` from each episode's start to its goal disk (inf: no path).
 
     ``res``: episode results ``[N]`` (``start``, ``target`` ``[N, 2]``, ``obstacles_start`` ``[N, K, 4]``);
-    ``env`` supplies ``width``, ``height``, ``robot_radius`` and ``goal_radius``.
+    ``env`` supplies ``width``, ``height``, ``robot_radius`` and ``goal_radius``. On a polygon field the
+    optimum is :func:`rsac_rl.planning.polygon_planner.shortest_path`'s (:func:`polygon_optimal_lengths`).
     """
+    from rsac_rl.safety.polygon_moves import poly_parts
+
+    parts = poly_parts(env)
+    if parts is not None:
+        return polygon_optimal_lengths(res, parts, env.robot_radius, env.goal_radius)
     plan = plan_batch(
         res["start"].double(),
         res["target"].double(),
@@ -83,6 +90,29 @@ def optimal_lengths(res: TensorDictBase, env: FieldEnv) -> torch.Tensor:
         goal_radius=env.goal_radius,
     )
     return plan.length.float()
+
+
+def polygon_optimal_lengths(res: TensorDictBase, parts: Any, robot_radius: float, goal_radius: float) -> torch.Tensor:
+    """The exact optimum ``[N]`` on a polygon field: the shortest path of a disk robot (no clearance) from
+    each ``start`` ``[N, 2]`` to the goal disk of its ``target`` ``[N, 2]``, among the obstacles where
+    ``obstacles_start`` ``[N, K, 4]`` (bounding boxes) puts them; one plan per distinct episode."""
+    import numpy as np
+
+    from rsac_rl.planning.polygon_expert import translated_field
+    from rsac_rl.planning.polygon_planner import shortest_path
+    from rsac_rl.safety.polygon_moves import obstacle_offsets
+
+    s, t = res["start"].double().cpu().numpy(), res["target"].double().cpu().numpy()
+    off = obstacle_offsets(res["obstacles_start"].double(), parts.tables).cpu().numpy()
+    seen: dict[bytes, float] = {}
+    out = np.empty(len(s))
+    for i in range(len(s)):
+        key = s[i].tobytes() + t[i].tobytes() + off[i].tobytes()
+        if key not in seen:
+            field = translated_field(parts.field, off[i])
+            seen[key] = shortest_path(field, s[i], t[i], radius=robot_radius, goal_radius=goal_radius).length
+        out[i] = seen[key]
+    return torch.as_tensor(out, dtype=torch.float32)
 
 
 def no_progress(before: torch.Tensor, now: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

@@ -149,9 +149,16 @@ class ExpertPolicy(TensorDictModuleBase):
         self.out_keys = ["action", "expert_action", "expert_cost_to_go"]
 
     @classmethod
-    def for_env(cls, env: FieldEnv, **kwargs: Any) -> ExpertPolicy:
+    def for_env(cls, env: FieldEnv, **kwargs: Any) -> TensorDictModuleBase:
         """An expert matching ``env``'s geometry and action mode (``kwargs``: clearance, noise, seed,
-        label_noise, snap_headings)."""
+        label_noise, snap_headings): this class on rectangle worlds, a
+        :class:`~rsac_rl.planning.polygon_expert.PolygonExpert` on a polygon field."""
+        from rsac_rl.safety.polygon_moves import poly_parts
+
+        if poly_parts(env) is not None:
+            from rsac_rl.planning.polygon_expert import PolygonExpert
+
+            return PolygonExpert.for_env(env, **kwargs)
         return cls(**env_geometry(env), **kwargs)
 
     def plan(self, pos: torch.Tensor, tgt: torch.Tensor, obstacles: torch.Tensor) -> tuple[torch.Tensor, ...]:
@@ -292,6 +299,10 @@ def make_expert(
         return ExpertPolicy.for_env(env, clearance=clearance, noise=noise, seed=seed, snap_headings=headings)
     if kind == "bug":
         from rsac_rl.planning.reactive import BugExpert
+        from rsac_rl.safety.polygon_moves import poly_parts
+
+        if poly_parts(env) is not None:
+            raise ValueError("expert.kind=bug follows rectangle edges; a polygon field needs exact, noisy or headings")
 
         return BugExpert.for_env(env, clearance=clearance, noise=noise, seed=seed)
     raise ValueError(f"expert.kind={kind!r} is invalid: one of {', '.join(EXPERT_KINDS)}")

@@ -16,6 +16,11 @@ the obstacles grown by half their speed, then by none (as if they stood still: t
 onto the robot, so this often is safe); such a decision is counted in ``unresolved`` (it may collide), and
 when even that fails the proposal is kept.
 
+On a polygon field (:mod:`rsac_rl.safety.polygon_moves`) the test is the env's own polygon geometry:
+each move against the obstacles' convex pieces and disks where they are now, grown the same way (robot
+radius + obstacle speed + margin); the move is not clipped (the env stops a move that would leave the field
+on the same line, before the boundary), and the same fan, fallbacks and staying put apply.
+
 Shape contract: the wrapped policy reads the env's TensorDict ``[N]`` and writes ``action`` (``[N, 2]`` in
 ``[-1, 1]`` or ``[N]`` heading indices); the shield also reads ``position`` ``[N, 2]`` and ``obstacles``
 ``[N, K, 4]``, rewrites ``action`` and writes ``shield_intervention`` ``[N, 1]`` bool (the proposal was
@@ -34,6 +39,7 @@ from tensordict.nn import TensorDictModuleBase
 
 from rsac_rl.envs.geometry import entry_time, inflate
 from rsac_rl.envs.physics import displacement
+from rsac_rl.safety.polygon_moves import moves_blocked, obstacle_offsets, poly_parts
 
 __all__ = ["RandomWarmup", "SafetyShield", "in_episode"]
 
@@ -67,6 +73,7 @@ class SafetyShield(TensorDictModuleBase):
         self._fallback = [env.robot_radius + f * speed + _MARGIN for f in (0.5, 0.0)] if self.discrete and speed else []
         self._field = torch.tensor([float(env.width), float(env.height)], device=env.device)
         self._fan = self._fan.to(env.device)
+        self._poly = poly_parts(env)  # None: the rectangle geometry
         self.decisions = self.interventions = self.unresolved = 0
         if hasattr(self.policy, "bind_env"):
             self.policy.bind_env(env)
@@ -80,6 +87,8 @@ class SafetyShield(TensorDictModuleBase):
 
     def _clip(self, pos: torch.Tensor, moves: torch.Tensor) -> torch.Tensor:
         """The moves ``[N, M, 2]`` from ``pos`` ``[N, 2]`` as the env makes them: end points clipped to the field."""
+        if self._poly is not None:  # the polygon env stops a leaving move on its own line
+            return moves
         start = pos.unsqueeze(-2)
         return torch.minimum((start + moves).clamp(min=0.0), self._field) - start
 
@@ -93,11 +102,19 @@ class SafetyShield(TensorDictModuleBase):
         t = entry_time(pos[:, None, None, :], moves[:, :, None, :], boxes[:, None, :, :])  # [N, M, K]
         return torch.isfinite(t).any(-1)
 
+    def _hits(self, pos: torch.Tensor, moves: torch.Tensor, obstacles: torch.Tensor, grow: float) -> torch.Tensor:
+        """``[N, M]`` whether each of ``M`` moves ``[N, M, 2]`` from ``pos`` ``[N, 2]`` can hit an obstacle
+        ``[N, K, 4]`` grown by ``grow`` (rectangles, or a polygon field's pieces and disks)."""
+        if self._poly is None:
+            return self._unsafe(pos, moves, inflate(obstacles, grow))
+        t, pg = self._poly.tables, self._poly.geometry
+        return moves_blocked(pos, moves, obstacle_offsets(obstacles, t), t, pg, grow)
+
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensordict = self.policy(tensordict)
         action, pos, obstacles = tensordict.get("action"), tensordict.get("position"), tensordict.get("obstacles")
         proposed = self._moves(action, pos)
-        unsafe = self._unsafe(pos, proposed[:, None], inflate(obstacles, self.grow))[:, 0]
+        unsafe = self._hits(pos, proposed[:, None], obstacles, self.grow)[:, 0]
         unresolved = torch.zeros_like(unsafe)
         if unsafe.any():
             action = self._replace(action.clone(), proposed, pos, obstacles, unsafe, unresolved)
@@ -112,7 +129,7 @@ class SafetyShield(TensorDictModuleBase):
     ) -> torch.Tensor:
         """Index ``[n]`` of the candidate move ``cand`` ``[n, C, 2]`` closest to ``want`` ``[n, 2]`` that misses
         ``obstacles`` ``[n, K, 4]`` grown by ``grow``; ``-1`` where none does."""
-        bad = self._unsafe(pos, cand, inflate(obstacles, grow))
+        bad = self._hits(pos, cand, obstacles, grow)
         dist = (cand - want[:, None]).norm(dim=-1).masked_fill(bad, float("inf"))
         best = dist.argmin(-1)
         return torch.where(bad.all(-1), -1, best)

@@ -1,0 +1,358 @@
+"""The expert on polygon fields: each robot follows its exact shortest path (:mod:`.polygon_planner`).
+
+What :class:`~rsac_rl.planning.expert.ExpertPolicy` is on rectangle worlds (it re-plans every robot every
+step), :class:`PolygonExpert` is on real fields, with the path kept between steps:
+
+* **Static obstacles.** A robot's path is planned once, among the obstacles grown by ``robot_radius +
+  clearance + PAD`` (``PAD``: 1 cm, so float32 positions never graze a grown corner or a circle's tangent)
+  and non-convex polygons by ``PAD_REL * robot_radius`` more: the env splits those into convex pieces
+  grown with bevelled corners, which reach up to ``(sqrt(2) - 1) * robot_radius`` beyond the true
+  Minkowski sum at a piece's acute corner (:mod:`rsac_rl.envs.polygon_geometry`; circles, rectangles and
+  convex polygons are one piece each, inside the planner's mitred growth). The path is planned
+  when its episode starts (``steps == 0``), its target changes or no path is held; the robot then steers
+  to the path's next waypoint. A robot off its current leg by more than ``PAD / 2`` (DART noise, a
+  discrete heading, another policy driving: DAgger, the takeover) is reconnected: the farthest remaining
+  waypoint it sees in the same grown free space becomes its next one (never longer than the path through
+  the skipped waypoints, by the triangle inequality); a robot that sees none, or is farther than
+  ``step_length`` from its path, is planned again. Like the rectangle expert, a robot for which no path
+  exists at ``clearance`` (it is already closer) is planned with less margin, down to zero.
+* **Moving obstacles.** Every step each robot is planned again among the obstacles where they are now
+  (the field translated by the offsets its ``obstacles`` key gives), grown by ``obstacle_speed`` more; a
+  planned step that would enter an obstacle grown by ``robot_radius + obstacle_speed`` (the shield's test,
+  :func:`~rsac_rl.safety.polygon_moves.moves_blocked`) is replaced by the safe fan move closest to it, or
+  by standing still (the env never moves an obstacle over a robot). Costly: one visibility graph per robot
+  and step (benchmarks/polygon_expert.py).
+
+The cached paths are checked, never trusted: a row whose target differs or whose robot is not on the path
+is planned again, so the expert also labels any batch of states (a subset in the takeover, a flattened
+replay batch) correctly. Actions follow :class:`ExpertPolicy`'s conventions (continuous offset / step
+length, norm <= 1; discrete: the collision-free heading best aligned with the path; DART noise).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import shapely
+import shapely.ops
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+
+from rsac_rl.fields import MITRE_LIMIT, Field
+from rsac_rl.planning.expert import dart, rotate, unit_headings
+from rsac_rl.planning.polygon_planner import field_graph, shortest_path
+from rsac_rl.safety.polygon_moves import PolyParts, moves_blocked, obstacle_offsets, poly_parts
+
+if TYPE_CHECKING:
+    from rsac_rl.envs.field_env import FieldEnv
+
+__all__ = ["PAD", "PAD_REL", "PolygonExpert", "planning_field", "translated_field"]
+
+#: Extra growth (metres) of every planned path beyond radius + clearance: float32 steps never graze.
+PAD = 1e-2
+#: Extra growth per metre of robot radius: the env's bevelled pieces reach ``sqrt(2) - 1`` radii farther.
+PAD_REL = 0.42
+#: Candidate moves of a moving-field step that is unsafe: 32 headings at these fractions of a step.
+_FAN = (1.0, 0.5)
+
+
+def translated_field(field: Field, offsets: np.ndarray) -> Field:
+    """``field`` with obstacle ``k`` moved by ``offsets[k]`` ``[K, 2]`` (env order: polygons, rectangles,
+    circles); ``field`` itself where every offset is 0."""
+    off = np.asarray(offsets, dtype=np.float64).reshape(-1, 2)
+    if not off.any():
+        return field
+    kp, kr = len(field.polygons), len(field.rectangles)
+    polys = tuple(tuple((x + off[i, 0], y + off[i, 1]) for x, y in p) for i, p in enumerate(field.polygons))
+    rects = tuple((x + off[kp + i, 0], y + off[kp + i, 1], w, h) for i, (x, y, w, h) in enumerate(field.rectangles))
+    discs = tuple((cx + off[kp + kr + i, 0], cy + off[kp + kr + i, 1], r) for i, (cx, cy, r) in enumerate(field.discs))
+    return Field(field.boundary, polys, discs, rects, field.name, field.crs, field.origin, field.contain_body)
+
+
+def planning_field(field: Field, extra: float) -> Field:
+    """``field`` with every non-convex polygon grown by ``extra`` (mitre join, holes filled): what the expert
+    plans on, so its paths also clear the env's bevelled convex pieces of those polygons."""
+    if extra <= 0:
+        return field
+    polys = []
+    for ring in field.polygons:
+        shape = shapely.Polygon(ring)
+        if shape.convex_hull.area - shape.area > 1e-9 * max(shape.area, 1.0):
+            grown = shape.buffer(extra, join_style="mitre", mitre_limit=MITRE_LIMIT)
+            ring = tuple(map(tuple, np.asarray(shapely.Polygon(grown.exterior).exterior.coords)[:-1]))
+        polys.append(ring)
+    return Field(field.boundary, tuple(polys), field.discs, field.rectangles, field.name, field.crs, field.origin,
+                 field.contain_body)  # fmt: skip
+
+
+def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances ``[B]`` from points ``p`` to segments ``a -> b`` (all ``[B, 2]``)."""
+    ab = b - a
+    den = (ab * ab).sum(-1)
+    u = np.clip(((p - a) * ab).sum(-1) / np.where(den > 0, den, 1.0), 0.0, 1.0)
+    return np.linalg.norm(p - (a + u[:, None] * ab), axis=-1)
+
+
+class PolygonExpert(TensorDictModuleBase):
+    """Exact-planner expert for a polygon :class:`~rsac_rl.envs.FieldEnv` (see the module docstring).
+
+    Args:
+        parts: the env's polygon tables, facts and field (:func:`~rsac_rl.safety.polygon_moves.poly_parts`).
+        step_length, goal_radius, robot_radius, action, num_headings: the env's.
+        clearance, noise, seed, obstacle_speed, label_noise, snap_headings: as
+            :class:`~rsac_rl.planning.expert.ExpertPolicy`'s.
+
+    TensorDict contract: reads ``position`` ``[B, 2]``, ``target`` ``[B, 2]``, ``obstacles`` ``[B, K, 4]``
+    (bounding boxes: the offsets of moving obstacles) and, when present, ``steps`` ``[B, 1]``; writes
+    ``action`` (``[B, 2]`` float or ``[B]`` int64), ``expert_action`` (noise-free) and ``expert_cost_to_go``
+    ``[B]`` (length of the followed path to the goal disk; inf where no path exists).
+    """
+
+    def __init__(
+        self,
+        parts: PolyParts,
+        step_length: float = 5.0,
+        goal_radius: float = 5.0,
+        robot_radius: float = 0.0,
+        action: str = "continuous",
+        num_headings: int = 8,
+        clearance: float = 0.0,
+        noise: float = 0.0,
+        seed: int = 0,
+        obstacle_speed: float = 0.0,
+        label_noise: float = 0.0,
+        snap_headings: int | None = None,
+    ) -> None:
+        super().__init__()
+        if action not in ("continuous", "discrete"):
+            raise ValueError(f"action must be 'continuous' or 'discrete', got {action!r}")
+        if clearance < 0 or noise < 0 or label_noise < 0:
+            raise ValueError(f"clearance, noise and label_noise must be >= 0, got {clearance}, {noise}, {label_noise}")
+        if snap_headings is not None and (action != "continuous" or snap_headings < 2):
+            raise ValueError(f"snap_headings needs a continuous expert and >= 2 headings, got {snap_headings}")
+        self.parts = parts
+        self.field = parts.field
+        self.step_length, self.goal_radius = float(step_length), float(goal_radius)
+        self.robot_radius, self.clearance = float(robot_radius), float(clearance)
+        self.noise, self.label_noise = float(noise), float(label_noise)
+        self.obstacle_speed = float(obstacle_speed)
+        self.action_mode = action
+        self.headings = unit_headings(num_headings)
+        self.snap = None if snap_headings is None else unit_headings(int(snap_headings))
+        self.rng = torch.Generator().manual_seed(int(seed))
+        fan = unit_headings(32)
+        self._fan = torch.cat([fan * f for f in _FAN])
+        s = self.obstacle_speed
+        self.margins = sorted({clearance + s + PAD, s + PAD, PAD, 0.0}, reverse=True)
+        self.plan_field = planning_field(parts.field, PAD_REL * self.robot_radius)
+        self.in_keys = ["position", "target", "obstacles"]
+        self.out_keys = ["action", "expert_action", "expert_cost_to_go"]
+        self._reset_cache(0)
+
+    @classmethod
+    def for_env(cls, env: FieldEnv, **kwargs: Any) -> PolygonExpert:
+        """The expert for polygon env ``env`` (``kwargs``: clearance, noise, seed, label_noise, snap_headings)."""
+        parts = poly_parts(env)
+        if parts is None:
+            raise ValueError(f"{env.describe()['layout']!r} is no polygon field: use ExpertPolicy.for_env")
+        speed = env.obstacle_speed if env._cfg.moving else 0.0
+        return cls(parts, env.step_length, env.goal_radius, env.robot_radius, env.action_mode, env.num_headings,
+                   obstacle_speed=speed, **kwargs)  # fmt: skip
+
+    # ------------------------------------------------------------------ the path cache (static fields)
+    def _reset_cache(self, n: int) -> None:
+        """Forget every row's path (a batch of ``n`` rows): paths, targets, next waypoint index and anchor."""
+        self._n = n
+        self._paths: list[np.ndarray | None] = [None] * n
+        self._rest: list[np.ndarray | None] = [None] * n
+        self._grow = np.zeros(n)
+        self._k = np.zeros(n, dtype=np.int64)
+        self._tgt = np.full((n, 2), np.nan)
+        self._anchor = np.zeros((n, 2))
+        self._wp = np.zeros((n, 2))
+
+    def _plan_row(self, i: int, p: np.ndarray, t: np.ndarray, field: Field) -> None:
+        """Plan row ``i`` from ``p`` to ``t`` on ``field``, with the largest margin that has a path; a robot
+        outside even the planner's zero-margin free space (the env's disks and pieces are a little smaller
+        than the planner's circumscribed polygons and mitres) first steps to the nearest point of it."""
+        self._paths[i] = None
+        self._tgt[i] = t
+        for m in self.margins:
+            plan = shortest_path(field, p, t, radius=self.robot_radius + m, goal_radius=self.goal_radius)
+            if not plan.ok and m == 0.0:
+                free = field.grown(self.robot_radius)
+                q = np.asarray(shapely.ops.nearest_points(free, shapely.Point(p))[0].coords[0])
+                plan = shortest_path(field, q, t, radius=self.robot_radius, goal_radius=self.goal_radius)
+                if plan.ok:
+                    extra = float(np.linalg.norm(q - p))
+                    plan = plan._replace(length=plan.length + extra, path=np.concatenate([p[None], plan.path]))
+            if plan.ok:
+                path = plan.path.copy()
+                path[0] = p
+                legs = np.linalg.norm(np.diff(path, axis=0), axis=1)
+                rest = np.zeros(len(path))
+                rest[-2] = plan.length - legs[:-1].sum()  # the last leg ends at the goal disk
+                rest[:-2] = np.cumsum(legs[:-1][::-1])[::-1] + rest[-2]
+                self._paths[i], self._rest[i], self._grow[i] = path, rest, self.robot_radius + m
+                self._set_k(i, 1, p)
+                return
+
+    def _set_k(self, i: int, k: int, anchor: np.ndarray) -> None:
+        """Row ``i`` heads for waypoint ``k`` of its path, from ``anchor`` (its leg's start)."""
+        path = self._paths[i]
+        assert path is not None
+        self._k[i] = k
+        self._anchor[i] = anchor
+        self._wp[i] = path[k]
+
+    def _reconnect(self, rows: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Rows ``rows`` that drifted off their leg: head for the farthest remaining waypoint they see (same
+        growth as their path); returns the rows that see none (to plan again)."""
+        pairs: list[tuple[int, int]] = []
+        for i in rows.tolist():
+            path = self._paths[i]
+            assert path is not None
+            pairs += [(i, j) for j in range(int(self._k[i]), len(path))]
+        if not pairs:
+            return rows
+        ri, rj = np.asarray(pairs).T
+        seen = np.zeros(len(pairs), dtype=bool)
+        for g in np.unique(self._grow[ri]):
+            sel = self._grow[ri] == g
+            test = field_graph(self.plan_field, float(g)).test
+            q = np.stack([self._paths[i][j] for i, j in zip(ri[sel], rj[sel], strict=True)])  # type: ignore[index]
+            seen[sel] = shapely.covers(test, shapely.linestrings(np.stack([p[ri[sel]], q], 1)))
+        lost = []
+        for i in rows.tolist():
+            js = rj[(ri == i) & seen]
+            if len(js):
+                self._set_k(i, int(js.max()), p[i])
+            else:
+                lost.append(i)
+        return np.asarray(lost, dtype=np.int64)
+
+    def _follow(self, p: np.ndarray, t: np.ndarray, new: np.ndarray) -> None:
+        """Bring every row's path and next waypoint up to date (static field; ``p``, ``t`` ``[B, 2]``)."""
+        if p.shape[0] != self._n:
+            self._reset_cache(p.shape[0])
+        held = np.asarray([x is not None for x in self._paths], dtype=bool)
+        fresh = ~held | new | (self._tgt != t).any(-1)
+        tol = PAD / 2
+        for i in np.flatnonzero(~fresh & (np.linalg.norm(p - self._wp, axis=-1) <= tol)).tolist():
+            if self._k[i] < len(self._paths[i]) - 1:  # type: ignore[arg-type]
+                self._set_k(i, int(self._k[i]) + 1, self._wp[i].copy())
+        drift = ~fresh & (_seg_dist(p, self._anchor, self._wp) > tol)
+        far = drift & (_seg_dist(p, self._anchor, self._wp) > self.step_length)
+        lost = self._reconnect(np.flatnonzero(drift & ~far), p)
+        for i in sorted({*np.flatnonzero(fresh | far).tolist(), *lost.tolist()}):
+            self._plan_row(i, p[i], t[i], self.plan_field)
+
+    def _cost(self, p: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Cost-to-go ``[B]`` along each row's path from ``p`` (inf where none)."""
+        out = np.full(p.shape[0], math.inf)
+        for i, rest in enumerate(self._rest):
+            if rest is not None and self._paths[i] is not None:
+                k = int(self._k[i])
+                last = k == len(rest) - 1
+                out[i] = max(np.linalg.norm(t[i] - p[i]) - self.goal_radius, 0.0) if last else (
+                    np.linalg.norm(self._wp[i] - p[i]) + rest[k])  # fmt: skip
+        return out
+
+    # ------------------------------------------------------------------ moving obstacles
+    def _plan_moving(self, p: np.ndarray, t: np.ndarray, off: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every row planned among its obstacles where they are now: next waypoint ``[B, 2]``, cost ``[B]``."""
+        self._reset_cache(p.shape[0])
+        wp, cost = t.copy(), np.full(p.shape[0], math.inf)
+        for i in range(p.shape[0]):
+            self._plan_row(i, p[i], t[i], translated_field(self.plan_field, off[i]))
+            if self._paths[i] is not None:
+                wp[i] = self._wp[i]
+                cost[i] = self._rest[i][0]  # type: ignore[index]
+        return wp, cost
+
+    # ------------------------------------------------------------------ acting
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        """Read ``position``, ``target`` ``[..., 2]``, ``obstacles`` ``[..., K, 4]`` (and ``steps``); write
+        ``action``, ``expert_action`` and ``expert_cost_to_go`` (see the class docstring)."""
+        pos, tgt = td.get("position"), td.get("target")
+        lead = pos.shape[:-1]
+        pos, tgt = pos.reshape(-1, 2), tgt.reshape(-1, 2)
+        obs = td.get("obstacles").reshape(pos.shape[0], -1, 4)
+        p, t = pos.double().cpu().numpy(), tgt.double().cpu().numpy()
+        off = obstacle_offsets(obs, self.parts.tables)
+        if self.obstacle_speed > 0:
+            wp_np, cost_np = self._plan_moving(p, t, off.double().cpu().numpy())
+        else:
+            steps = td.get("steps", None)
+            new = np.zeros(p.shape[0], dtype=bool) if steps is None else steps.reshape(-1).cpu().numpy() == 0
+            self._follow(p, t, new)
+            held = np.asarray([x is not None for x in self._paths], dtype=bool)
+            wp_np = np.where(held[:, None], self._wp, t)  # no path at all: head for the target
+            cost_np = self._cost(p, t)
+        offset = torch.as_tensor(wp_np, dtype=torch.float32) - pos.float().cpu()
+        moving = off if self.obstacle_speed > 0 else None
+        clean, k = self._actions(pos.float().cpu(), offset, moving)
+        if self.action_mode == "continuous":
+            td.set("action", dart(clean, self.noise, self.rng, None).reshape(*lead, 2).to(pos.device))
+            td.set("expert_action", clean.reshape(*lead, 2).to(pos.device))
+        else:
+            td.set("action", dart(k, self.noise, self.rng, self.headings.shape[0]).reshape(lead).to(pos.device))
+            td.set("expert_action", k.reshape(lead).to(pos.device))
+        td.set("expert_cost_to_go", torch.as_tensor(cost_np, dtype=torch.float32).reshape(lead).to(pos.device))
+        return td
+
+    def _blocked(self, pos: torch.Tensor, moves: torch.Tensor, off: torch.Tensor | None, grow: float) -> torch.Tensor:
+        """``[B, M]``: moves ``[B, M, 2]`` entering an obstacle grown by ``grow`` (at offsets ``off``)."""
+        t, pg = self.parts.tables, self.parts.geometry
+        dev = t.planes.device
+        return moves_blocked(pos.to(dev), moves.to(dev), None if off is None else off.to(dev), t, pg, grow).cpu()
+
+    def _actions(
+        self, pos: torch.Tensor, offset: torch.Tensor, off: torch.Tensor | None
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The clean continuous action ``[B, 2]`` and (discrete) heading ``[B]`` from the planned ``offset``."""
+        r = self.robot_radius
+        if self.label_noise > 0:  # expert.kind=noisy: turned, unless the turned step hits something
+            turned = rotate(offset, torch.randn(pos.shape[0], generator=self.rng) * self.label_noise)
+            step = turned / (turned.norm(dim=-1, keepdim=True) / self.step_length).clamp(min=1.0)
+            bad = self._blocked(pos, step[:, None], off, r)[:, 0]
+            offset = torch.where(bad.unsqueeze(-1), offset, turned)
+        clean = offset / self.step_length
+        clean = clean / clean.norm(dim=-1, keepdim=True).clamp(min=1.0)
+        if self.snap is not None:
+            clean = self.snap[self._best(pos, offset, off, self.snap)]
+        if off is not None:
+            clean = self._safe(pos, clean * self.step_length, off) / self.step_length
+        k = self._best(pos, offset, off, self.headings) if self.action_mode == "discrete" else None
+        return clean, k
+
+    def _best(
+        self, pos: torch.Tensor, offset: torch.Tensor, off: torch.Tensor | None, heads: torch.Tensor
+    ) -> torch.Tensor:
+        """The heading of ``heads`` ``[H, 2]`` best aligned with ``offset`` ``[B, 2]`` whose full step enters no
+        obstacle (moving: grown by their speed); ``[B]`` int64."""
+        steps = (heads * self.step_length).expand(pos.shape[0], -1, -1)
+        grow = self.robot_radius + (self.obstacle_speed if off is not None else 0.0)
+        hit = self._blocked(pos, steps, off, grow)
+        score = (heads.unsqueeze(0) * offset.unsqueeze(1)).sum(-1) / offset.norm(dim=-1, keepdim=True).clamp(min=1e-9)
+        return torch.where(hit, torch.full_like(score, -10.0), score).argmax(-1)
+
+    def _safe(self, pos: torch.Tensor, step: torch.Tensor, off: torch.Tensor) -> torch.Tensor:
+        """Moving obstacles: ``step`` ``[B, 2]``, or where it enters an obstacle grown by their speed the safe
+        fan move closest to it, or no move (always safe)."""
+        grow = self.robot_radius + self.obstacle_speed + 1e-3
+        bad = self._blocked(pos, step[:, None], off, grow)[:, 0]
+        if not bad.any():
+            return step
+        idx = bad.nonzero().squeeze(-1)
+        cand = (self._fan * self.step_length).expand(len(idx), -1, -1)
+        hit = self._blocked(pos[idx], cand, off[idx], grow)
+        dist = (cand - step[idx, None]).norm(dim=-1).masked_fill(hit, math.inf)
+        best = dist.argmin(-1)
+        chosen = torch.where(hit.all(-1)[:, None], 0.0, cand[torch.arange(len(idx)), best])
+        step = step.clone()
+        step[idx] = chosen
+        return step
