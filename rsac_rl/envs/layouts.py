@@ -70,7 +70,10 @@ class Layout:
         return torch.tensor(self.obstacles, dtype=dtype).reshape(-1, 4)
 
     def to_yaml(self, path: str | Path) -> None:
-        """Write the layout in the format :func:`load_layout` reads."""
+        """Write the layout in the format :func:`load_layout` reads (rectangle layouts only: a real field's
+        bounding boxes are not its geometry)."""
+        if self.field is not None:
+            raise ValueError(f"layout {self.name!r} is a real field: write its source file, not its bounding boxes")
         data = {"width": self.width, "height": self.height, "obstacles": [list(o) for o in self.obstacles]}
         Path(path).write_text(yaml.safe_dump(data, sort_keys=False))
 
