@@ -16,12 +16,14 @@ step), :class:`PolygonExpert` is on real fields, with the path kept between step
   the skipped waypoints, by the triangle inequality); a robot that sees none, or is farther than
   ``step_length`` from its path, is planned again. Like the rectangle expert, a robot for which no path
   exists at ``clearance`` (it is already closer) is planned with less margin, down to zero.
-* **Moving obstacles.** Every step each robot is planned again among the obstacles where they are now
-  (the field translated by the offsets its ``obstacles`` key gives), grown by ``obstacle_speed`` more; a
-  planned step that would enter an obstacle grown by ``robot_radius + obstacle_speed`` (the shield's test,
+* **Moving obstacles.** A robot is planned among the obstacles where they are now (the field translated
+  by the offsets its ``obstacles`` key gives), grown by ``obstacle_speed`` more, when its episode starts,
+  it leaves its leg, one of its next ``_AHEAD`` legs enters an obstacle where it is now (grown by
+  ``robot_radius + obstacle_speed``), or every ``replan_every`` steps (1: every step, the exact rule; one
+  visibility graph per robot and step, see benchmarks/polygon_expert.py). A planned step that would enter
+  an obstacle grown by ``robot_radius + obstacle_speed`` (the shield's test,
   :func:`~rsac_rl.safety.polygon_moves.moves_blocked`) is replaced by the safe fan move closest to it, or
-  by standing still (the env never moves an obstacle over a robot). Costly: one visibility graph per robot
-  and step (benchmarks/polygon_expert.py).
+  by standing still (the env never moves an obstacle over a robot).
 
 The cached paths are checked, never trusted: a row whose target differs or whose robot is not on the path
 is planned again, so the expert also labels any batch of states (a subset in the takeover, a flattened
@@ -55,6 +57,8 @@ __all__ = ["PAD", "PAD_REL", "PolygonExpert", "planning_field", "translated_fiel
 PAD = 1e-2
 #: Extra growth per metre of robot radius: the env's bevelled pieces reach ``sqrt(2) - 1`` radii farther.
 PAD_REL = 0.42
+#: Moving obstacles: legs of a kept path checked against the obstacles' current places every step.
+_AHEAD = 3
 #: Candidate moves of a moving-field step that is unsafe: 32 headings at these fractions of a step.
 _FAN = (1.0, 0.5)
 
@@ -104,6 +108,7 @@ class PolygonExpert(TensorDictModuleBase):
         step_length, goal_radius, robot_radius, action, num_headings: the env's.
         clearance, noise, seed, obstacle_speed, label_noise, snap_headings: as
             :class:`~rsac_rl.planning.expert.ExpertPolicy`'s.
+        replan_every: moving obstacles: plan every robot again at least this often (steps).
 
     TensorDict contract: reads ``position`` ``[B, 2]``, ``target`` ``[B, 2]``, ``obstacles`` ``[B, K, 4]``
     (bounding boxes: the offsets of moving obstacles) and, when present, ``steps`` ``[B, 1]``; writes
@@ -125,6 +130,7 @@ class PolygonExpert(TensorDictModuleBase):
         obstacle_speed: float = 0.0,
         label_noise: float = 0.0,
         snap_headings: int | None = None,
+        replan_every: int = 10,
     ) -> None:
         super().__init__()
         if action not in ("continuous", "discrete"):
@@ -139,6 +145,7 @@ class PolygonExpert(TensorDictModuleBase):
         self.robot_radius, self.clearance = float(robot_radius), float(clearance)
         self.noise, self.label_noise = float(noise), float(label_noise)
         self.obstacle_speed = float(obstacle_speed)
+        self.replan_every = max(1, int(replan_every))
         self.action_mode = action
         self.headings = unit_headings(num_headings)
         self.snap = None if snap_headings is None else unit_headings(int(snap_headings))
@@ -173,6 +180,7 @@ class PolygonExpert(TensorDictModuleBase):
         self._tgt = np.full((n, 2), np.nan)
         self._anchor = np.zeros((n, 2))
         self._wp = np.zeros((n, 2))
+        self._age = np.zeros(n, dtype=np.int64)
 
     def _plan_row(self, i: int, p: np.ndarray, t: np.ndarray, field: Field) -> None:
         """Plan row ``i`` from ``p`` to ``t`` on ``field``, with the largest margin that has a path; a robot
@@ -262,16 +270,47 @@ class PolygonExpert(TensorDictModuleBase):
         return out
 
     # ------------------------------------------------------------------ moving obstacles
-    def _plan_moving(self, p: np.ndarray, t: np.ndarray, off: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Every row planned among its obstacles where they are now: next waypoint ``[B, 2]``, cost ``[B]``."""
-        self._reset_cache(p.shape[0])
-        wp, cost = t.copy(), np.full(p.shape[0], math.inf)
-        for i in range(p.shape[0]):
-            self._plan_row(i, p[i], t[i], translated_field(self.plan_field, off[i]))
-            if self._paths[i] is not None:
-                wp[i] = self._wp[i]
-                cost[i] = self._rest[i][0]  # type: ignore[index]
-        return wp, cost
+    def _legs_blocked(self, rows: np.ndarray, p: np.ndarray, off: torch.Tensor) -> np.ndarray:
+        """Of ``rows``, those whose next ``_AHEAD`` legs (from ``p``) enter an obstacle where it is now, grown
+        by ``robot_radius + obstacle_speed`` (the shield's test): ``[len(rows)]`` bool."""
+        starts, ends, owner = [], [], []
+        for n, i in enumerate(rows.tolist()):
+            path, k = self._paths[i], int(self._k[i])
+            pts = np.concatenate([p[i : i + 1], path[k : k + _AHEAD]])  # type: ignore[index]
+            starts.append(pts[:-1])
+            ends.append(pts[1:])
+            owner += [n] * (len(pts) - 1)
+        if not owner:
+            return np.zeros(len(rows), dtype=bool)
+        s0 = torch.as_tensor(np.concatenate(starts), dtype=torch.float32)
+        mv = torch.as_tensor(np.concatenate(ends), dtype=torch.float32) - s0
+        own = torch.as_tensor(owner)
+        grow = self.robot_radius + self.obstacle_speed
+        hit = self._blocked(s0, mv[:, None], off[torch.as_tensor(rows)][own], grow)[:, 0]
+        out = np.zeros(len(rows), dtype=bool)
+        np.logical_or.at(out, np.asarray(owner), hit.numpy())
+        return out
+
+    def _follow_moving(self, p: np.ndarray, t: np.ndarray, new: np.ndarray, off: torch.Tensor) -> None:
+        """Moving obstacles: a row is planned again (on the field translated to its obstacles' offsets now)
+        when its episode starts, its target changes, it left its leg, its next legs are blocked where the
+        obstacles are now, or every ``replan_every`` steps; otherwise it follows its path."""
+        if p.shape[0] != self._n:
+            self._reset_cache(p.shape[0])
+        held = np.asarray([x is not None for x in self._paths], dtype=bool)
+        self._age += 1
+        fresh = ~held | new | (self._tgt != t).any(-1) | (self._age >= self.replan_every)
+        tol = PAD / 2
+        for i in np.flatnonzero(~fresh & (np.linalg.norm(p - self._wp, axis=-1) <= tol)).tolist():
+            if self._k[i] < len(self._paths[i]) - 1:  # type: ignore[arg-type]
+                self._set_k(i, int(self._k[i]) + 1, self._wp[i].copy())
+        fresh |= ~fresh & (_seg_dist(p, self._anchor, self._wp) > tol)
+        keep = np.flatnonzero(~fresh)
+        fresh[keep[self._legs_blocked(keep, p, off)]] = True
+        off_np = off.double().numpy()
+        for i in np.flatnonzero(fresh).tolist():
+            self._plan_row(i, p[i], t[i], translated_field(self.plan_field, off_np[i]))
+            self._age[i] = 0
 
     # ------------------------------------------------------------------ acting
     def forward(self, td: TensorDictBase) -> TensorDictBase:
@@ -283,15 +322,15 @@ class PolygonExpert(TensorDictModuleBase):
         obs = td.get("obstacles").reshape(pos.shape[0], -1, 4)
         p, t = pos.double().cpu().numpy(), tgt.double().cpu().numpy()
         off = obstacle_offsets(obs, self.parts.tables)
+        steps = td.get("steps", None)
+        new = np.zeros(p.shape[0], dtype=bool) if steps is None else steps.reshape(-1).cpu().numpy() == 0
         if self.obstacle_speed > 0:
-            wp_np, cost_np = self._plan_moving(p, t, off.double().cpu().numpy())
+            self._follow_moving(p, t, new, off.float().cpu())
         else:
-            steps = td.get("steps", None)
-            new = np.zeros(p.shape[0], dtype=bool) if steps is None else steps.reshape(-1).cpu().numpy() == 0
             self._follow(p, t, new)
-            held = np.asarray([x is not None for x in self._paths], dtype=bool)
-            wp_np = np.where(held[:, None], self._wp, t)  # no path at all: head for the target
-            cost_np = self._cost(p, t)
+        held = np.asarray([x is not None for x in self._paths], dtype=bool)
+        wp_np = np.where(held[:, None], self._wp, t)  # no path at all: head for the target
+        cost_np = self._cost(p, t)
         offset = torch.as_tensor(wp_np, dtype=torch.float32) - pos.float().cpu()
         moving = off if self.obstacle_speed > 0 else None
         clean, k = self._actions(pos.float().cpu(), offset, moving)
