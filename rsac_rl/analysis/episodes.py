@@ -229,11 +229,28 @@ def action_headings(rec: TensorDictBase, num_headings: int | None = None) -> tor
 
 
 def optimal_path(res: TensorDictBase | Mapping[str, Any], index: int, env: Any, clearance: float = 0.0) -> Any:
-    """The exact shortest path (:func:`rsac_rl.planning.visgraph.shortest_path`, a ``PlanResult`` with
-    ``length``, ``waypoints``, ``ok``) of episode ``index``: from its start to the goal disk around its target
-    among its obstacles at the start. ``env`` supplies ``width``, ``height``, ``robot_radius`` and
-    ``goal_radius``."""
+    """The exact shortest path of episode ``index``: from its start to the goal disk around its target among
+    its obstacles at the start. ``env`` supplies ``width``, ``height``, ``robot_radius`` and ``goal_radius``.
+
+    Rectangle worlds: :func:`rsac_rl.planning.visgraph.shortest_path`'s ``PlanResult`` (``length``,
+    ``waypoints``, ``ok``); a polygon field (:func:`~rsac_rl.analysis.field_figures.env_field`):
+    :func:`rsac_rl.planning.polygon_planner.shortest_path`'s ``Plan`` (``length``, ``path`` ``[P, 2]``, ``ok``).
+    """
+    from rsac_rl.analysis.field_figures import env_field, field_at
+
     ep = as_episodes(res)
+    field = env_field(env)
+    if field is not None:
+        from rsac_rl.planning.polygon_planner import shortest_path as polygon_path
+
+        return polygon_path(
+            field_at(field, ep["obstacles_start"][index]),
+            ep["start"][index].double().numpy(),
+            ep["target"][index].double().numpy(),
+            radius=env.robot_radius,
+            clearance=clearance,
+            goal_radius=env.goal_radius,
+        )
     return shortest_path(
         ep["start"][index].tolist(),
         ep["target"][index].tolist(),

@@ -7,6 +7,12 @@ an ``AnchoredSizeBar`` with gid ``"scalebar"``); :func:`field_figure` makes a wh
 :class:`matplotlib.figure.Figure` (no pyplot, so importing this module leaves a notebook's backend
 alone); :func:`plot_field_file` opens a field file, plans the exact shortest path and writes the PNG, and
 its result shows itself in a notebook.
+
+The evaluator's pictures (:mod:`rsac_rl.analysis.figures`) draw an env's polygon field with these helpers:
+:func:`env_field` (the :class:`Field` a :class:`~rsac_rl.envs.FieldEnv` steps, None in rectangle worlds),
+:func:`field_at` (the field with its obstacles where an episode's ``[K, 4]`` bounding boxes put them),
+:func:`draw_field_outlines` (dashed obstacles: where moving ones were at the start) and
+:func:`field_optimum` (the exact shortest path of :mod:`rsac_rl.planning.polygon_planner`).
 """
 
 from __future__ import annotations
@@ -24,10 +30,23 @@ from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
 from rsac_rl.fields import Field, read_field
 
-__all__ = ["FieldPicture", "draw_field_shapes", "draw_scale_bar", "field_figure", "nice_length", "plot_field_file"]
+__all__ = [
+    "FieldPicture",
+    "draw_field_outlines",
+    "draw_field_shapes",
+    "draw_scale_bar",
+    "env_field",
+    "field_at",
+    "field_figure",
+    "field_optimum",
+    "nice_length",
+    "plot_field_file",
+]
 
 OBSTACLE_COLOR = "0.45"
 GROUND_COLOR = "#eef3e2"
+#: Obstacle offsets below this many metres are read as 0 (the env stores its bounding boxes in float32).
+OFFSET_TOL = 1e-3
 
 
 def nice_length(span: float) -> float:
@@ -81,6 +100,59 @@ def draw_field_shapes(ax: Any, field: Field, scale_bar: bool = True, color: str 
     if scale_bar:
         out["scalebar"].append(draw_scale_bar(ax, max(field.width, field.height)))
     return out
+
+
+def env_field(env: Any) -> Field | None:
+    """The polygon :class:`Field` that ``env`` (a :class:`~rsac_rl.envs.FieldEnv`, or anything with
+    ``layout.field`` / a ``field`` attribute) steps; None where it takes the rectangle step (the paper map,
+    random and rectangle layouts), so rectangle worlds keep their own pictures."""
+    own = getattr(env, "field", None)
+    if isinstance(own, Field):
+        return own
+    field = getattr(getattr(env, "layout", None), "field", None)
+    if not isinstance(field, Field):
+        return None
+    from rsac_rl.envs.polygon_geometry import uses_polygons
+
+    return field if uses_polygons(field, float(getattr(env, "robot_radius", 0.0) or 0.0)) else None
+
+
+def field_at(field: Field, obstacles: Any) -> Field:
+    """``field`` with its obstacles where ``obstacles`` ``[K, 4]`` (the env's bounding boxes x, y, w, h in its
+    order: polygons, rectangles, circles) puts them; ``field`` itself when nothing moved (or ``K`` differs)."""
+    from rsac_rl.envs.layouts import field_bounding_boxes
+    from rsac_rl.planning.polygon_expert import translated_field
+
+    base = np.asarray(field_bounding_boxes(field), dtype=np.float64).reshape(-1, 4)
+    boxes = np.asarray(obstacles, dtype=np.float64).reshape(-1, 4)
+    if boxes.shape != base.shape:
+        return field
+    off = boxes[:, :2] - base[:, :2]
+    off[np.abs(off) < OFFSET_TOL] = 0.0
+    return translated_field(field, off)
+
+
+def draw_field_outlines(ax: Any, field: Field, lw: float = 0.8) -> list:
+    """``field``'s obstacles as dashed outlines (gid ``"outline"``); returns the patches."""
+    style = {"fill": False, "ls": "--", "ec": "0.3", "lw": lw, "zorder": 1, "gid": "outline"}
+    patches: list = [Polygon(np.asarray(ring), closed=True, **style) for ring in field.polygons]
+    patches += [Circle((cx, cy), r, **style) for cx, cy, r in field.discs]
+    patches += [Rectangle((x, y), w, h, **style) for x, y, w, h in field.rectangles]
+    for patch in patches:
+        ax.add_patch(patch)
+    return patches
+
+
+def field_optimum(
+    field: Field, start: Sequence[float], target: Sequence[float], radius: float = 0.0, goal_radius: float = 0.0
+) -> Any:
+    """The exact shortest path of a disk robot of ``radius`` from ``start`` to within ``goal_radius`` of
+    ``target`` on ``field`` (:func:`rsac_rl.planning.polygon_planner.shortest_path`, the optimum ``eval.json``
+    reports): a ``Plan`` with ``length`` (inf: none), ``path`` ``[P, 2]`` and ``ok``."""
+    from rsac_rl.planning.polygon_planner import shortest_path
+
+    s, t = (np.asarray(p, dtype=np.float64).reshape(2) for p in (start, target))
+    return shortest_path(field, s, t, radius=radius, goal_radius=goal_radius)
 
 
 def _points(xy: np.ndarray | Sequence[Sequence[float]] | None) -> np.ndarray | None:

@@ -1,7 +1,10 @@
 """Figures: evaluated paths over the obstacles (like the paper's Figs. 7, 8, 10, 11), training curves with
 confidence bands (Figs. 9, 12-16) and performance profiles (rliable's score distributions with their bands).
 
-Every episode is drawn by :func:`draw_episode`; figures are plain :class:`matplotlib.figure.Figure` objects
+Every episode is drawn by :func:`draw_episode`: on the rectangle worlds (the paper map, random and rectangle
+layouts) as grey rectangles, on a polygon field (``field=``, :func:`~rsac_rl.analysis.field_figures.env_field`)
+as that field in metres with a scale bar (:func:`~rsac_rl.analysis.field_figures.draw_field_shapes`) and the
+polygon planner's optimum. Figures are plain :class:`matplotlib.figure.Figure` objects
 (no pyplot, no backend switch), so importing this module leaves a notebook's backend alone.
 """
 
@@ -17,12 +20,15 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from rsac_rl.analysis.episodes import OUTCOME_COLORS, outcome_of
+from rsac_rl.analysis.field_figures import draw_field_outlines, draw_field_shapes, env_field, field_at, field_optimum
+from rsac_rl.fields import Field
 from rsac_rl.planning.visgraph import shortest_path
 
 __all__ = [
     "OUTCOME_COLORS",
     "draw_episode",
     "draw_field",
+    "draw_obstacles",
     "plot_curve_bands",
     "plot_path_grid",
     "plot_paths",
@@ -45,6 +51,32 @@ def draw_outlines(ax: Any, obstacles: Any, lw: float = 1.0) -> None:
         ax.add_patch(Rectangle((x, y), w, h, fill=False, ls="--", ec="0.3", lw=lw, zorder=1))
 
 
+def draw_obstacles(ax: Any, obstacles: Any, width: float, height: float, field: Field | None = None) -> None:
+    """The obstacles ``[K, 4]`` of one moment: grey rectangles (:func:`draw_field`), or on a polygon ``field``
+    that field with its obstacles where these bounding boxes put them (in metres, with a scale bar)."""
+    if field is None:
+        draw_field(ax, obstacles, width, height)
+    else:
+        draw_field_shapes(ax, field_at(field, obstacles))
+
+
+def _background(
+    ax: Any, res: Any, index: int, field: Field, dynamic: bool, radius: float, goal_radius: float, optimum: bool
+) -> None:
+    """:func:`draw_episode`'s background on a polygon ``field``: the field at the episode's end, its start
+    layout dashed (moving obstacles) or the polygon planner's optimum (static, with ``optimum``)."""
+    draw_field_shapes(ax, field_at(field, res["obstacles_end"][index]))
+    at_start = field_at(field, res["obstacles_start"][index])
+    if dynamic:
+        draw_field_outlines(ax, at_start)
+    elif optimum:
+        start, target = res["start"][index].tolist(), res["target"][index].tolist()
+        plan = field_optimum(at_start, start, target, radius=radius, goal_radius=goal_radius)
+        if plan.ok:
+            xy = np.asarray(plan.path)
+            ax.plot(xy[:, 0], xy[:, 1], "--", color="k", lw=1.0, zorder=2, label=f"optimum {plan.length:.1f} m")
+
+
 def draw_episode(
     ax: Any,
     res: Any,
@@ -61,6 +93,7 @@ def draw_episode(
     color: str | None = None,
     label: str | None = None,
     legend: bool = True,
+    field: Field | None = None,
 ) -> None:
     """Episode ``index`` of ``res`` on ``ax`` in the paper's style (Figs. 7, 8, 10, 11): the one episode drawer.
 
@@ -74,9 +107,15 @@ def draw_episode(
     Always: the path ``positions[index, : steps + 1]`` (``color``, default by outcome, see
     :data:`OUTCOME_COLORS`; legend ``label``), the start (green dot) and the target (red star). Several
     episodes share one axes by drawing the first with ``background`` and the rest without.
+
+    ``field``: the polygon field the episode ran on (:func:`~rsac_rl.analysis.field_figures.env_field`); its
+    background is that field in metres with a scale bar (obstacles where the bounding boxes put them) and the
+    optimum is :mod:`rsac_rl.planning.polygon_planner`'s. None: the rectangle world's picture.
     """
     start, target = res["start"][index].tolist(), res["target"][index].tolist()
-    if background:
+    if background and field is not None:
+        _background(ax, res, index, field, dynamic, robot_radius, goal_radius, optimum)
+    elif background:
         draw_field(ax, res["obstacles_end"][index], width, height)
         if dynamic:
             draw_outlines(ax, res["obstacles_start"][index])
@@ -103,8 +142,10 @@ def draw_episodes(
 ) -> None:
     """Episodes ``indices`` of ``res`` over one field with :func:`draw_episode` (the first one's obstacles
     and optimum; paths coloured by outcome, each outcome in the legend once). ``env`` supplies ``width``,
-    ``height``, ``dynamic``, ``robot_radius``, ``goal_radius``."""
+    ``height``, ``dynamic``, ``robot_radius``, ``goal_radius`` (and, on a polygon field, the field:
+    :func:`~rsac_rl.analysis.field_figures.env_field`)."""
     seen: set[str] = set()
+    field = env_field(env)
     for j, i in enumerate(indices):
         o = outcome_of(res, i)
         draw_episode(
@@ -120,6 +161,7 @@ def draw_episodes(
             background=j == 0,
             label=o if o not in seen else None,
             legend=False,
+            field=field,
         )
         seen.add(o)
     if title is not None:
@@ -132,12 +174,16 @@ def plot_paths(rollouts: dict[str, Any], out_dir: str | Path, env: Any, max_path
     """One PNG per target (``out_dir/path_<x>_<y>.png``): up to ``max_paths`` evaluated episodes of
     ``rollouts`` (``{target_key: episode results [N]}``) drawn with :func:`draw_episodes` (dynamic fields:
     obstacles where they were when the first episode ended, its start layout dashed; static: the first
-    episode's exact optimum). ``env`` supplies the field geometry. Returns the written paths."""
+    episode's exact optimum). ``env`` supplies the field geometry; a polygon field is drawn in metres with a
+    scale bar, in a figure of its aspect. Returns the written paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
+    field = env_field(env)
+    aspect = 1.0 if field is None else min(3.0, max(1 / 3, field.height / max(field.width, 1e-9)))
+    size = (5.0, 5.0) if field is None else ((5.5, 5.5 * aspect + 0.6) if aspect <= 1 else (5.5 / aspect + 0.6, 5.5))
     for key, res in rollouts.items():
-        fig = Figure(figsize=(5, 5), dpi=110)
+        fig = Figure(figsize=size, dpi=110)
         ax = fig.add_subplot()
         success = res["success"]
         sr = float(success.float().mean())
@@ -160,10 +206,11 @@ def plot_path_grid(
     robot_radius: float = 0.0,
     suptitle: str | None = None,
     goal_radius: float = 0.0,
+    field: Field | None = None,
 ) -> Path:
     """A grid of episode panels: row ``r`` (labelled ``row_labels[r]``) holds ``(title, res)`` panels drawn
-    with :func:`draw_episode` (episode 0 of ``res``); ``res=None`` draws a panel saying there are no
-    rollouts, a ``None`` panel is left blank. Returns the written PNG path."""
+    with :func:`draw_episode` (episode 0 of ``res``; on the polygon ``field`` if given); ``res=None`` draws a
+    panel saying there are no rollouts, a ``None`` panel is left blank. Returns the written PNG path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     nrows = max(1, len(panels))
@@ -185,7 +232,12 @@ def plot_path_grid(
                 ax.set_yticks([])
                 ax.set_title(title, fontsize=8)
             else:
-                geometry = {"dynamic": dynamic, "robot_radius": robot_radius, "goal_radius": goal_radius}
+                geometry = {
+                    "dynamic": dynamic,
+                    "robot_radius": robot_radius,
+                    "goal_radius": goal_radius,
+                    "field": field,
+                }
                 draw_episode(ax, res, 0, width, height, title=title, **geometry)
         if r < len(row_labels):
             label = textwrap.fill(row_labels[r], 32)

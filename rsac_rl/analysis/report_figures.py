@@ -32,24 +32,27 @@ PROFILE_POINTS = 201
 DEFAULT_GOAL_RADIUS = 5.0
 
 
-def _field(run: Run | None) -> tuple[float, float, float]:
-    """(width, height, robot_radius) of a run's field (the paper's 600 x 600 unless its layout says else)."""
+def _field(run: Run | None) -> tuple[float, float, float, Any]:
+    """(width, height, robot_radius, polygon field or None) of a run's field: the paper's 600 x 600 unless its
+    layout says else; a real field (GeoJSON / YAML with polygons or circles) also gives its
+    :class:`~rsac_rl.fields.Field` (:func:`~rsac_rl.analysis.field_figures.env_field`), drawn in metres."""
     env_cfg = run.config.get("env") if run is not None and run.has_config else None
     if env_cfg is None:
-        return (*paper.FIELD_SIZE, 0.0)
+        return (*paper.FIELD_SIZE, 0.0, None)
     radius = float(env_cfg.get("robot_radius", 0.0) or 0.0)
     layout = env_cfg.get("layout", "paper")
     if layout in ("paper", None):
-        return (*paper.FIELD_SIZE, radius)
+        return (*paper.FIELD_SIZE, radius, None)
     try:
+        from rsac_rl.analysis.field_figures import env_field
         from rsac_rl.configs import env_kwargs
         from rsac_rl.envs import FieldEnv
 
         env = FieldEnv(**{**env_kwargs(env_cfg), "num_envs": 1})
-        return (float(env.width), float(env.height), radius)
+        return (float(env.width), float(env.height), radius, env_field(env))
     except Exception as e:  # the figure falls back to the paper's field size
         log.warning("field size of layout %r unknown (%s): using %s", layout, e, paper.FIELD_SIZE)
-        return (*paper.FIELD_SIZE, radius)
+        return (*paper.FIELD_SIZE, radius, None)
 
 
 def _goal_radius(run: Run | None) -> float:
@@ -99,7 +102,7 @@ def path_figure(section: Section, path: Path) -> Path:
     evaluated = [{t for r in a.runs for t in r.targets} | set(e) for a, e in zip(section.arms, episodes, strict=True)]
     targets = target_order(set().union(*evaluated))
     first = next((run for e in episodes for run, _ in e.values()), section.arms[0].runs[0] if section.arms else None)
-    width, height, radius = _field(first)
+    width, height, radius, field = _field(first)
     panels: list[list[tuple[str, Any] | None]] = []
     for eps, done in zip(episodes, evaluated, strict=True):
         row: list[tuple[str, Any] | None] = []
@@ -119,6 +122,7 @@ def path_figure(section: Section, path: Path) -> Path:
         dynamic=section.dynamic,
         robot_radius=radius,
         goal_radius=_goal_radius(first),
+        field=field,
         suptitle=f"{section.title}: first evaluation episode of each arm{note}",
     )
 

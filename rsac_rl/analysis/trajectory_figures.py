@@ -5,7 +5,8 @@ exact optimum. Paths are drawn by :func:`rsac_rl.analysis.figures.draw_episode`;
 
 ``env`` arguments are anything with the field's geometry (a :class:`~rsac_rl.envs.FieldEnv`): ``width``,
 ``height``, ``robot_radius``, ``goal_radius``, ``dynamic``, ``lidar_rays``, ``lidar_range``,
-``num_headings``.
+``num_headings``. On a polygon field (:func:`~rsac_rl.analysis.field_figures.env_field` of ``env``) the
+field is drawn in metres with a scale bar and the optimum is the polygon planner's.
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ from rsac_rl.analysis.episodes import (
     outcomes,
     target_distance,
 )
-from rsac_rl.analysis.figures import draw_episode, draw_episodes, draw_field, draw_outlines
+from rsac_rl.analysis.field_figures import draw_field_outlines, env_field, field_at
+from rsac_rl.analysis.figures import draw_episode, draw_episodes, draw_obstacles, draw_outlines
 from rsac_rl.evaluation.rollout import episode, episode_lengths, trajectory
 
 __all__ = ["plot_compare_optimum", "plot_episodes", "plot_obstacle_frames", "plot_step_signals"]
@@ -83,6 +85,7 @@ def plot_obstacle_frames(
     pos = trajectory(rec, "position")[index].numpy()
     obs = trajectory(rec, "observation")[index]
     R = int(getattr(env, "lidar_rays", 0))
+    field = env_field(env)
     ncols = max(1, min(int(ncols), len(times)))
     nrows = -(-len(times) // ncols)
     fig = Figure(figsize=(3.0 * ncols, 3.0 * nrows + 0.3), dpi=100, layout="constrained")
@@ -93,8 +96,11 @@ def plot_obstacle_frames(
             ax.axis("off")
             continue
         t = times[k]
-        draw_field(ax, obstacles[t], env.width, env.height)
-        draw_outlines(ax, obstacles[0], lw=0.7)
+        draw_obstacles(ax, obstacles[t], env.width, env.height, field)
+        if field is None:
+            draw_outlines(ax, obstacles[0], lw=0.7)
+        else:
+            draw_field_outlines(ax, field_at(field, obstacles[0]), lw=0.7)
         if rays and R:
             ranges = lidar_of(obs[t], R, env.lidar_range).numpy()
             px, py = pos[t]
@@ -218,6 +224,7 @@ def plot_compare_optimum(
             color=f"C{j}",
             label=f"{name}: {o}, {length:.1f}{ratio}",
             legend=False,
+            field=env_field(env),
         )
     ax.legend(loc="lower right", fontsize=7)
     ax.set_title(f"episode {index} against the exact optimum", fontsize=9)
