@@ -135,3 +135,37 @@ def test_greedy_net_acts_as_the_deterministic_actor_bit_for_bit(tmp_path, algo, 
         with torch.no_grad():  # training moves the actor's weights: GreedyNet follows (shared parameters)
             for p in actor.parameters():
                 p.add_(0.1 * torch.randn_like(p))
+
+
+def test_onnx_policy_on_a_polygon_field(tmp_path):
+    """A policy for a real field (GeoJSON layout): the exported file records the field's size in metres, the
+    numpy observation equals the polygon env's (same size, 37) and the ONNX actions the TorchRL actor's."""
+    from rsac_rl.deploy.export import export_onnx
+    from rsac_rl.deploy.runtime import OnnxPolicy
+
+    layout = str(Path(__file__).resolve().parent.parent / "conf" / "fields" / "f2c_test_parcel.geojson")
+    torch.manual_seed(1)
+    meta = policy_meta(37, "continuous", 8, MODEL, algo="rsac")
+    ckpt = tmp_path / "field.pt"
+    atomic_save(
+        {"policy_meta": meta, "actor": build_policy(meta).state_dict(), "cfg": {"env": {"layout": layout}}}, ckpt
+    )
+    policy = OnnxPolicy(export_onnx(ckpt, tmp_path / "policy.onnx"))
+    env = FieldEnv(layout=layout, num_envs=8, start="random", target="random", seed=3)
+    c = policy.constants
+    assert (c["width"], c["height"], c["obs_dim"]) == (
+        env.width,
+        env.height,
+        env.observation_spec["observation"].shape[-1],
+    )
+    geom = {k: c[k] for k in ("width", "height", "lidar_range", "step_length")}
+    td, prev, R = env.reset(), None, c["lidar_rays"]
+    for _ in range(5):
+        obs = td["observation"].numpy()
+        lidar = obs[:, 5 : 5 + R] * c["lidar_range"]
+        mine = observation(td["position"].numpy(), td["target"].numpy(), lidar, prev, **geom)
+        np.testing.assert_allclose(mine, obs, atol=2e-6)
+        act = policy(obs)
+        assert np.abs(act - _torchrl_actions(ckpt, obs)).max() <= 1e-5
+        td["action"], prev = torch.from_numpy(act), lidar
+        td = env.step(td)["next"]
