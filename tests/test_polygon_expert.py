@@ -18,6 +18,7 @@ from smoke import run_cli
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
+from rsac_rl.data.expert_dataset import collect_expert_data
 from rsac_rl.envs import FieldEnv
 from rsac_rl.evaluation.evaluate import evaluate
 from rsac_rl.evaluation.policies import UniformRandomPolicy
@@ -91,7 +92,7 @@ def test_discrete_expert_reaches_targets() -> None:
 
 
 def test_expert_on_moving_polygon_obstacles_never_collides() -> None:
-    res = _expert_rows(FARMYARD, 8, seed=4, dynamic=True, obstacle_speed=0.3, max_steps=300)
+    res = _expert_rows(FARMYARD, 8, seed=4, dynamic=True, obstacle_speed=0.3, max_steps=200)
     assert not bool(res["collision"].any())
     assert float(res["success"].float().mean()) >= 0.75
 
@@ -117,6 +118,20 @@ class _Idle(TensorDictModuleBase):
         return td
 
 
+class _Wander(TensorDictModuleBase):
+    """Uniform random continuous actions (a stand-in for a learner in DAgger)."""
+
+    in_keys, out_keys = ["position"], ["action"]
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.gen = torch.Generator().manual_seed(3)
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        td.set("action", torch.rand(td.get("position").shape, generator=self.gen) * 2 - 1)
+        return td
+
+
 def test_takeover_by_the_polygon_expert_finishes_stuck_episodes() -> None:
     policy = wear(_Idle(), shield=True, recovery=True, recovery_by="expert")
     kw = dict(layout=str(FARMYARD), max_steps=500, **METRES)
@@ -135,3 +150,26 @@ def test_rsac_eval_expert_on_farmyard_optimum_is_the_polygon_planners(tmp_path: 
     assert math.isfinite(want) and row["optimal_path_length"] == pytest.approx(want, abs=1e-3)
     assert row["success_rate"] == 1.0 and row["collision_rate"] == 0.0
     assert 1.0 <= row["optimality_ratio"] <= 1.03
+
+
+@pytest.mark.parametrize("kind", ["noisy", "headings"])
+def test_expert_kinds_on_a_polygon_field(kind: str) -> None:
+    env_kwargs = dict(layout=str(FARMYARD), max_steps=500, **METRES)
+    expert = EnvBoundExpert(kind, kind_noise=0.5, headings=8)
+    res = evaluate(expert, env_kwargs, targets=["random"], episodes=8, seed=8, keep_rollouts=True)["rollouts"]["random"]
+    assert not bool(res["collision"].any()) and float(res["success"].float().mean()) >= 0.85
+
+
+def test_collect_expert_data_and_dagger_labels_on_a_polygon_field() -> None:
+    kw = dict(layout=str(FARMYARD), start="random", target="random", max_steps=300, **METRES)
+    data = collect_expert_data(kw, frames=16 * 40, num_envs=16, clearance=1.0, noise=0.3, progress=False)
+    assert data.batch_size == torch.Size([16, 40]) and torch.isfinite(data["expert_action"]).all()
+    assert bool(data["next", "success"].any())
+    dagger = collect_expert_data(kw, frames=16 * 20, num_envs=16, progress=False, behaviour=_Wander())
+    env = FieldEnv(num_envs=1, **kw)
+    parts = poly_parts(env)
+    assert parts is not None
+    flat = dagger.reshape(-1)
+    clean = flat["expert_action"][:, None] * env.step_length
+    # the labels of the random policy's states are safe steps along the planner's path
+    assert not moves_blocked(flat["position"], clean, None, parts.tables, parts.geometry, 0.5).any()

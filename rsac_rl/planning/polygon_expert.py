@@ -299,7 +299,8 @@ class PolygonExpert(TensorDictModuleBase):
             self._reset_cache(p.shape[0])
         held = np.asarray([x is not None for x in self._paths], dtype=bool)
         self._age += 1
-        fresh = ~held | new | (self._tgt != t).any(-1) | (self._age >= self.replan_every)
+        first = ~held | new | (self._tgt != t).any(-1)
+        fresh = first | (self._age >= self.replan_every)
         tol = PAD / 2
         for i in np.flatnonzero(~fresh & (np.linalg.norm(p - self._wp, axis=-1) <= tol)).tolist():
             if self._k[i] < len(self._paths[i]) - 1:  # type: ignore[arg-type]
@@ -310,7 +311,7 @@ class PolygonExpert(TensorDictModuleBase):
         off_np = off.double().numpy()
         for i in np.flatnonzero(fresh).tolist():
             self._plan_row(i, p[i], t[i], translated_field(self.plan_field, off_np[i]))
-            self._age[i] = 0
+            self._age[i] = -(i % self.replan_every) if first[i] else 0  # rows' periodic re-plans staggered
 
     # ------------------------------------------------------------------ acting
     def forward(self, td: TensorDictBase) -> TensorDictBase:
