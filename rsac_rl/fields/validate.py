@@ -128,7 +128,9 @@ def check_point(field: Field, xy: Sequence[float], what: str, radius: float = 0.
         radius, clearance: the robot's radius and the extra margin the planner keeps.
 
     Raises:
-        FieldError: naming ``field.name``, the point and why it is not free.
+        FieldError: naming ``field.name``, the point, why it is not free and what to do (:func:`_what_to_do`:
+            the field's extent in metres, ``<what>=random`` for a config key such as ``env.start``, and a free
+            point inside).
     """
     try:
         x, y = (float(v) for v in xy)
@@ -139,13 +141,50 @@ def check_point(field: Field, xy: Sequence[float], what: str, radius: float = 0.
     tol = 1e-9 * max(field.width, field.height, 1.0)
     pt = shapely.Point(x, y)
     if field.shape.distance(pt) > tol:
-        raise fail(field.name, f"{what} {_fmt((x, y))} is outside the field")
+        raise fail(
+            field.name, f"{what} {_fmt((x, y))} is outside the field; {_what_to_do(field, what, radius + clearance)}"
+        )
     if not bool(field.contains(np.array([[x, y]]))[0]):
-        raise fail(field.name, f"{what} {_fmt((x, y))} is inside an obstacle")
+        raise fail(
+            field.name, f"{what} {_fmt((x, y))} is inside an obstacle; {_what_to_do(field, what, radius + clearance)}"
+        )
     grow = float(radius) + float(clearance)
     if grow > 0 and not bool(field.contains(np.array([[x, y]]), grow)[0]):
         where = "an obstacle or the field boundary" if field.contain_body else "an obstacle"
-        raise fail(field.name, f"{what} {_fmt((x, y))} is closer than {grow:g} m (robot radius + clearance) to {where}")
+        raise fail(
+            field.name,
+            f"{what} {_fmt((x, y))} is closer than {grow:g} m (robot radius + clearance) to {where}; "
+            + _what_to_do(field, what, grow),
+        )
+
+
+def _what_to_do(field: Field, what: str, grow: float) -> str:
+    """The hint that ends a bad-point message: the field's extent (local metres, origin at the lower-left
+    corner of its bounding box), random starts and targets where ``what`` is a config key (``env.start``),
+    and a free point inside (:func:`_free_point`), e.g. ``"the field spans x 0 to 90.0 m, y 0 to 80.0 m (local
+    metres): use env.start=random env.target=random, or a free point such as env.start=[4.5,4.0]"``."""
+    extent = f"the field spans x 0 to {field.width:.1f} m, y 0 to {field.height:.1f} m (local metres)"
+    pt = _free_point(field, grow + 1.0, upper_right="target" in what)
+    if "." in what:  # a config key: env.start, env.target
+        prefix = what.rsplit(".", 1)[0]
+        hint = f"{extent}: use {prefix}.start=random {prefix}.target=random"
+        return hint if pt is None else f"{hint}, or a free point such as {what}=[{pt[0]:g},{pt[1]:g}]"
+    return f"{extent}: pick a free point" + ("" if pt is None else f" such as ({pt[0]:g}, {pt[1]:g})")
+
+
+def _free_point(field: Field, grow: float, upper_right: bool, n: int = 24) -> tuple[float, float] | None:
+    """A free point (``grow`` clear of every obstacle and, for a ``contain_body`` field, of the boundary) on an
+    ``n x n`` grid over the field's bounding box, rounded to 0.1 m: the one nearest the lower-left corner (a
+    start, like the default ``(0, 0)``), or the upper-right corner (a target); None where no grid point is free."""
+    xs = np.round(np.linspace(0.0, field.width, n + 2)[1:-1], 1)
+    ys = np.round(np.linspace(0.0, field.height, n + 2)[1:-1], 1)
+    pts = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+    free = pts[np.asarray(field.contains(pts, grow), dtype=bool)]
+    if not len(free):
+        return None
+    corner = np.array([field.width, field.height]) if upper_right else np.zeros(2)
+    x, y = free[np.argmin(np.linalg.norm(free - corner, axis=-1))]
+    return float(x), float(y)
 
 
 def check_reachable(
