@@ -25,7 +25,11 @@ KERNEL = "rsac-rl-test-python"
 #: Each notebook must run within this many seconds here (2 CPU cores); CI budget.
 BUDGET_S = 60.0
 #: The parameter every notebook documents (papermill-style) and its demo default.
-MAIN_PARAMETER = {"explore_trajectories.ipynb": "RUN_DIR", "sweep_results.ipynb": "SWEEP_DIR"}
+MAIN_PARAMETER = {
+    "bring_your_own_field.ipynb": "FIELD",
+    "explore_trajectories.ipynb": "RUN_DIR",
+    "sweep_results.ipynb": "SWEEP_DIR",
+}
 
 
 @pytest.fixture
