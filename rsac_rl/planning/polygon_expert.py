@@ -20,8 +20,8 @@ step), :class:`PolygonExpert` is on real fields, with the path kept between step
   by the offsets its ``obstacles`` key gives), grown by ``obstacle_speed`` more, when its episode starts,
   it leaves its leg, one of its next ``_AHEAD`` legs enters an obstacle where it is now (grown by
   ``robot_radius + obstacle_speed``), or every ``replan_every`` steps (1: every step, the exact rule; one
-  visibility graph per robot and step, see benchmarks/polygon_expert.py). A planned step that would enter
-  an obstacle grown by ``robot_radius + obstacle_speed`` (the shield's test,
+  visibility graph per robot and step, see benchmarks/polygon_expert.py). A planned step that could enter
+  an obstacle moving at up to ``obstacle_speed`` (the shield's test,
   :func:`~rsac_rl.safety.polygon_moves.moves_blocked`) is replaced by the safe fan move closest to it, or
   by standing still (the env never moves an obstacle over a robot).
 
@@ -344,11 +344,15 @@ class PolygonExpert(TensorDictModuleBase):
         td.set("expert_cost_to_go", torch.as_tensor(cost_np, dtype=torch.float32).reshape(lead).to(pos.device))
         return td
 
-    def _blocked(self, pos: torch.Tensor, moves: torch.Tensor, off: torch.Tensor | None, grow: float) -> torch.Tensor:
-        """``[B, M]``: moves ``[B, M, 2]`` entering an obstacle grown by ``grow`` (at offsets ``off``)."""
+    def _blocked(
+        self, pos: torch.Tensor, moves: torch.Tensor, off: torch.Tensor | None, grow: float, speed: float = 0.0
+    ) -> torch.Tensor:
+        """``[B, M]``: moves ``[B, M, 2]`` that can enter an obstacle grown by ``grow`` (at offsets ``off``,
+        moving at most ``speed``)."""
         t, pg = self.parts.tables, self.parts.geometry
         dev = t.planes.device
-        return moves_blocked(pos.to(dev), moves.to(dev), None if off is None else off.to(dev), t, pg, grow).cpu()
+        o = None if off is None else off.to(dev)
+        return moves_blocked(pos.to(dev), moves.to(dev), o, t, pg, grow, speed).cpu()
 
     def _actions(
         self, pos: torch.Tensor, offset: torch.Tensor, off: torch.Tensor | None
@@ -375,21 +379,21 @@ class PolygonExpert(TensorDictModuleBase):
         """The heading of ``heads`` ``[H, 2]`` best aligned with ``offset`` ``[B, 2]`` whose full step enters no
         obstacle (moving: grown by their speed); ``[B]`` int64."""
         steps = (heads * self.step_length).expand(pos.shape[0], -1, -1)
-        grow = self.robot_radius + (self.obstacle_speed if off is not None else 0.0)
-        hit = self._blocked(pos, steps, off, grow)
+        hit = self._blocked(pos, steps, off, self.robot_radius, self.obstacle_speed if off is not None else 0.0)
         score = (heads.unsqueeze(0) * offset.unsqueeze(1)).sum(-1) / offset.norm(dim=-1, keepdim=True).clamp(min=1e-9)
         return torch.where(hit, torch.full_like(score, -10.0), score).argmax(-1)
 
     def _safe(self, pos: torch.Tensor, step: torch.Tensor, off: torch.Tensor) -> torch.Tensor:
-        """Moving obstacles: ``step`` ``[B, 2]``, or where it enters an obstacle grown by their speed the safe
-        fan move closest to it, or no move (always safe)."""
-        grow = self.robot_radius + self.obstacle_speed + 1e-3
-        bad = self._blocked(pos, step[:, None], off, grow)[:, 0]
+        """Moving obstacles: ``step`` ``[B, 2]``, or where it can enter an obstacle moving at their speed
+        (:func:`~rsac_rl.safety.polygon_moves.moves_blocked`) the safe fan move closest to it, or no move
+        (always safe)."""
+        grow, speed = self.robot_radius + 1e-3, self.obstacle_speed
+        bad = self._blocked(pos, step[:, None], off, grow, speed)[:, 0]
         if not bad.any():
             return step
         idx = bad.nonzero().squeeze(-1)
         cand = (self._fan * self.step_length).expand(len(idx), -1, -1)
-        hit = self._blocked(pos[idx], cand, off[idx], grow)
+        hit = self._blocked(pos[idx], cand, off[idx], grow, speed)
         dist = (cand - step[idx, None]).norm(dim=-1).masked_fill(hit, math.inf)
         best = dist.argmin(-1)
         chosen = torch.where(hit.all(-1)[:, None], 0.0, cand[torch.arange(len(idx)), best])

@@ -1,12 +1,14 @@
 """Swept tests of candidate moves on a polygon field, with the env's own collision geometry.
 
 A polygon :class:`~rsac_rl.envs.FieldEnv` steps its robots against convex pieces (``n . x < c + g``, bevelled)
-and exact disks (:mod:`rsac_rl.envs.polygon_geometry`). :func:`moves_blocked` asks the same question the
-env's step asks, for many candidate moves at once and with any growth: does the straight move from ``p``
-enter an obstacle grown by ``grow``, with every obstacle where it is now (its ``offsets``)? With
-``grow = robot_radius + obstacle_speed`` (+ a margin) a move that passes cannot hit an obstacle that moves
-at most ``obstacle_speed`` during the step (in the obstacle's frame the robot sweeps ``p + t (d - v)``,
-within ``t |v| <= speed`` of ``p + t d``; a grown piece contains the piece dilated by the growth).
+and exact disks (:mod:`rsac_rl.envs.polygon_geometry`). :func:`moves_blocked` asks the question the env's
+step asks, for many candidate moves at once: can the straight move ``p + t d`` (``t`` in ``[0, 1]``) enter
+an obstacle, each obstacle starting where it is now (its ``offsets``) and moving at most ``speed`` during
+the step? In the obstacle's frame the robot sweeps ``p + t (d - v)`` with ``|v| <= speed``, which enters
+the piece grown by ``grow`` only if ``p + t d`` enters the piece grown by ``grow + speed * t``: a
+Cyrus-Beck test whose planes move outwards at ``speed`` (disks: a quadratic in ``t``). Unlike a test against
+the obstacles grown by ``grow + speed`` it lets a robot that an obstacle came close to step away from it (a
+full step away outruns an obstacle slower than the robot).
 
 The field's outside is not tested: the env stops a move that would leave the field before the boundary, on
 the same line, so the move it makes is a part of the tested one.
@@ -17,16 +19,18 @@ This module only reads the env (``env._tables.poly``, ``env._cfg.poly``, ``env.l
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import torch
 
 from rsac_rl.envs.polygon_geometry import PolyGeometry, PolyTables
-from rsac_rl.envs.polygon_physics import convex_entry, disk_entry
 from rsac_rl.fields import Field
 
 __all__ = ["PolyParts", "moves_blocked", "obstacle_offsets", "poly_parts"]
 
+#: Plane denominators below this are parallel (as :func:`rsac_rl.envs.polygon_physics.convex_entry`).
+_EPS = 1e-9
 #: Elements of the widest temporary (robots x moves x pieces x planes) per chunk.
 _CHUNK = 1 << 21
 
@@ -55,9 +59,38 @@ def obstacle_offsets(obstacles: torch.Tensor, t: PolyTables) -> torch.Tensor:
     return obstacles[..., :2] - t.base[:, :2].to(obstacles.device, obstacles.dtype)
 
 
+def _convex_hit(px, py, dx, dy, planes: torch.Tensor, grow: float, speed: float) -> torch.Tensor:  # noqa: ANN001
+    """Whether ``p + t d`` (planes ``[..., 1]``) enters for some ``t`` in ``[0, 1]`` the open interior of convex
+    pieces ``[3, ..., Q]`` whose planes sit at ``c + grow + speed * t``: ``[...]`` bool (Cyrus-Beck)."""
+    nx, ny, c = planes.unbind(0)
+    num = (c + grow) - (nx * px + ny * py)
+    den = nx * dx + ny * dy - speed
+    den = torch.where(den.abs() > _EPS, den, 0.0)  # parallel: +-inf by num's sign ("always in" / "never")
+    t = num / den
+    enter = torch.where(den < 0, t, -math.inf).amax(-1).clamp(min=0.0)
+    leave = torch.where(den < 0, math.inf, t).amin(-1).clamp(max=1.0)
+    return enter < leave
+
+
+def _disk_hit(fx, fy, dx, dy, radius: torch.Tensor, speed: float) -> torch.Tensor:  # noqa: ANN001
+    """Whether ``f + t d`` (relative to a disk's centre) enters for some ``t`` in ``[0, 1]`` the open disk of
+    radius ``radius + speed * t`` (all broadcastable): ``|f + t d|^2 < (radius + speed t)^2``."""
+    a = dx * dx + dy * dy - speed * speed
+    b = fx * dx + fy * dy - radius * speed
+    cc = fx * fx + fy * fy - radius * radius
+    disc = b * b - a * cc
+    sq = disc.clamp(min=0.0).sqrt()
+    safe = torch.where(a > 0, a, 1.0)
+    t1, t2 = (-b - sq) / safe, (-b + sq) / safe
+    convex = (a > 0) & (disc > 0) & (t1 < 1) & (t2 > 0)  # the quadratic opens upwards: a root pair in reach
+    end = a + 2 * b + cc < 0  # a <= 0: the minimum over [0, 1] is at an end
+    return (cc < 0) | convex | ((a <= 0) & end)
+
+
 def _blocked_chunk(
-    pos: torch.Tensor, moves: torch.Tensor, off: torch.Tensor, t: PolyTables, pg: PolyGeometry, grow: float
-) -> torch.Tensor:
+    pos: torch.Tensor, moves: torch.Tensor, off: torch.Tensor, t: PolyTables, pg: PolyGeometry, grow: float,
+    speed: float,
+) -> torch.Tensor:  # fmt: skip
     """:func:`moves_blocked` on one chunk of rows (``[n, 2]``, ``[n, M, 2]``, ``[n, K, 2]`` -> ``[n, M]``)."""
     n, m = moves.shape[:2]
     kp = pg.num_polygons
@@ -67,12 +100,12 @@ def _blocked_chunk(
         planes = t.planes.view(3, kp, -1, t.planes.shape[-1])  # [3, Kp, Pk, Q]
         sx = (pos[:, None, 0] - off[:, :kp, 0])[:, None]  # [n, 1, Kp]
         sy = (pos[:, None, 1] - off[:, :kp, 1])[:, None]
-        e = convex_entry(*(v[..., None, None] for v in (sx, sy, dx, dy)), planes, grow)  # [n, M, Kp, Pk]
-        out |= e.isfinite().flatten(2).any(-1)
+        hit = _convex_hit(*(v[..., None, None] for v in (sx, sy, dx, dy)), planes, grow, speed)  # [n, M, Kp, Pk]
+        out |= hit.flatten(2).any(-1)
     if pg.num_circles:
         c = t.circles[:, :2] + off[:, kp:]  # [n, C, 2]
         fx, fy = (pos[:, None, 0] - c[..., 0])[:, None], (pos[:, None, 1] - c[..., 1])[:, None]  # [n, 1, C]
-        out |= disk_entry(fx, fy, dx, dy, t.circles[:, 2] + grow).isfinite().any(-1)
+        out |= _disk_hit(fx, fy, dx, dy, t.circles[:, 2] + grow, speed).any(-1)
     return out
 
 
@@ -83,13 +116,16 @@ def moves_blocked(
     t: PolyTables,
     pg: PolyGeometry,
     grow: float,
+    speed: float = 0.0,
 ) -> torch.Tensor:
-    """Whether each move enters an obstacle grown by ``grow`` (the env's pieces and disks; touching is no hit).
+    """Whether each move can enter an obstacle grown by ``grow`` that moves at most ``speed`` during it (the
+    env's pieces and disks; touching is no hit).
 
     Args:
         pos: ``[N, 2]`` robot positions; moves: ``[N, M, 2]`` displacements (field units).
         offsets: ``[N, K, 2]`` the obstacles' translations now (None: as laid out).
-        t, pg: the field's tables and facts (:func:`poly_parts`); grow: the growth (robot radius and more).
+        t, pg: the field's tables and facts (:func:`poly_parts`); grow: the growth (robot radius and more);
+        speed: how far an obstacle can move during the move (0: static).
 
     Returns:
         ``[N, M]`` bool. A zero move from a point within ``grow`` of an obstacle counts as blocked.
@@ -101,7 +137,7 @@ def moves_blocked(
     per_row = max(1, m * max(t.planes.shape[1], 1) * max(t.planes.shape[-1], 1) + m * max(pg.num_circles, 1))
     step = max(1, _CHUNK // per_row)
     parts = [
-        _blocked_chunk(pos[i : i + step], moves[i : i + step], offsets[i : i + step], t, pg, float(grow))
+        _blocked_chunk(pos[i : i + step], moves[i : i + step], offsets[i : i + step], t, pg, float(grow), float(speed))
         for i in range(0, n, step)
     ]
     return torch.cat(parts, 0) if parts else torch.zeros(0, m, dtype=torch.bool, device=pos.device)

@@ -17,9 +17,11 @@ onto the robot, so this often is safe); such a decision is counted in ``unresolv
 when even that fails the proposal is kept.
 
 On a polygon field (:mod:`rsac_rl.safety.polygon_moves`) the test is the env's own polygon geometry:
-each move against the obstacles' convex pieces and disks where they are now, grown the same way (robot
-radius + obstacle speed + margin); the move is not clipped (the env stops a move that would leave the field
-on the same line, before the boundary), and the same fan, fallbacks and staying put apply.
+each move against the obstacles' convex pieces and disks where they are now, grown by robot radius +
+margin and by ``obstacle_speed * t`` more along the move
+(:func:`~rsac_rl.safety.polygon_moves.moves_blocked`: the same guarantee, and a robot an obstacle came
+close to can still step away from it); the move is not clipped (the env stops a move that would leave the
+field on the same line, before the boundary), and the same fan, fallbacks and staying put apply.
 
 Shape contract: the wrapped policy reads the env's TensorDict ``[N]`` and writes ``action`` (``[N, 2]`` in
 ``[-1, 1]`` or ``[N]`` heading indices); the shield also reads ``position`` ``[N, 2]`` and ``obstacles``
@@ -108,7 +110,9 @@ class SafetyShield(TensorDictModuleBase):
         if self._poly is None:
             return self._unsafe(pos, moves, inflate(obstacles, grow))
         t, pg = self._poly.tables, self._poly.geometry
-        return moves_blocked(pos, moves, obstacle_offsets(obstacles, t), t, pg, grow)
+        base = self.env.robot_radius + _MARGIN  # the rest of grow is obstacle motion: planes that move out
+        speed = max(grow - base, 0.0)
+        return moves_blocked(pos, moves, obstacle_offsets(obstacles, t), t, pg, base, speed)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensordict = self.policy(tensordict)
