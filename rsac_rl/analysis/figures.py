@@ -166,7 +166,9 @@ def draw_episodes(
         seen.add(o)
     if title is not None:
         ax.set_title(title, fontsize=9)
-    if ax.get_legend_handles_labels()[0]:
+    if ax.get_legend_handles_labels()[0] and field is not None:  # below the field: it fills its bounding box
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=4, fontsize=7, frameon=False)
+    elif ax.get_legend_handles_labels()[0]:
         ax.legend(loc="lower right", fontsize=7)
 
 
