@@ -22,7 +22,7 @@ from rsac_rl.data.expert_dataset import collect_expert_data
 from rsac_rl.envs import FieldEnv
 from rsac_rl.evaluation.evaluate import evaluate
 from rsac_rl.evaluation.policies import UniformRandomPolicy
-from rsac_rl.fields import read_field
+from rsac_rl.fields import Field, read_field
 from rsac_rl.fields.generators import generate
 from rsac_rl.planning.expert import EnvBoundExpert, ExpertPolicy, make_expert
 from rsac_rl.planning.polygon_expert import PolygonExpert
@@ -132,11 +132,13 @@ class _Wander(TensorDictModuleBase):
         return td
 
 
-def test_takeover_by_the_polygon_expert_finishes_stuck_episodes() -> None:
+@pytest.mark.parametrize("dynamic", [False, True], ids=["static", "moving"])
+def test_takeover_by_the_polygon_expert_finishes_stuck_episodes(dynamic: bool) -> None:
     policy = wear(_Idle(), shield=True, recovery=True, recovery_by="expert")
-    kw = dict(layout=str(FARMYARD), max_steps=500, **METRES)
-    row = evaluate(policy, kw, targets=["random"], episodes=12, seed=6)["targets"]["random"]
-    assert row["success_rate"] == 1.0 and row["collision_rate"] == 0.0 and row["recoveries"] == 12, row
+    n = 6 if dynamic else 12
+    kw = dict(layout=str(FARMYARD), max_steps=300, dynamic=dynamic, obstacle_speed=0.3, **METRES)
+    row = evaluate(policy, kw, targets=["random"], episodes=n, seed=6)["targets"]["random"]
+    assert row["success_rate"] == 1.0 and row["collision_rate"] == 0.0 and row["recoveries"] == n, row
 
 
 def test_rsac_eval_expert_on_farmyard_optimum_is_the_polygon_planners(tmp_path: Path) -> None:
@@ -173,3 +175,30 @@ def test_collect_expert_data_and_dagger_labels_on_a_polygon_field() -> None:
     clean = flat["expert_action"][:, None] * env.step_length
     # the labels of the random policy's states are safe steps along the planner's path
     assert not moves_blocked(flat["position"], clean, None, parts.tables, parts.geometry, 0.5).any()
+
+
+def test_move_test_is_sound_for_any_obstacle_motion_and_lets_a_robot_step_away() -> None:
+    """Every move moves_blocked passes misses every obstacle moving by any v, |v| <= speed (the env's own
+    relative-motion test, sampled); a robot within speed of a tree can still step straight away from it."""
+    orchard = str(ROOT / "conf" / "fields" / "orchard.geojson")
+    env = FieldEnv(num_envs=1, layout=orchard, start="random", target="random", **METRES)
+    parts = poly_parts(env)
+    assert parts is not None
+    t, pg, speed, r = parts.tables, parts.geometry, 0.6, 0.5
+    gen = torch.Generator().manual_seed(0)
+    pos = torch.rand(4096, 2, generator=gen) * torch.tensor([env.width, env.height])
+    pos = pos[~moves_blocked(pos, torch.zeros(4096, 1, 2), None, t, pg, r)[:, 0]]  # free points
+    moves = (torch.rand(len(pos), 8, 2, generator=gen) * 2 - 1) * env.step_length
+    ok = ~moves_blocked(pos, moves, None, t, pg, r, speed)
+    ang = torch.arange(16) * (2 * math.pi / 16)
+    for v in speed * torch.stack([ang.cos(), ang.sin()], -1):
+        rel = moves - v  # in a circle's frame (it moved by v)
+        assert not (ok & moves_blocked(pos, rel, None, t, pg, r)).any()
+    lone = Field(((0, 0), (20, 0), (20, 20), (0, 20)), discs=((10.0, 10.0, 1.0),), name="lone tree")
+    one = poly_parts(FieldEnv(num_envs=1, layout=lone, start="random", target="random", **METRES))
+    assert one is not None
+    p = torch.tensor([[10.0 + 1.0 + r + 0.3, 10.0]])  # 0.3 from the grown tree: inside its speed band
+    away, toward = torch.tensor([[[1.0, 0.0]]]), torch.tensor([[[-1.0, 0.0]]])
+    assert not moves_blocked(p, away, None, one.tables, one.geometry, r, speed).any()
+    assert moves_blocked(p, toward, None, one.tables, one.geometry, r, speed).all()
+    assert moves_blocked(p, away, None, one.tables, one.geometry, r + speed).all()  # the whole speed pins it
