@@ -3,19 +3,16 @@
 What :class:`~rsac_rl.planning.expert.ExpertPolicy` is on rectangle worlds (it re-plans every robot every
 step), :class:`PolygonExpert` is on real fields, with the path kept between steps:
 
-* **Static obstacles.** A robot's path is planned once, among the obstacles grown by ``robot_radius +
-  clearance + PAD`` (``PAD``: 1 cm, so float32 positions never graze a grown corner or a circle's tangent)
-  and non-convex polygons by ``PAD_REL * robot_radius`` more: the env splits those into convex pieces
-  grown with bevelled corners, which reach up to ``(sqrt(2) - 1) * robot_radius`` beyond the true
-  Minkowski sum at a piece's acute corner (:mod:`rsac_rl.envs.polygon_geometry`; circles, rectangles and
-  convex polygons are one piece each, inside the planner's mitred growth). The path is planned
-  when its episode starts (``steps == 0``), its target changes or no path is held; the robot then steers
-  to the path's next waypoint. A robot off its current leg by more than ``PAD / 2`` (DART noise, a
-  discrete heading, another policy driving: DAgger, the takeover) is reconnected: the farthest remaining
-  waypoint it sees in the same grown free space becomes its next one (never longer than the path through
-  the skipped waypoints, by the triangle inequality); a robot that sees none, or is farther than
-  ``step_length`` from its path, is planned again. Like the rectangle expert, a robot for which no path
-  exists at ``clearance`` (it is already closer) is planned with less margin, down to zero.
+* **Static obstacles.** A robot's path is planned among the obstacles grown by ``robot_radius + clearance
+  + PAD`` (1 cm: float32 positions never graze a grown corner or a circle's tangent), non-convex polygons
+  by ``PAD_REL * robot_radius`` more (the env grows their convex pieces with bevelled corners, up to
+  ``(sqrt(2) - 1) * robot_radius`` beyond the true Minkowski sum at a piece's acute corner; circles,
+  rectangles and convex polygons are one piece each, inside the planner's mitred growth), when its episode
+  starts (``steps == 0``), its target changes or no path is held; it steers to the next waypoint. A robot
+  off its leg by more than ``PAD / 2`` (DART noise, a discrete heading, DAgger, the takeover) heads for the
+  farthest remaining waypoint it sees in the same free space (never longer than through the skipped ones);
+  one that sees none, or is more than ``step_length`` off, is planned again. As in the rectangle expert, no
+  path at ``clearance`` (the robot is already closer) plans with less margin, down to zero.
 * **Moving obstacles.** A robot is planned among the obstacles where they are now (the field translated
   by the offsets its ``obstacles`` key gives), grown by ``obstacle_speed`` more, when its episode starts,
   it leaves its leg, one of its next ``_AHEAD`` legs enters an obstacle where it is now (grown by
@@ -25,9 +22,10 @@ step), :class:`PolygonExpert` is on real fields, with the path kept between step
   :func:`~rsac_rl.safety.polygon_moves.moves_blocked`) is replaced by the safe fan move closest to it, or
   by standing still (the env never moves an obstacle over a robot).
 
-The cached paths are checked, never trusted: a row whose target differs or whose robot is not on the path
-is planned again, so the expert also labels any batch of states (a subset in the takeover, a flattened
-replay batch) correctly. Actions follow :class:`ExpertPolicy`'s conventions (continuous offset / step
+The cached paths are checked, never trusted: a row whose target differs, or whose robot is off its path
+and sees none of its remaining waypoints, is planned again, so any batch of states (a takeover's subset, a
+flattened replay batch) gets collision-free labels; a reconnected label is at most ``2 * step_length``
+longer than the optimum. Actions follow :class:`ExpertPolicy`'s conventions (continuous offset / step
 length, norm <= 1; discrete: the collision-free heading best aligned with the path; DART noise).
 """
 
@@ -38,7 +36,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
-import shapely.ops
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
@@ -192,7 +189,7 @@ class PolygonExpert(TensorDictModuleBase):
             plan = shortest_path(field, p, t, radius=self.robot_radius + m, goal_radius=self.goal_radius)
             if not plan.ok and m == 0.0:
                 free = field.grown(self.robot_radius)
-                q = np.asarray(shapely.ops.nearest_points(free, shapely.Point(p))[0].coords[0])
+                q = np.asarray(shapely.shortest_line(free, shapely.Point(p)).coords[0])
                 plan = shortest_path(field, q, t, radius=self.robot_radius, goal_radius=self.goal_radius)
                 if plan.ok:
                     extra = float(np.linalg.norm(q - p))
