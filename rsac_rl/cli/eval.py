@@ -42,7 +42,9 @@ def _policy(cfg: DictConfig, probe: FieldEnv) -> tuple[Any, str, Any]:
                 f"checkpoint={cfg.checkpoint!r} expects obs_dim {meta['obs_dim']} / action "
                 f"{meta['action']!r}, the env gives {probe.obs_dim} / {probe.action_mode!r}"
             )
-        return policy, cfg.checkpoint, trained_env(ckpt)
+        trained = trained_env(ckpt)
+        _warn_other_field(trained, eval_env_config(cfg).get("layout"))
+        return policy, cfg.checkpoint, trained
     if cfg.policy == "expert":
         from rsac_rl.planning.expert import EnvBoundExpert
 
@@ -56,6 +58,19 @@ def _policy(cfg: DictConfig, probe: FieldEnv) -> tuple[Any, str, Any]:
 
         return UniformRandomPolicy(seed=cfg.seed), "random", None
     raise ConfigError("rsac-eval needs policy=expert, policy=random or checkpoint=PATH")
+
+
+def _warn_other_field(trained: dict[str, Any] | None, layout: Any) -> None:
+    """One warning line when the checkpoint was trained on another ``env.layout`` than the one it is scored on
+    (``rsac-eval`` scores on the env of its own config: a field policy would silently meet the paper map)."""
+    if trained is None or str(trained.get("layout")) == str(layout):
+        return
+    log.warning(
+        "the checkpoint was trained on env.layout=%s and is scored on env.layout=%s (give env.layout=... to "
+        "score it on its own field)",
+        trained.get("layout"),
+        layout,
+    )
 
 
 def _check(cfg: DictConfig) -> None:
