@@ -57,6 +57,11 @@ def test_tiny_run_on_a_shipped_field_plots_the_field(tmp_path):
     assert not [p for p in ax.patches if p.get_gid() is None]  # no bounding-box rectangles of the old picture
     optimum = [ln.get_label() for ln in ax.lines if ln.get_label().startswith("optimum")]
     assert optimum == [f"optimum {row['optimal_path_length']:.1f} m"]
+    # scored without naming its field, the policy meets the paper map: rsac-eval says so in one line
+    p = run_cli("rsac-eval", tmp_path / "eval", f"checkpoint={run / 'checkpoints' / 'last.pt'}", "eval.plots=false")
+    assert p.returncode == 0, p.stderr[-3000:]
+    warned = [ln for ln in (p.stdout + p.stderr).splitlines() if "the checkpoint was trained on env.layout=" in ln]
+    assert len(warned) == 1 and str(PARCEL) in warned[0] and "env.layout=paper" in warned[0]
 
 
 def test_default_start_outside_a_real_field_says_what_to_do(tmp_path):
