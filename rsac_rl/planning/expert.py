@@ -81,6 +81,24 @@ def step_blocked(pos: torch.Tensor, step: torch.Tensor, boxes: torch.Tensor, siz
     return hit | ((end < 0) | (end > size)).any(-1)
 
 
+def check_expert_args(
+    action: str, clearance: float, noise: float, label_noise: float, snap_headings: int | None
+) -> None:
+    """The argument checks every exact-planner expert shares (:class:`ExpertPolicy` and the polygon fields'
+    :class:`~rsac_rl.planning.polygon_expert.PolygonExpert`).
+
+    Raises:
+        ValueError: an unknown action mode, a negative clearance or noise, or ``snap_headings`` with discrete
+            actions or fewer than 2 headings.
+    """
+    if action not in ("continuous", "discrete"):
+        raise ValueError(f"action must be 'continuous' or 'discrete', got {action!r}")
+    if clearance < 0 or noise < 0 or label_noise < 0:
+        raise ValueError(f"clearance, noise and label_noise must be >= 0, got {clearance}, {noise}, {label_noise}")
+    if snap_headings is not None and (action != "continuous" or snap_headings < 2):
+        raise ValueError(f"snap_headings needs a continuous expert and >= 2 headings, got {snap_headings}")
+
+
 class ExpertPolicy(TensorDictModuleBase):
     """Exact-planner expert for :class:`~rsac_rl.envs.FieldEnv`.
 
@@ -126,12 +144,7 @@ class ExpertPolicy(TensorDictModuleBase):
         snap_headings: int | None = None,
     ) -> None:
         super().__init__()
-        if action not in ("continuous", "discrete"):
-            raise ValueError(f"action must be 'continuous' or 'discrete', got {action!r}")
-        if clearance < 0 or noise < 0 or label_noise < 0:
-            raise ValueError(f"clearance, noise and label_noise must be >= 0, got {clearance}, {noise}, {label_noise}")
-        if snap_headings is not None and (action != "continuous" or snap_headings < 2):
-            raise ValueError(f"snap_headings needs a continuous expert and >= 2 headings, got {snap_headings}")
+        check_expert_args(action, clearance, noise, label_noise, snap_headings)
         self.width, self.height = float(width), float(height)
         self.step_length = float(step_length)
         self.goal_radius = float(goal_radius)

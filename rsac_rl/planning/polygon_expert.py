@@ -41,7 +41,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from rsac_rl.fields import MITRE_LIMIT, Field
-from rsac_rl.planning.expert import dart, rotate, unit_headings
+from rsac_rl.planning.expert import check_expert_args, dart, rotate, unit_headings
 from rsac_rl.planning.polygon_planner import field_graph, shortest_path
 from rsac_rl.safety.polygon_moves import PolyParts, moves_blocked, obstacle_offsets, poly_parts
 
@@ -130,12 +130,7 @@ class PolygonExpert(TensorDictModuleBase):
         replan_every: int = 10,
     ) -> None:
         super().__init__()
-        if action not in ("continuous", "discrete"):
-            raise ValueError(f"action must be 'continuous' or 'discrete', got {action!r}")
-        if clearance < 0 or noise < 0 or label_noise < 0:
-            raise ValueError(f"clearance, noise and label_noise must be >= 0, got {clearance}, {noise}, {label_noise}")
-        if snap_headings is not None and (action != "continuous" or snap_headings < 2):
-            raise ValueError(f"snap_headings needs a continuous expert and >= 2 headings, got {snap_headings}")
+        check_expert_args(action, clearance, noise, label_noise, snap_headings)
         self.parts = parts
         self.field = parts.field
         self.step_length, self.goal_radius = float(step_length), float(goal_radius)
