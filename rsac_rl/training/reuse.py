@@ -38,7 +38,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from rsac_rl.evaluation.checkpoint import atomic_write
-from rsac_rl.training.state import STATE_FILE
+from rsac_rl.training.state import RUN_CONTROL_KEYS, STATE_FILE
 
 log = logging.getLogger(__name__)
 
@@ -57,8 +57,6 @@ __all__ = [
 
 FINGERPRINT_FILE = "fingerprint.json"
 REUSED_FILE = "reused.json"
-#: Config keys that tag or steer a run without changing what it computes.
-_RUN_CONTROL_KEYS = ("experiment", "arm", "reuse_runs", "resume")
 #: What a reusing run keeps of its own: Hydra's record of its config and overrides, and its log file.
 _OWN_FILES = (".hydra", "train.log")
 #: Packages whose versions enter the fingerprint (besides torch).
@@ -113,7 +111,7 @@ def run_fingerprint(cfg: DictConfig, drop: tuple[str, ...] = ()) -> dict[str, An
     tags and run-control keys are left out of the config's hash, and so are the dotted keys ``drop``)."""
     container = OmegaConf.to_container(cfg, resolve=True)
     assert isinstance(container, dict)
-    for key in (*_RUN_CONTROL_KEYS, *drop):
+    for key in (*RUN_CONTROL_KEYS, *drop):
         _drop(container, key)
     config = hashlib.sha256(json.dumps(container, sort_keys=True, default=str).encode()).hexdigest()
     packages = {name: metadata.version(name) for name in _PACKAGES}

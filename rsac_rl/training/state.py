@@ -40,11 +40,11 @@ STATE_FILE = "state.pt"
 #: and the command that resumes it: they steer the run (resume, reuse, thread count, how often checkpoints are
 #: written, the logger), tag it (experiment, arm), or only act after training (the final evaluation, eval.*) or
 #: in ``rsac-eval`` (policy, checkpoint). Every other key must be equal, the budget included.
+#: Config keys that tag or steer a run without changing what it computes (also left out of a run's fingerprint,
+#: :mod:`rsac_rl.training.reuse`).
+RUN_CONTROL_KEYS = ("experiment", "arm", "reuse_runs", "resume")
 RESUME_FREE_KEYS = (
-    "resume",
-    "reuse_runs",
-    "experiment",
-    "arm",
+    *RUN_CONTROL_KEYS,
     "threads",
     "checkpoint_interval",
     "eval",
