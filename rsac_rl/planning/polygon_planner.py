@@ -28,7 +28,6 @@ ends at the target.
 
 from __future__ import annotations
 
-import heapq
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -40,6 +39,7 @@ import shapely
 from shapely.geometry.polygon import orient
 
 from rsac_rl.fields.model import CIRCLE_SIDES, MITRE_LIMIT, Field
+from rsac_rl.planning.graph_search import dijkstra
 
 __all__ = ["FieldGraph", "Plan", "field_graph", "shortest_path", "visible"]
 
@@ -224,27 +224,9 @@ def _dijkstra(g: FieldGraph, w_s: np.ndarray, h0: np.ndarray, direct: float) -> 
     """Dijkstra over nodes ``0..V-1``, start ``V`` and goal ``V + 1``: (length, node chain start..goal)."""
     v = len(g.nodes)
     start, goal = v, v + 1
-    dist = [math.inf] * (v + 2)
-    prev = [-1] * (v + 2)
-    done = [False] * (v + 2)
-    dist[start] = 0.0
     h = h0.tolist()
     first = [(c, j) for j, c in enumerate(w_s.tolist()) if c < math.inf] + [(direct, goal)]
-    heap: list[tuple[float, int]] = [(0.0, start)]
-    while heap:
-        du, u = heapq.heappop(heap)
-        if done[u]:
-            continue
-        done[u] = True
-        if u == goal:
-            break
-        out = first if u == start else [*g.adj[u], (h[u], goal)]
-        for c, w in out:
-            nd = du + c
-            if nd < dist[w] and not done[w]:
-                dist[w] = nd
-                prev[w] = u
-                heapq.heappush(heap, (nd, w))
+    dist, prev = dijkstra(v + 2, start, goal, lambda u: first if u == start else [*g.adj[u], (h[u], goal)])
     chain, u = [], goal
     while u != -1 and math.isfinite(dist[goal]):
         chain.append(u)

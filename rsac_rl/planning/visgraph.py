@@ -30,7 +30,6 @@ padded with zero rows.
 
 from __future__ import annotations
 
-import heapq
 import logging
 import math
 from collections.abc import Sequence
@@ -39,6 +38,7 @@ from typing import NamedTuple
 
 import torch
 
+from rsac_rl.planning.graph_search import dijkstra
 from rsac_rl.planning.visibility import Boxes, CornerGraph, corner_graph, end_edges, grow_boxes, tolerance
 
 log = logging.getLogger(__name__)
@@ -236,31 +236,13 @@ def _dijkstra(
         ``dist`` ``[m + 2]`` (shortest distance from the start) and ``prev`` ``[m + 2]`` (predecessor, -1: none).
     """
     m = len(w_sc)
-    start_n, goal_n = m, m + 1
-    dist = [math.inf] * (m + 2)
-    prev = [-1] * (m + 2)
-    done = [False] * (m + 2)
-    dist[start_n] = 0.0
-    heap: list[tuple[float, int]] = [(0.0, start_n)]
-    while heap:
-        du, u = heapq.heappop(heap)
-        if done[u]:
-            continue
-        done[u] = True
-        if u == goal_n:
-            break
-        if u == start_n:
-            out = [(w_sc[j], j) for j in range(m)]
-            out.append((direct, goal_n))
-        else:
-            out = [(w_cc[u][j], j) for j in range(m)]
-            out.append((h0[u], goal_n))
-        for w, v in out:
-            if w < math.inf and not done[v] and du + w < dist[v]:
-                dist[v] = du + w
-                prev[v] = u
-                heapq.heappush(heap, (dist[v], v))
-    return dist, prev
+
+    def out_edges(u: int) -> list[tuple[float, int]]:
+        if u == m:  # the start
+            return [*((w_sc[j], j) for j in range(m)), (direct, m + 1)]
+        return [*((w_cc[u][j], j) for j in range(m)), (h0[u], m + 1)]
+
+    return dijkstra(m + 2, m, m + 1, out_edges)
 
 
 def shortest_path(
