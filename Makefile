@@ -5,10 +5,10 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 ARGS   ?=
 
-.PHONY: help install train test test-slow lint format bench sweep ablation paper notebooks clean
+.PHONY: help install train test test-slow test-ray lint format docs bench results-index sweep ablation paper notebooks clean
 
 help:
-	@echo "make train | test | test-slow | lint | format | bench | sweep | ablation | paper | notebooks | clean"
+	@echo "make train | test | test-slow | test-ray | lint | format | docs | bench | results-index | sweep | ablation | paper | notebooks | clean"
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -42,13 +42,29 @@ format: $(STAMP)
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
+# the documentation site into site/ (generated pages: docs/hooks/gen_pages.py); `$(BIN)/mkdocs serve` shows it
+docs: $(STAMP)
+	$(BIN)/pip install --quiet -e '.[docs]'
+	$(BIN)/mkdocs build --strict
+
+# the Ray launcher's test (the ray extra is in no other target: it is large and pins cloudpickle)
+test-ray: $(STAMP)
+	$(BIN)/pip install --quiet -e '.[ray]'
+	OMP_NUM_THREADS=1 $(BIN)/pytest -q tests/test_launchers.py -k ray $(ARGS)
+
+# benchmarks/results/INDEX.md: every result file with its command, commit, date and machine
+results-index: $(STAMP)
+	$(BIN)/python benchmarks/results_index.py
+
 bench: $(STAMP)
 	@mkdir -p benchmarks/results
 	@for b in benchmarks/*.py; do \
 	  grep -q '__main__' $$b || continue; \
+	  [ $$b = benchmarks/results_index.py ] && continue; \
 	  name=$$(basename $$b .py); out=benchmarks/results/$${name}_$$(git rev-parse --short HEAD).json; \
 	  echo "== $$b -> $$out"; $(BIN)/python $$b > $$out && cat $$out; \
 	done
+	$(BIN)/python benchmarks/results_index.py
 
 # the paper's grids (Tables 3-7), then issue 15's (expert quality; the ablation with the 8-heading expert, among
 # moving obstacles, without expert experience at 40k frames and for random start/target pairs), 5 seeds each:
@@ -98,4 +114,4 @@ notebooks: $(STAMP)
 	$(BIN)/pip install --quiet jupyterlab && $(BIN)/jupyter lab notebooks/
 
 clean:
-	rm -rf outputs multirun .pytest_cache .ruff_cache
+	rm -rf outputs multirun site .pytest_cache .ruff_cache
