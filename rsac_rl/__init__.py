@@ -6,7 +6,7 @@ Importing the package registers the gymnasium environment ``rsac_rl/AgriField-v0
 
 import gymnasium as _gym
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 if "rsac_rl/AgriField-v0" not in _gym.registry:
     _gym.register(
