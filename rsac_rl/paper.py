@@ -1,4 +1,5 @@
-"""The seed paper's numbers (``reference/paper.md``, Tables 1-7), shipped with the package.
+"""The seed paper's numbers (Tables 1-7), shipped with the package. The paper: *The Intelligent Path Planning
+System of Agricultural Robot via Reinforcement Learning* (MDPI, 2022; not in this repository).
 
 These are data, not results of this project: the report prints them beside our measurements.
 """

@@ -1,6 +1,7 @@
 """Residual-like (D2RL-style) MLP of the R-SAC paper and a dueling Q-network built on it.
 
-Paper reference: ``reference/paper.md`` §3.1, Fig. 3 ("The residual-like network used in reinforcement
+Paper reference: *The Intelligent Path Planning System of Agricultural Robot via Reinforcement Learning*
+(MDPI, 2022; not in this repository) §3.1, Fig. 3 ("The residual-like network used in reinforcement
 learning"): *"it adds the state input to the output of each layer as a joint input to the next layer of the
 network"*. Every hidden layer after the first therefore sees ``[h_{k-1}, x]`` (a dense skip connection from
 the raw input, as in D2RL, Sinha et al. 2020), which keeps the input information and an identity-like
