@@ -32,6 +32,7 @@ test: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/pytest -q -m "not slow" -n 2 --dist loadgroup $(ARGS)
 
 test-slow: $(STAMP)
+	$(BIN)/pip install --quiet -e '.[docs]'  # tests/test_docs.py builds the site
 	$(BIN)/pytest -q -m slow $(ARGS)
 
 lint: $(STAMP)
