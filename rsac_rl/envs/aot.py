@@ -20,6 +20,7 @@ from typing import Any
 
 import torch
 
+from rsac_rl.envs.polygon_dense import dense_tables
 from rsac_rl.envs.step import COMPILE_OPTIONS, OUTPUT_KEYS, STATE_KEYS, StepConfig, StepTables, env_step
 
 log = logging.getLogger(__name__)
@@ -39,12 +40,12 @@ def package_path(name: str, key: tuple, tables: StepTables, sources: Iterable[st
     (baked into the package) and, besides the step's own modules, the modules named in ``sources``."""
     from torch._inductor.runtime.cache_dir_utils import cache_dir
 
-    from rsac_rl.envs import geometry, physics, polygon_geometry, polygon_physics, reward, step
+    from rsac_rl.envs import geometry, physics, polygon_dense, polygon_geometry, polygon_physics, reward, step
 
     h = hashlib.sha256(f"{key!r} {torch.__version__}".encode())
     for t in (*tables.rays, tables.field, tables.headings, *(tables.poly or ())):
         h.update(t.cpu().numpy().tobytes() if isinstance(t, torch.Tensor) else repr(t).encode())
-    mods = (geometry, physics, polygon_geometry, polygon_physics, reward, step, sys.modules[__name__])
+    mods = (geometry, physics, polygon_dense, polygon_geometry, polygon_physics, reward, step, sys.modules[__name__])
     for mod in (*mods, *(sys.modules[m] for m in sources)):
         h.update(Path(mod.__file__ or "").read_bytes())
     return Path(cache_dir()) / "rsac_rl_aoti" / f"{name}_{h.hexdigest()[:24]}.pt2"
@@ -118,6 +119,9 @@ def batched_step(
     ``theta`` (examples), with ``env_step``'s signature; the same numbers as ``torch.compile(env_step,
     options=COMPILE_OPTIONS)``, without dynamo's per-call entry and guards."""
     args = (*(state[k] for k in STATE_KEYS), action, *(() if theta is None else (theta,)))
+    if cfg.poly is not None and tables.poly is not None and tables.dense is None and action.device.type == "cpu":
+        # the CPU step's grid-culled, unpadded lists (derived from tables.poly and cfg: the path's hash holds)
+        tables = tables._replace(dense=dense_tables(tables.poly, cfg.geometry, cfg.poly))
     shapes = tuple((tuple(a.shape), a.dtype) for a in args)
     # a polygon field's step has its own options (in the key: the package's path does not hash options)
     options = COMPILE_OPTIONS if cfg.poly is None else POLY_COMPILE_OPTIONS

@@ -16,7 +16,9 @@ Differences from the rectangle step, all forced by the geometry:
   fields it reads the boxes grown by the radius).
 
 Every function here is branch-free tensor math on ``N`` robots (compiles in one graph); eager on the CPU the
-heavy parts run on the near pairs only (:mod:`rsac_rl.envs.polygon_near`, the same numbers).
+heavy parts run on the near pairs only (:mod:`rsac_rl.envs.polygon_near`, the same numbers), and given the
+compiled step's tables (``dense``) on grid-culled and unpadded lists (:mod:`rsac_rl.envs.polygon_dense`,
+the same numbers).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import torch
 
 from rsac_rl.envs.geometry import segment_goal_time
 from rsac_rl.envs.physics import _Geometry
+from rsac_rl.envs.polygon_dense import DenseTables, dense_lidar, dense_obstacle_hit, dense_out_entry
 from rsac_rl.envs.polygon_geometry import PolyGeometry, PolyTables
 from rsac_rl.envs.polygon_near import near_lidar, near_obstacle_hits, near_piece_entry
 
@@ -104,6 +107,14 @@ def _obstacle_hits(sx, sy, rx, ry, t: PolyTables, pg: PolyGeometry, grow: float)
     return parts[0] if len(parts) == 1 else torch.cat(parts, 1) if parts else sx.new_zeros(n, 0)
 
 
+def _first_hit(sx, sy, rx, ry, t: PolyTables, pg: PolyGeometry, grow: float, dense: DenseTables | None) -> torch.Tensor:  # noqa: ANN001
+    """The first entry time ``[N]`` over all obstacles (:func:`_obstacle_hits`' arguments; ``dense``: the
+    compiled step's tables, :func:`rsac_rl.envs.polygon_dense.dense_obstacle_hit`)."""
+    if dense is not None and not _eager_cpu(sx):
+        return dense_obstacle_hit(sx, sy, rx, ry, t, dense, pg, grow)
+    return _obstacle_hits(sx, sy, rx, ry, t, pg, grow).amin(-1)
+
+
 def _move(
     p0: torch.Tensor, target: torch.Tensor, xywh: torch.Tensor, theta: torch.Tensor, t: PolyTables, g: _Geometry
 ) -> torch.Tensor:
@@ -142,15 +153,23 @@ def _edge_hits(edges, px, py, inv: torch.Tensor, rays: torch.Tensor, off=None) -
 
 
 def poly_lidar(
-    pos: torch.Tensor, offsets: torch.Tensor | None, t: PolyTables, pg: PolyGeometry, rng: float
+    pos: torch.Tensor,
+    offsets: torch.Tensor | None,
+    t: PolyTables,
+    pg: PolyGeometry,
+    rng: float,
+    dense: DenseTables | None = None,
 ) -> torch.Tensor:
     """Lidar ``[N, R]``: distance along each ray to the first front-facing edge or circle, capped at ``rng``.
 
     Args:
         pos: ``[N, 2]``; offsets: ``[N, K, 2]`` obstacle offsets (None: at their laid-out places).
+        dense: the compiled step's tables (None: every edge, densely).
     """
     if _eager_cpu(pos):
         return near_lidar(pos, offsets, t, pg, rng)
+    if dense is not None:
+        return dense_lidar(pos, offsets, t, dense, pg, rng)
     px, py = pos[:, :1], pos[:, 1:]
     best = _edge_hits(t.wall_edges.unbind(-1), px, py, t.wall_inv, t.rays).amin(1)  # [N, R]
     if pg.num_polygons:  # per obstacle [N, Kp, Emax], its offset broadcast over its edges
@@ -178,11 +197,15 @@ def poly_physics_step(
     t: PolyTables,
     g: _Geometry,
     pg: PolyGeometry,
+    dense: DenseTables | None = None,
 ) -> tuple[torch.Tensor, ...]:
     """:func:`rsac_rl.envs.physics.physics_step` for a polygon field (same arguments and returns, with the
-    field's tables ``t`` and facts ``pg``; ``xywh`` ``[N, K, 4]`` are the obstacles' bounding boxes)."""
+    field's tables ``t`` and facts ``pg``; ``xywh`` ``[N, K, 4]`` are the obstacles' bounding boxes; ``dense``:
+    the compiled step's tables, :func:`rsac_rl.envs.polygon_dense.dense_tables`, None: every piece densely)."""
     if _eager_cpu(p0):
         t_out = near_piece_entry(p0, disp, t.out_planes, t.out_box, pg.wall_growth)
+    elif dense is not None:
+        t_out = dense_out_entry(p0, disp, dense, pg.wall_growth)
     else:
         ox, oy, odx, ody = (v[:, None, None] for v in (*p0.unbind(-1), *disp.unbind(-1)))
         t_out = convex_entry(ox, oy, odx, ody, t.out_planes, pg.wall_growth).amin(-1)  # [N]
@@ -195,12 +218,12 @@ def poly_physics_step(
     if K and theta is not None:
         v = _move(p0, target, xywh, theta, t, g)
         offsets = xywh[..., :2] - t.base[:, :2]
-        t_hit = _obstacle_hits(px - offsets[..., 0], py - offsets[..., 1], dx - v[..., 0], dy - v[..., 1], t, pg,
-                               g.robot_radius).amin(-1)  # fmt: skip
+        t_hit = _first_hit(px - offsets[..., 0], py - offsets[..., 1], dx - v[..., 0], dy - v[..., 1], t, pg,
+                           g.robot_radius, dense)  # fmt: skip
         offsets = offsets + v
         xywh = torch.cat([xywh[..., :2] + v, xywh[..., 2:]], -1)
     elif K:
-        t_hit = _obstacle_hits(px, py, dx, dy, t, pg, g.robot_radius).amin(-1)
+        t_hit = _first_hit(px, py, dx, dy, t, pg, g.robot_radius, dense)
     else:
         t_hit = torch.full_like(t_out, math.inf)
     t_goal = segment_goal_time(p0, d, target, g.goal_radius)
@@ -211,7 +234,7 @@ def poly_physics_step(
     step_len = (new_pos - p0).norm(dim=-1)
     dist = (target - new_pos).norm(dim=-1)
     if t.rays.shape[0]:
-        lidar = poly_lidar(new_pos, offsets, t, pg, g.lidar_range)
+        lidar = poly_lidar(new_pos, offsets, t, pg, g.lidar_range, dense)
     else:
         lidar = new_pos.new_zeros(new_pos.shape[0], 0)
     return new_pos, xywh, step_len, success, collision, left, dist, lidar

@@ -24,6 +24,7 @@ import torch
 
 from rsac_rl.envs.geometry import RayTable
 from rsac_rl.envs.physics import _Geometry, displacement, observation, physics_step
+from rsac_rl.envs.polygon_dense import DenseTables
 from rsac_rl.envs.polygon_geometry import PolyGeometry, PolyTables
 from rsac_rl.envs.polygon_physics import poly_physics_step
 from rsac_rl.envs.reward import RewardConfig, step_reward
@@ -74,12 +75,15 @@ class StepConfig:
 class StepTables(NamedTuple):
     """Constant tensors of :func:`env_step`: the lidar's rays, ``field`` ``[2]`` (width, height) and the
     discrete actions' unit vectors ``headings`` ``[H, 2]``; ``poly``: a polygon field's pieces, edges and
-    circles (None for rectangle fields)."""
+    circles (None for rectangle fields); ``dense``: a polygon field's tables for the compiled CPU step
+    (:mod:`rsac_rl.envs.polygon_dense`; set by :func:`rsac_rl.envs.aot.batched_step`, None: the dense forms
+    of :mod:`rsac_rl.envs.polygon_physics`)."""
 
     rays: RayTable
     field: torch.Tensor
     headings: torch.Tensor
     poly: PolyTables | None = None
+    dense: DenseTables | None = None
 
 
 def env_step(
@@ -106,7 +110,8 @@ def env_step(
     disp = displacement(action, p0.shape[0], g.step_length, headings)
     theta = theta if cfg.moving else None
     if cfg.poly is not None and tables.poly is not None:
-        phys = poly_physics_step(p0, disp, state["obstacles"], state["target"], theta, tables.poly, g, cfg.poly)
+        xywh, target = state["obstacles"], state["target"]
+        phys = poly_physics_step(p0, disp, xywh, target, theta, tables.poly, g, cfg.poly, tables.dense)
     else:
         phys = physics_step(p0, disp, state["obstacles"], state["target"], theta, tables.rays, tables.field, g)
     new_pos, new_xywh, step_len, success, collision, left, dist, lidar = phys
