@@ -6,9 +6,10 @@
   figure is the median of ``--windows`` windows; ``ratio`` = median(now) / median(before) (target >= 0.9);
 - ``polygon``: a 300 x 200 m non-convex field (12-vertex boundary) with 8 polygon obstacles of 8 edges
   each (64 obstacle edges + 12 boundary edges), 4,096 moving robots (robot radius 0.5 m, step 2 m, lidar
-  16 rays x 30 m): eager (target >= 0.3 M robot-steps/s) and compiled (``compile=True``: an AOTInductor
-  package, built once; target >= 1 M), alternated in one process, and the compiled step without lidar
-  (what bounds it).
+  16 rays x 30 m): eager (near pairs, :mod:`rsac_rl.envs.polygon_near`; target >= 0.3 M robot-steps/s) and
+  compiled (``compile=True``: an AOTInductor package, built once, of the grid-culled dense forms of
+  :mod:`rsac_rl.envs.polygon_dense`; target >= 1 M), alternated in one process, and the compiled step
+  without lidar (what bounds it).
 
     python benchmarks/polygon_env_throughput.py [--before /tmp/before] [--rounds 5] [--windows 9]
 
