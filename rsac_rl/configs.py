@@ -82,8 +82,13 @@ class RandomLayoutConfig:
     num_obstacles: int = num(lo=0)
     min_size: float = num(lo=0)
     max_size: float = num(lo=0)
-    #: ``envs.generators.GENERATORS`` (kept literal so the schema imports no torch; a test checks they agree)
-    generator: str = choice("rects", "rects", "touching", "overlapping", "compound")
+    #: ``envs.generators.GENERATORS`` then ``fields.generators.FIELD_GENERATORS`` (kept literal so the schema
+    #: imports no torch; a test checks they agree)
+    generator: str = choice(
+        "rects", "rects", "touching", "overlapping", "compound", "polygons", "orchard", "farmyard", "fields"
+    )
+    field_slots: int = num(16, lo=0)  # real-field generators: fields stepped at once (robots split evenly)
+    slot_lifetime: int = num(0, lo=0, lo_incl=True)  # steps before a slot's field is replaced (0: max_steps)
 
 
 @dataclass

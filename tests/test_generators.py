@@ -16,6 +16,7 @@ from rsac_rl.configs import RandomLayoutConfig
 from rsac_rl.envs import GENERATORS, FieldEnv, RandomLayoutSpec, random_layout
 from rsac_rl.envs.generators import generate, l_shape, u_shape
 from rsac_rl.evaluation.evaluate import evaluate
+from rsac_rl.fields.generators import FIELD_GENERATORS
 from rsac_rl.planning import plan_batch, shortest_path
 from rsac_rl.planning.expert import EnvBoundExpert
 
@@ -206,7 +207,7 @@ def test_keep_free_points_stay_free(gen):
 
 def test_schema_choices_and_unknown_name(tmp_path):
     f = next(f for f in dataclasses.fields(RandomLayoutConfig) if f.name == "generator")
-    assert f.metadata["choices"] == GENERATORS and f.default == "rects"
+    assert f.metadata["choices"] == GENERATORS + FIELD_GENERATORS and f.default == "rects"
     with pytest.raises(ValueError, match="generator must be one of rects, touching"):
         RandomLayoutSpec(generator="nope")
     p = run_cli("rsac-train", tmp_path / "r", "env.random_layout.generator=nope")

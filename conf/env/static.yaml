@@ -24,7 +24,9 @@ random_layout:           # how layout=random draws a field
   num_obstacles: 8
   min_size: 30.0
   max_size: 120.0
-  generator: rects       # rects (training: independent, may overlap) | touching | overlapping | compound (L/U)
+  generator: rects       # rects (training: independent, may overlap) | touching | overlapping | compound (L/U) | real fields: polygons | orchard | farmyard | fields (the three in turn)
+  field_slots: 16        # real fields: this many fields at once, the robots split evenly among them
+  slot_lifetime: 0       # real fields: a field is replaced when all its robots finish an episode, or after this many steps (0: max_steps; its robots are then truncated)
 reward:                  # Section 3.3 magnitudes (see rsac_rl/envs/field_env.py)
   progress: 1.0          # x (previous distance - distance) / step_length
   closer: 0.0            # added when the robot got closer than at the previous step

@@ -35,6 +35,7 @@ from rsac_rl.envs.reward import RewardConfig
 from rsac_rl.envs.sampling import LayoutCache
 from rsac_rl.envs.specs import field_specs
 from rsac_rl.envs.step import COMPILE_OPTIONS, STATE_KEYS, StepConfig, StepTables, env_step
+from rsac_rl.fields.generators import FIELD_GENERATORS
 from rsac_rl.threads import configure_torch_threads
 
 log = logging.getLogger(__name__)
@@ -45,12 +46,26 @@ _POOL_MIN = 64
 _RESET_KEYS = (*STATE_KEYS[:-2], "observation", "done", "terminated", "truncated")
 
 
+def _generated_fields(kwargs: Mapping[str, Any]) -> bool:
+    """Whether ``FieldEnv(**kwargs)`` draws generated real fields (``layout="random"`` with a real-field
+    ``random_layout.generator``: :class:`~rsac_rl.envs.field_slots.GeneratedFieldEnv`)."""
+    if kwargs.get("layout") != "random":
+        return False
+    spec = kwargs.get("random_layout")
+    gen = getattr(spec, "generator", None) if isinstance(spec, RandomLayoutSpec) else (spec or {}).get("generator")
+    return gen in FIELD_GENERATORS
+
+
 class _FieldEnvMeta(type(EnvBase)):  # type: ignore[misc]
     """TorchRL's env metaclass takes a ``compile=`` keyword for itself (it compiles the whole
     ``step_and_maybe_reset``, graph breaks included); ``FieldEnv``'s ``compile`` compiles its pure step
     instead, so it is taken out before TorchRL sees it (a dict still goes to TorchRL)."""
 
     def __call__(cls, *args: Any, **kwargs: Any) -> Any:
+        if cls is FieldEnv and not args and _generated_fields(kwargs):  # a real field per episode
+            from rsac_rl.envs.field_slots import GeneratedFieldEnv
+
+            cls = GeneratedFieldEnv
         compile = kwargs.pop("compile", False)
         if isinstance(compile, dict):
             kwargs["compile"] = compile
@@ -378,6 +393,18 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
     def _set_seed(self, seed: int | None) -> None:
         self.rng.manual_seed(0 if seed is None else int(seed))
         self._pool.clear()
+
+    def rollout_state(self) -> dict[str, Any]:
+        """Where every robot is mid-episode (state tensors, generator, drawn episodes): what a resumed run
+        needs to continue bit for bit (:mod:`rsac_rl.training.rollout_state`)."""
+        return {"env": {k: v.clone() for k, v in self._s.items()}, "env_rng": self.rng.get_state(),
+                "pool": self._pool.state()}  # fmt: skip
+
+    def load_rollout_state(self, saved: Mapping[str, Any]) -> None:
+        """Put back what :meth:`rollout_state` returned."""
+        self._s = {k: v.clone() for k, v in saved["env"].items()}
+        self.rng.set_state(saved["env_rng"])
+        self._pool.load_state(saved["pool"])
 
     # ------------------------------------------------------------------ conveniences
     def heading_vectors(self) -> torch.Tensor:

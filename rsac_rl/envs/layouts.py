@@ -24,6 +24,7 @@ import yaml
 from rsac_rl import paper
 from rsac_rl.envs.generators import GENERATORS, generate
 from rsac_rl.fields import Field, field_from_layout, read_field
+from rsac_rl.fields.generators import FIELD_GENERATORS, generated_field, parse_generated
 
 #: YAML keys that make a layout a real field (read by :func:`rsac_rl.fields.field_from_layout`).
 FIELD_KEYS = ("boundary", "polygons", "circles", "contain_body", "name")
@@ -146,7 +147,10 @@ class RandomLayoutSpec:
         keep_free: points (e.g. a fixed start or target) no obstacle may cover, with ``free_margin`` around.
         generator: how the rectangles are placed, one of :data:`~rsac_rl.envs.generators.GENERATORS`:
             ``rects`` (the training generator: independent, may overlap), ``touching``, ``overlapping``,
-            ``compound`` (see :mod:`rsac_rl.envs.generators`).
+            ``compound`` (see :mod:`rsac_rl.envs.generators`); a real-field generator
+            (:data:`~rsac_rl.fields.generators.FIELD_GENERATORS`) is drawn by
+            :class:`~rsac_rl.envs.field_slots.GeneratedFieldEnv`, not here.
+        field_slots, slot_lifetime: real-field generators only (:class:`~rsac_rl.envs.field_slots.GeneratedFieldEnv`).
     """
 
     width: float = 600.0
@@ -157,12 +161,13 @@ class RandomLayoutSpec:
     keep_free: tuple[tuple[float, float], ...] = field(default_factory=tuple)
     free_margin: float = 10.0
     generator: str = "rects"
+    field_slots: int = 16
+    slot_lifetime: int = 0
 
     def __post_init__(self) -> None:
-        if self.generator not in GENERATORS:
-            raise ValueError(
-                f"env.random_layout.generator must be one of {', '.join(GENERATORS)}, got {self.generator!r}"
-            )
+        if self.generator not in GENERATORS + FIELD_GENERATORS:
+            names = ", ".join(GENERATORS + FIELD_GENERATORS)
+            raise ValueError(f"env.random_layout.generator must be one of {names}, got {self.generator!r}")
         if self.num_obstacles < 0:
             raise ValueError(f"env.random_layout.num_obstacles must be >= 0, got {self.num_obstacles}")
         if not 0 < self.min_size <= self.max_size:
@@ -200,14 +205,18 @@ def random_layout(seed: int, spec: RandomLayoutSpec = RandomLayoutSpec()) -> Lay
 
 
 def load_layout(spec: str | Path | Layout | Field | None) -> Layout:
-    """``"paper"`` (or None), a :class:`Layout`, a :class:`~rsac_rl.fields.Field`, or the path of a YAML,
-    GeoJSON (``.geojson`` / ``.json``), shapefile or GeoPackage file."""
+    """``"paper"`` (or None), a :class:`Layout`, a :class:`~rsac_rl.fields.Field`, a generated field's name
+    ``"KIND:SEED"`` (``polygons``, ``orchard``, ``farmyard``: :func:`rsac_rl.fields.generators.generated_field`)
+    or the path of a YAML, GeoJSON (``.geojson`` / ``.json``), shapefile or GeoPackage file."""
     if spec is None or isinstance(spec, str) and spec == "paper":
         return paper_layout()
     if isinstance(spec, Layout):
         return spec
     if isinstance(spec, Field):
         return layout_from_field(spec)
+    named = parse_generated(spec)
+    if named is not None:  # "orchard:12": a generated real field
+        return layout_from_field(generated_field(*named))
     if isinstance(spec, str | Path):
         if Path(spec).suffix.lower() in (".yaml", ".yml", ""):
             return layout_from_yaml(spec)

@@ -3,6 +3,7 @@ and the free starts and targets of new episodes (the step itself: :mod:`rsac_rl.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from typing import TYPE_CHECKING
 
 import torch
@@ -16,6 +17,11 @@ if TYPE_CHECKING:
 
 __all__ = ["check_poly_point", "polygon_parts", "sample_poly_points"]
 
+#: Polygon tables built, by (field, rays, step length, speed, radius, moving, device): the same field in many
+#: envs (generated-field slots, evaluations, probes) is decomposed once; the tables are never written.
+_TABLES: OrderedDict[tuple, tuple[PolyTables, PolyGeometry]] = OrderedDict()
+_TABLES_KEPT = 512
+
 #: Candidates per point and round of the rejection sampling (one: most points are free, and each test is
 #: a few hundred plane tests), and rounds before giving up.
 _CANDIDATES, _ROUNDS = 1, 2000
@@ -28,8 +34,17 @@ def polygon_parts(env: FieldEnv) -> tuple[PolyTables | None, PolyGeometry | None
     if not uses_polygons(field, env.robot_radius):
         return None, None
     assert field is not None
-    t, g = poly_tables(field, env._ray_dirs.cpu(), env.step_length, env.obstacle_speed, env.robot_radius, env.dynamic)
-    return PolyTables(*(x.to(env.device) for x in t)), g
+    key = (field, tuple(env._ray_dirs.cpu().flatten().tolist()), env.step_length, env.obstacle_speed,
+           env.robot_radius, env.dynamic, str(env.device))  # fmt: skip
+    hit = _TABLES.get(key)
+    if hit is None:
+        t, g = poly_tables(field, env._ray_dirs.cpu(), env.step_length, env.obstacle_speed, env.robot_radius,
+                           env.dynamic)  # fmt: skip
+        hit = _TABLES[key] = (PolyTables(*(x.to(env.device) for x in t)), g)
+        if len(_TABLES) > _TABLES_KEPT:
+            _TABLES.popitem(last=False)
+    _TABLES.move_to_end(key)
+    return hit
 
 
 def check_poly_point(env: FieldEnv, pt: tuple[float, float], name: str) -> bool:

@@ -42,10 +42,16 @@ import shapely
 from rsac_rl.fields.model import Field, circle_polygon
 from rsac_rl.fields.validate import FieldError
 
-__all__ = ["KINDS", "free_points", "generate"]
+__all__ = ["FIELD_GENERATORS", "KINDS", "free_points", "generate", "generated_field", "parse_generated"]
 
 #: The generator kinds of :func:`generate`.
 KINDS = ("polygons", "orchard", "farmyard")
+#: The real-field names of ``env.random_layout.generator``: a kind, or ``fields`` (seed ``s`` is kind
+#: ``KINDS[s % 3]``: the three kinds in turn).
+FIELD_GENERATORS = (*KINDS, "fields")
+#: The robot radius and passage every named generated field (``"orchard:12"``) is drawn for: a name is one
+#: field wherever it is used (rsac-plan, env.layout, the training pool, evaluation).
+NAMED_RADIUS, NAMED_PASSAGE = 0.5, 1.0
 #: Coordinate grid (metres).
 _Q = 1.0 / 64.0
 #: Placement tries per obstacle; whole-field draws before giving up.
@@ -346,3 +352,23 @@ def free_points(f: Field, n: int, seed: int = 0, radius: float = 0.5) -> np.ndar
         p = rng.uniform((0, 0), (f.width, f.height), (4 * n, 2))
         out = np.concatenate([out, p[f.contains(p, radius)]])
     return out[:n]
+
+
+def parse_generated(spec: object) -> tuple[str, int] | None:
+    """``(kind, seed)`` of a generated field's name ``"KIND:SEED"`` (a kind of :data:`KINDS`, an integer
+    seed), else None (a file path, ``"paper"``, ...)."""
+    if not isinstance(spec, str) or spec.count(":") != 1:
+        return None
+    kind, seed = spec.split(":")
+    if kind not in KINDS or not seed.lstrip("-").isdigit():
+        return None
+    return kind, int(seed)
+
+
+def generated_field(generator: str, seed: int) -> Field:
+    """Field ``seed`` of ``env.random_layout.generator`` ``generator`` (:data:`FIELD_GENERATORS`; ``fields``:
+    kind ``KINDS[seed % 3]``), for the named radius and passage; named ``"<kind>:<seed>"``."""
+    if generator not in FIELD_GENERATORS:
+        raise ValueError(f"real-field generator must be one of {', '.join(FIELD_GENERATORS)}, got {generator!r}")
+    kind = KINDS[int(seed) % len(KINDS)] if generator == "fields" else generator
+    return generate(kind, int(seed), NAMED_RADIUS, NAMED_PASSAGE)

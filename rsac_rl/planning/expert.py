@@ -168,6 +168,10 @@ class ExpertPolicy(TensorDictModuleBase):
         :class:`~rsac_rl.planning.polygon_expert.PolygonExpert` on a polygon field."""
         from rsac_rl.safety.polygon_moves import poly_parts
 
+        if getattr(env, "generated_fields", False):  # a generated real field per slot: each row's own expert
+            from rsac_rl.planning.slot_expert import SlotExpert
+
+            return SlotExpert.for_env(env, **kwargs)  # type: ignore[arg-type]
         if poly_parts(env) is not None:
             from rsac_rl.planning.polygon_expert import PolygonExpert
 
@@ -314,7 +318,7 @@ def make_expert(
         from rsac_rl.planning.reactive import BugExpert
         from rsac_rl.safety.polygon_moves import poly_parts
 
-        if poly_parts(env) is not None:
+        if poly_parts(env) is not None or getattr(env, "generated_fields", False):
             raise ValueError("expert.kind=bug follows rectangle edges; a polygon field needs exact, noisy or headings")
 
         return BugExpert.for_env(env, clearance=clearance, noise=noise, seed=seed)

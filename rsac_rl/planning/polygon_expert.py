@@ -26,7 +26,8 @@ The cached paths are checked, never trusted: a row whose target differs, or whos
 and sees none of its remaining waypoints, is planned again, so any batch of states (a takeover's subset, a
 flattened replay batch) gets collision-free labels; a reconnected label is at most ``2 * step_length``
 longer than the optimum. Actions follow :class:`ExpertPolicy`'s conventions (continuous offset / step
-length, norm <= 1; discrete: the collision-free heading best aligned with the path; DART noise).
+length, norm <= 1; discrete: the collision-free heading best aligned with the path; DART noise, except that a
+noisy step that could enter an obstacle executes the clean one).
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from rsac_rl.fields import MITRE_LIMIT, Field
+from rsac_rl.fields.model import CIRCLE_SIDES
 from rsac_rl.planning.expert import check_expert_args, dart, rotate, unit_headings
 from rsac_rl.planning.polygon_planner import field_graph, shortest_path
 from rsac_rl.safety.polygon_moves import PolyParts, moves_blocked, obstacle_offsets, poly_parts
@@ -106,6 +108,8 @@ class PolygonExpert(TensorDictModuleBase):
         clearance, noise, seed, obstacle_speed, label_noise, snap_headings: as
             :class:`~rsac_rl.planning.expert.ExpertPolicy`'s.
         replan_every: moving obstacles: plan every robot again at least this often (steps).
+        circle_sides: the planner's polygons about circles (fewer: faster graphs of tree-rich fields, paths
+            at most ``1 / cos(pi / circle_sides)`` as long around each circle).
 
     TensorDict contract: reads ``position`` ``[B, 2]``, ``target`` ``[B, 2]``, ``obstacles`` ``[B, K, 4]``
     (bounding boxes: the offsets of moving obstacles) and, when present, ``steps`` ``[B, 1]``; writes
@@ -128,6 +132,7 @@ class PolygonExpert(TensorDictModuleBase):
         label_noise: float = 0.0,
         snap_headings: int | None = None,
         replan_every: int = 10,
+        circle_sides: int = CIRCLE_SIDES,
     ) -> None:
         super().__init__()
         check_expert_args(action, clearance, noise, label_noise, snap_headings)
@@ -138,6 +143,7 @@ class PolygonExpert(TensorDictModuleBase):
         self.noise, self.label_noise = float(noise), float(label_noise)
         self.obstacle_speed = float(obstacle_speed)
         self.replan_every = max(1, int(replan_every))
+        self.circle_sides = int(circle_sides)
         self.action_mode = action
         self.headings = unit_headings(num_headings)
         self.snap = None if snap_headings is None else unit_headings(int(snap_headings))
@@ -181,11 +187,13 @@ class PolygonExpert(TensorDictModuleBase):
         self._paths[i] = None
         self._tgt[i] = t
         for m in self.margins:
-            plan = shortest_path(field, p, t, radius=self.robot_radius + m, goal_radius=self.goal_radius)
+            plan = shortest_path(field, p, t, radius=self.robot_radius + m, goal_radius=self.goal_radius,
+                                 circle_sides=self.circle_sides)  # fmt: skip
             if not plan.ok and m == 0.0:
-                free = field.grown(self.robot_radius)
+                free = field.grown(self.robot_radius, self.circle_sides)
                 q = np.asarray(shapely.shortest_line(free, shapely.Point(p)).coords[0])
-                plan = shortest_path(field, q, t, radius=self.robot_radius, goal_radius=self.goal_radius)
+                plan = shortest_path(field, q, t, radius=self.robot_radius, goal_radius=self.goal_radius,
+                                     circle_sides=self.circle_sides)  # fmt: skip
                 if plan.ok:
                     extra = float(np.linalg.norm(q - p))
                     plan = plan._replace(length=plan.length + extra, path=np.concatenate([p[None], plan.path]))
@@ -222,7 +230,7 @@ class PolygonExpert(TensorDictModuleBase):
         seen = np.zeros(len(pairs), dtype=bool)
         for g in np.unique(self._grow[ri]):
             sel = self._grow[ri] == g
-            test = field_graph(self.plan_field, float(g)).test
+            test = field_graph(self.plan_field, float(g), self.circle_sides).test
             q = np.stack([self._paths[i][j] for i, j in zip(ri[sel], rj[sel], strict=True)])  # type: ignore[index]
             seen[sel] = shapely.covers(test, shapely.linestrings(np.stack([p[ri[sel]], q], 1)))
         lost = []
@@ -328,13 +336,30 @@ class PolygonExpert(TensorDictModuleBase):
         moving = off if self.obstacle_speed > 0 else None
         clean, k = self._actions(pos.float().cpu(), offset, moving)
         if self.action_mode == "continuous":
-            td.set("action", dart(clean, self.noise, self.rng, None).reshape(*lead, 2).to(pos.device))
+            act = self._safe_dart(pos.float().cpu(), clean, dart(clean, self.noise, self.rng, None), moving)
+            td.set("action", act.reshape(*lead, 2).to(pos.device))
             td.set("expert_action", clean.reshape(*lead, 2).to(pos.device))
         else:
-            td.set("action", dart(k, self.noise, self.rng, self.headings.shape[0]).reshape(lead).to(pos.device))
+            assert k is not None
+            noisy = dart(k, self.noise, self.rng, self.headings.shape[0])
+            act = self._safe_dart(pos.float().cpu(), k, noisy, moving)
+            td.set("action", act.reshape(lead).to(pos.device))
             td.set("expert_action", k.reshape(lead).to(pos.device))
         td.set("expert_cost_to_go", torch.as_tensor(cost_np, dtype=torch.float32).reshape(lead).to(pos.device))
         return td
+
+    def _safe_dart(
+        self, pos: torch.Tensor, clean: torch.Tensor, noisy: torch.Tensor, off: torch.Tensor | None
+    ) -> torch.Tensor:
+        """The executed action: DART's ``noisy`` one, or the ``clean`` one where the noisy step could enter an
+        obstacle (grown by the robot radius; moving: at their speed): noise explores around the path, never
+        into an obstacle (the clean step is the planned, collision-free one)."""
+        if self.noise <= 0:
+            return noisy
+        step = noisy * self.step_length if self.action_mode == "continuous" else self.headings[noisy] * self.step_length
+        speed = self.obstacle_speed if off is not None else 0.0
+        bad = self._blocked(pos, step[:, None], off, self.robot_radius + PAD / 2, speed)[:, 0]
+        return torch.where(bad.reshape(-1, *([1] * (noisy.dim() - 1))), clean, noisy)
 
     def _blocked(
         self, pos: torch.Tensor, moves: torch.Tensor, off: torch.Tensor | None, grow: float, speed: float = 0.0
@@ -360,8 +385,9 @@ class PolygonExpert(TensorDictModuleBase):
         clean = clean / clean.norm(dim=-1, keepdim=True).clamp(min=1.0)
         if self.snap is not None:
             clean = self.snap[self._best(pos, offset, off, self.snap)]
-        if off is not None:
-            clean = self._safe(pos, clean * self.step_length, off) / self.step_length
+        # the step to the waypoint, or (moving obstacles; or a robot that drifted next to a corner its leg
+        # cuts) the nearest safe fan move: a label never steps into an obstacle
+        clean = self._safe(pos, clean * self.step_length, off) / self.step_length
         k = self._best(pos, offset, off, self.headings) if self.action_mode == "discrete" else None
         return clean, k
 
@@ -375,17 +401,17 @@ class PolygonExpert(TensorDictModuleBase):
         score = (heads.unsqueeze(0) * offset.unsqueeze(1)).sum(-1) / offset.norm(dim=-1, keepdim=True).clamp(min=1e-9)
         return torch.where(hit, torch.full_like(score, -10.0), score).argmax(-1)
 
-    def _safe(self, pos: torch.Tensor, step: torch.Tensor, off: torch.Tensor) -> torch.Tensor:
-        """Moving obstacles: ``step`` ``[B, 2]``, or where it can enter an obstacle moving at their speed
-        (:func:`~rsac_rl.safety.polygon_moves.moves_blocked`) the safe fan move closest to it, or no move
+    def _safe(self, pos: torch.Tensor, step: torch.Tensor, off: torch.Tensor | None) -> torch.Tensor:
+        """``step`` ``[B, 2]``, or where it can enter an obstacle (moving: at their speed; ``off`` None: static,
+        :func:`~rsac_rl.safety.polygon_moves.moves_blocked`) the safe fan move closest to it, or no move
         (always safe)."""
-        grow, speed = self.robot_radius + 1e-3, self.obstacle_speed
+        grow, speed = self.robot_radius + 1e-3, self.obstacle_speed if off is not None else 0.0
         bad = self._blocked(pos, step[:, None], off, grow, speed)[:, 0]
         if not bad.any():
             return step
         idx = bad.nonzero().squeeze(-1)
         cand = (self._fan * self.step_length).expand(len(idx), -1, -1)
-        hit = self._blocked(pos[idx], cand, off[idx], grow, speed)
+        hit = self._blocked(pos[idx], cand, None if off is None else off[idx], grow, speed)
         dist = (cand - step[idx, None]).norm(dim=-1).masked_fill(hit, math.inf)
         best = dist.argmin(-1)
         chosen = torch.where(hit.all(-1)[:, None], 0.0, cand[torch.arange(len(idx)), best])

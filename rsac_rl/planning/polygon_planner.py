@@ -181,7 +181,7 @@ def _candidates(nodes: np.ndarray, prev: np.ndarray, nxt: np.ndarray) -> tuple[n
     return np.concatenate(out_i), np.concatenate(out_j)
 
 
-@lru_cache(maxsize=32)
+@lru_cache(maxsize=160)  # generated-field slots: 16 fields x up to 4 growths, two generations
 def field_graph(field: Field, grow: float, circle_sides: int = CIRCLE_SIDES) -> FieldGraph:
     """The visibility graph of ``field`` with everything grown by ``grow`` metres (cached per arguments)."""
     free = field.grown(grow, circle_sides)

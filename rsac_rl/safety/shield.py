@@ -66,6 +66,11 @@ class SafetyShield(TensorDictModuleBase):
 
     def bind_env(self, env: Any) -> None:
         """Take the env's geometry and action mode; reset the counters."""
+        if getattr(env, "generated_fields", False):
+            raise ValueError(
+                "the shield needs one field per env: score a generated-fields policy on fixed fields "
+                "(env.layout=FILE.geojson or KIND:SEED, e.g. orchard:1000003), or train it with algo.shield=false"
+            )
         self.env = env
         speed = env.obstacle_speed if env.dynamic else 0.0
         self.grow = env.robot_radius + speed + _MARGIN

@@ -43,7 +43,8 @@ class OnlineExpertLabels:
 
     @torch.no_grad()
     def __call__(self, data: TensorDictBase) -> TensorDictBase:
-        flat = data.reshape(-1).select("position", "target", "obstacles").clone(False)
+        keys = ("position", "target", "obstacles", *(("layout_seed",) if "layout_seed" in data.keys() else ()))
+        flat = data.reshape(-1).select(*keys).clone(False)
         label = self.expert(flat).get("expert_action").reshape(*data.shape, *data.get("action").shape[data.ndim :])
         data.set("expert_action", label.to(data.get("action").dtype))
         data.set("bc_label", torch.ones(data.shape, dtype=torch.bool))

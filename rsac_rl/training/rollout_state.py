@@ -39,9 +39,7 @@ def capture(env: FieldEnv, collector: Collector, replay: ReplayBuffer, expert: A
     """The rollout state of a run between two collector batches (plain tensors and TensorDicts)."""
     nstep = _nstep(replay)
     state = {
-        "env": {k: v.clone() for k, v in env._s.items()},
-        "env_rng": env.rng.get_state(),
-        "pool": env._pool.state(),
+        **env.rollout_state(),
         "carrier": collector._carrier.clone(),
         "traj_pool": collector._traj_pool.state_dict() if getattr(collector, "track_traj_ids", False) else None,
         "nstep_buffer": _clone(nstep._buffer) if nstep is not None else None,
@@ -55,9 +53,7 @@ def restore(
     saved: dict[str, Any], env: FieldEnv, collector: Collector, replay: ReplayBuffer, expert: Any | None
 ) -> None:
     """Put back what :func:`capture` saved: the next batch continues the saved episodes."""
-    env._s = {k: v.clone() for k, v in saved["env"].items()}
-    env.rng.set_state(saved["env_rng"])
-    env._pool.load_state(saved["pool"])
+    env.load_rollout_state(saved)
     # the saved values of the entries the new carrier has (the env's outputs and the collector's ids): what the
     # last batch left beside them (its actions, its "next") is written anew by the next step, and the new
     # collector's buffers are built for this carrier's layout (its policy may differ: no random warm-up wrapper)
