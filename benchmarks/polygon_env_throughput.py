@@ -13,7 +13,8 @@
 
     python benchmarks/polygon_env_throughput.py [--before /tmp/before] [--rounds 5] [--windows 9]
 
-Rates are robot-steps/s of ``step_and_maybe_reset`` with random actions. One intra-op thread. On a shared
+Rates are robot-steps/s of ``step_and_maybe_reset`` with random actions. One intra-op thread (the project's
+default), then ``two_threads``: eager and compiled with two (both cores here). On a shared
 2-core machine figures spread widely between runs: compare within one run (``spread`` lists every run).
 """
 
@@ -123,10 +124,26 @@ def polygon(rounds: int, windows: int, steps: int) -> dict:
                     rates.append(N * steps / (time.perf_counter() - t1))
             tds[name] = td
             runs[name].append(statistics.median(rates))
+    # both cores of the machine (the compiled package's loops are OpenMP-parallel over robots; the eager step
+    # is many small ops): measured after the one-thread rounds, on the same envs
+    torch.set_num_threads(2)
+    two: dict[str, list[float]] = {"eager": [], "compiled": []}
+    for name in (*two, *reversed(two)):
+        env, td, rates = envs[name], tds[name], []
+        for w in range(windows + 1):
+            t1 = time.perf_counter()
+            for i in range(steps):
+                _, td = env.step_and_maybe_reset(td.set("action", acts[i % 8]))
+            if w:
+                rates.append(N * steps / (time.perf_counter() - t1))
+        tds[name] = td
+        two[name].append(statistics.median(rates))
+    torch.set_num_threads(1)
     p = envs["eager"]._tables.poly
     shape = {"edges": int(p.edges.shape[0]), "obstacles": envs["eager"].num_obstacles}
     shape |= {"obstacle_pieces_x_planes": list(p.planes.shape[1:]), "outside_pieces": int(p.out_planes.shape[1])}
     out = {k: statistics.median(v) for k, v in runs.items()}
+    out["two_threads"] = {k: statistics.median(v) for k, v in two.items()} | {"spread": two}
     return {**out, "targets": {"eager": 3e5, "compiled": 1e6}, "field": shape, "build_s": build_s, "spread": runs}
 
 

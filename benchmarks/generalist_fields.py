@@ -1,0 +1,139 @@
+"""The real-field generalist's table (issue #27), as JSON: a ``+experiment=generalist_fields`` checkpoint on the
+shipped fields (``conf/fields/*.geojson``) and on held-out generated fields (``polygons``, ``orchard``,
+``farmyard``, seeds from 1,000,000: training draws ``[0, 1000000)``), static and moving, ``--pairs`` random
+start/target pairs per row (a generated row: ``--fields`` fields with ``pairs / fields`` pairs each).
+
+Columns per row: the policy alone, shielded (``eval.shield=true``) and with the planner taking over stuck
+robots (``eval.shield=true eval.recovery=true eval.recovery_by=expert``): success, collision, timeout and
+stuck rates, SPL, the optimality ratio, the shield's interventions and the takeovers. The env is the
+checkpoint's training env (metres, lidar, step length) on the row's field.
+
+    python benchmarks/generalist_fields.py --checkpoint outputs/generalist_fields/seed0/checkpoints/last.pt
+        [--pairs 1000] [--fields 20] [--rows all|shipped|generated] [--dynamic both|static|moving]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from rsac_rl.configs import env_kwargs
+from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint, trained_env
+from rsac_rl.evaluation.evaluate import evaluate
+from rsac_rl.fields.generators import KINDS
+from rsac_rl.safety import wear
+
+ROOT = Path(__file__).resolve().parent.parent
+SHIPPED = ("f2c_test_parcel", "orchard", "farmyard")
+#: Held-out generated fields: seeds from here on (``generalist_fields`` trains on ``[0, 1000000)``).
+HELD_OUT = 1_000_000
+#: Env keys the benchmark sets itself (the rest come from the checkpoint's training env).
+OWN_KEYS = ("layout", "start", "target", "dynamic", "layout_seeds", "random_layout", "compile")
+#: The three ways of running the policy: (name, eval.shield, eval.recovery).
+MODES = (("alone", False, False), ("shielded", True, False), ("takeover", True, True))
+#: Counts summed over a row's fields (rates are recomputed from them).
+COUNTS = ("success", "collision", "timeout", "stuck", "shield_decisions", "shield_interventions",
+          "shield_unresolved", "recoveries", "recovery_steps")  # fmt: skip
+
+
+def _counts(res: dict[str, Any]) -> dict[str, float]:
+    """One eval.json row as counts (episodes, endings, SPL sum, path and optimum sums of the successes)."""
+    n = int(res["episodes"])
+    c = {"episodes": n, "spl_sum": res["spl"] * n}
+    for k in ("success", "collision", "timeout", "stuck"):
+        c[k] = round(res[f"{k}_rate"] * n)
+    ok = c["success"]
+    c["path_sum"] = res["mean_path_length"] * ok if ok else 0.0
+    c["opt_sum"] = res.get("optimal_path_length_success", 0.0) * ok if ok else 0.0
+    for k in COUNTS[4:]:
+        c[k] = res.get(k, 0)
+    return c
+
+
+def _rates(total: dict[str, float]) -> dict[str, Any]:
+    n = total["episodes"]
+    out: dict[str, Any] = {"episodes": int(n)}
+    for k in ("success", "collision", "timeout", "stuck"):
+        out[f"{k}_rate"] = round(total[k] / n, 4)
+    out["spl"] = round(total["spl_sum"] / n, 4)
+    out["optimality_ratio"] = round(total["path_sum"] / total["opt_sum"], 4) if total["opt_sum"] else None
+    for k in COUNTS[4:]:
+        if total.get(k):
+            out[k] = int(total[k])
+    return out
+
+
+def score(policy: Any, kw: dict[str, Any], layouts: list[str], pairs: list[int], seed: int) -> dict[str, Any]:
+    """``policy`` on ``pairs[i]`` random pairs of ``layouts[i]``, summed into one row."""
+    total: dict[str, float] = {}
+    for layout, n in zip(layouts, pairs, strict=True):
+        res = evaluate(policy, {**kw, "layout": layout}, targets=["random"], episodes=n, seed=seed)["targets"]
+        for k, v in _counts(res["random"]).items():
+            total[k] = total.get(k, 0) + v
+    return _rates(total)
+
+
+def rows(args: argparse.Namespace) -> list[tuple[str, list[str], list[int]]]:
+    """``(name, layouts, pairs per layout)`` of every row."""
+    out = []
+    if args.rows in ("all", "shipped"):
+        out += [(f"shipped/{n}", [str(ROOT / "conf" / "fields" / f"{n}.geojson")], [args.pairs]) for n in SHIPPED]
+    if args.rows in ("all", "generated"):
+        per = [args.pairs // args.fields + (i < args.pairs % args.fields) for i in range(args.fields)]
+        for kind in KINDS:
+            out.append((f"held_out/{kind}", [f"{kind}:{HELD_OUT + i}" for i in range(args.fields)], per))
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--checkpoint", type=Path, required=True)
+    parser.add_argument("--pairs", type=int, default=1000, help="random start/target pairs per row")
+    parser.add_argument("--fields", type=int, default=20, help="held-out generated fields per kind")
+    parser.add_argument("--rows", choices=("all", "shipped", "generated"), default="all")
+    parser.add_argument("--dynamic", choices=("both", "static", "moving"), default="both")
+    parser.add_argument("--seed", type=int, default=12, help="env seed: the same pairs for every mode")
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.WARNING)
+    logging.getLogger("rsac_rl").setLevel(logging.WARNING)
+    torch.set_num_threads(1)
+    ckpt = read_checkpoint(args.checkpoint)
+    actor, meta = load_policy(ckpt)
+    train = trained_env(ckpt) or {}
+    kw = {k: v for k, v in env_kwargs(train).items() if k not in OWN_KEYS}
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT)
+    out: dict[str, Any] = {
+        "benchmark": "generalist_fields",
+        "commit": commit.stdout.strip(),
+        "checkpoint": str(args.checkpoint),
+        "algo": meta.get("algo", "rsac"),
+        "trained_on": {k: train.get(k) for k in ("layout", "layout_seeds", "random_layout", "dynamic")},
+        "pairs": args.pairs,
+        "seed": args.seed,
+        "env": {k: v for k, v in kw.items() if k != "reward"},
+        "rows": {},
+    }
+    t_all = time.perf_counter()
+    dyns = {"both": (False, True), "static": (False,), "moving": (True,)}[args.dynamic]
+    with torch.no_grad():
+        for name, layouts, pairs in rows(args):
+            for dyn in dyns:
+                t0 = time.perf_counter()
+                env = {**kw, "dynamic": dyn, "start": "random", "target": "random"}
+                row = {m: score(wear(actor, sh, rec, "expert"), env, layouts, pairs, args.seed) for m, sh, rec in MODES}
+                row["wall_s"] = round(time.perf_counter() - t0, 1)
+                out["rows"][f"{name}/{'moving' if dyn else 'static'}"] = row
+                logging.getLogger("rsac_rl").warning("%s %s: %s", name, dyn, json.dumps(row))
+    out["wall_s"] = round(time.perf_counter() - t_all, 1)
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
