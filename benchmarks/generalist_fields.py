@@ -10,6 +10,7 @@ checkpoint's training env (metres, lidar, step length) on the row's field.
 
     python benchmarks/generalist_fields.py --checkpoint outputs/generalist_fields/seed0/checkpoints/last.pt
         [--pairs 1000] [--fields 20] [--rows all|shipped|generated] [--dynamic both|static|moving]
+    python benchmarks/generalist_fields.py --markdown benchmarks/results/generalist_fields_<commit>.json
 """
 
 from __future__ import annotations
@@ -92,15 +93,37 @@ def rows(args: argparse.Namespace) -> list[tuple[str, list[str], list[int]]]:
     return out
 
 
+def markdown(data: dict[str, Any]) -> str:
+    """The table of a result JSON: one line per row, success / collisions / SPL per mode."""
+    head = "| field | obstacles | alone: success, collisions, stuck, SPL | shielded: success, collisions, SPL |"
+    head += " takeover: success, collisions, SPL |"
+    lines = [head, "|---|---|---|---|---|"]
+    pct = lambda v: f"{100 * v:.1f} %"  # noqa: E731
+    for name, row in data["rows"].items():
+        a, s, t = row["alone"], row["shielded"], row["takeover"]
+        field, motion = name.rsplit("/", 1)
+        cells = [field, motion, f"{pct(a['success_rate'])}, {pct(a['collision_rate'])}, {pct(a['stuck_rate'])}, "
+                 f"{a['spl']:.3f}", f"{pct(s['success_rate'])}, {pct(s['collision_rate'])}, {s['spl']:.3f}",
+                 f"{pct(t['success_rate'])}, {pct(t['collision_rate'])}, {t['spl']:.3f}"]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--checkpoint", type=Path, required=True)
+    parser.add_argument("--markdown", type=Path, help="print the table of this result JSON and stop")
+    parser.add_argument("--checkpoint", type=Path)
     parser.add_argument("--pairs", type=int, default=1000, help="random start/target pairs per row")
     parser.add_argument("--fields", type=int, default=20, help="held-out generated fields per kind")
     parser.add_argument("--rows", choices=("all", "shipped", "generated"), default="all")
     parser.add_argument("--dynamic", choices=("both", "static", "moving"), default="both")
     parser.add_argument("--seed", type=int, default=12, help="env seed: the same pairs for every mode")
     args = parser.parse_args()
+    if args.markdown:
+        print(markdown(json.loads(args.markdown.read_text())))
+        return
+    if args.checkpoint is None:
+        parser.error("--checkpoint is required")
     logging.basicConfig(level=logging.WARNING)
     logging.getLogger("rsac_rl").setLevel(logging.WARNING)
     torch.set_num_threads(1)
