@@ -3,10 +3,8 @@
 # static field, target (500, 500), 5 seeds. Each arm differs from Full by config keys only (conf/arm/).
 # Run: rsac-train -m +experiment=ablation   (20 jobs, about 3 min each here -> ~30 min with two in parallel; make ablation)
 experiment: ablation   # tag: rsac-report groups runs by (experiment, arm); the arm tag comes from conf/arm/ (+arm=...)
-collector:
-  total_frames: 12000
-eval:
-  pretrained: true   # eval_pretrained.json: the policy before RL (as every 12k-frame grid: copies stay copies)
+defaults:
+  - /grid/base_12k   # collector.total_frames 12000, eval.pretrained true
 hydra:
   sweep:
     dir: multirun/ablation/${now:%Y-%m-%d_%H-%M-%S}

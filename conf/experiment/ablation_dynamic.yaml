@@ -7,14 +7,12 @@
 #      (20 jobs, about 3 min each here -> ~35 min with two in parallel)
 experiment: ablation_dynamic   # tag: rsac-report groups runs by (experiment, arm)
 defaults:
+  - /grid/base_12k   # collector.total_frames 12000, eval.pretrained true
   - override /env: dynamic
 env:
   target: [500, 500]
 eval:
   episodes: 100
-  pretrained: true
-collector:
-  total_frames: 12000
 hydra:
   sweep:
     dir: multirun/ablation_dynamic/${now:%Y-%m-%d_%H-%M-%S}

@@ -10,6 +10,9 @@
 # Run: rsac-train -m +experiment=ablation_generalist hydra/launcher=joblib hydra.launcher.n_jobs=2
 #      reuse_runs=multirun/ablation_generalist   (20 jobs)
 experiment: ablation_generalist   # tag: rsac-report groups runs by (experiment, arm)
+defaults:
+  - /targets/paper7_random   # eval: the 7 paper targets from (0, 0) and 500 random pairs
+  - /grid/base_12k   # collector.total_frames 12000, eval.pretrained true
 env:
   start: random
   target: random
@@ -24,13 +27,6 @@ algo:
   pretrain_lr: 1.0e-3
   buffer_size: 200000
   bc_online: true
-collector:
-  total_frames: 12000
-eval:
-  targets: [[500, 500], [600, 600], [400, 400], [600, 100], [200, 400], [300, 500], [600, 300], random]
-  start: [0, 0]
-  random_episodes: 500
-  pretrained: true
 hydra:
   sweep:
     dir: multirun/ablation_generalist/${now:%Y-%m-%d_%H-%M-%S}

@@ -3,11 +3,9 @@
 # Run: rsac-train -m +experiment=compare hydra/launcher=joblib hydra.launcher.n_jobs=2
 #      (30 jobs: DQN / D3QN ~1 min, R-SAC ~3.5 min each -> 26 min measured with two in parallel)
 experiment: compare   # tag: rsac-report groups runs by (experiment, arm)
+defaults:
+  - /grid/base_12k   # collector.total_frames 12000, eval.pretrained true
 arm: ${algo.name}   # the sweep's algorithm axis: dqn | d3qn | rsac (env static/dynamic is the report's section)
-collector:
-  total_frames: 12000
-eval:
-  pretrained: true   # eval_pretrained.json: the policy before RL (as every 12k-frame grid: copies stay copies)
 hydra:
   sweep:
     dir: multirun/compare/${now:%Y-%m-%d_%H-%M-%S}

@@ -7,13 +7,11 @@
 # pre-training (checkpoints/pretrained.pt); the expert alone: rsac-eval policy=expert expert.kind=<kind>.
 # Run: rsac-train -m +experiment=expert_quality   (20 jobs, about 3 min each here -> ~1 h)
 experiment: expert_quality   # tag: rsac-report groups runs by (experiment, arm)
+defaults:
+  - /grid/base_12k   # collector.total_frames 12000, eval.pretrained true (the expert / pre-trained / after-RL table)
 arm: expert=${expert.kind}   # the sweep's axis: expert=exact | expert=noisy | expert=headings | expert=bug
 env:
   target: [500, 500]         # the paper map's grid target (the default, stated: the expert ratios above are for it)
-collector:
-  total_frames: 12000
-eval:
-  pretrained: true           # eval_pretrained.json: the policy before RL, for the expert / pre-trained / after-RL table
 hydra:
   sweep:
     dir: multirun/expert_quality/${now:%Y-%m-%d_%H-%M-%S}

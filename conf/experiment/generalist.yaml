@@ -4,6 +4,8 @@
 # Evaluated on the 7 paper targets from (0, 0) and on 500 random start/target pairs.
 # Run: rsac-train +experiment=generalist
 experiment: generalist   # tag: rsac-report groups runs by (experiment, arm)
+defaults:
+  - /targets/paper7_random   # eval: the 7 paper targets from (0, 0) and 500 random pairs
 arm: ${algo.name}   # one arm (rsac)
 env:
   start: random
@@ -23,7 +25,3 @@ algo:
   bc_online: true         # DAgger during RL: 3 seeds from one pre-training, random pairs 61.8/98.6/93.8 % -> 99.6/98.8/98.4 %
 collector:
   total_frames: 20000
-eval:
-  targets: [[500, 500], [600, 600], [400, 400], [600, 100], [200, 400], [300, 500], [600, 300], random]
-  start: [0, 0]
-  random_episodes: 500

@@ -7,14 +7,12 @@
 # Run: rsac-train -m +experiment=mechanisms_headings hydra/launcher=joblib hydra.launcher.n_jobs=2
 #      (20 jobs, about 3 min each here -> ~35 min with two in parallel)
 experiment: mechanisms_headings   # tag: rsac-report groups runs by (experiment, arm)
+defaults:
+  - /grid/base_12k   # collector.total_frames 12000, eval.pretrained true
 expert:
   kind: headings
 env:
   target: [500, 500]
-collector:
-  total_frames: 12000
-eval:
-  pretrained: true
 hydra:
   sweep:
     dir: multirun/mechanisms_headings/${now:%Y-%m-%d_%H-%M-%S}

@@ -5,12 +5,10 @@
 experiment: paper_dynamic   # tag: rsac-report groups runs by (experiment, arm)
 arm: ${algo.name}   # one arm (rsac); the swept env.target is a table row
 defaults:
+  - /grid/base_12k   # collector.total_frames 12000, eval.pretrained true (ablation_dynamic's Full arm is this run)
   - override /env: dynamic
 eval:
   episodes: 100           # dynamic fields: 100 seeded episodes per target
-  pretrained: true        # eval_pretrained.json: the policy before RL (ablation_dynamic's Full arm is this run)
-collector:
-  total_frames: 12000
 hydra:
   sweep:
     dir: multirun/paper_dynamic/${now:%Y-%m-%d_%H-%M-%S}

@@ -5,11 +5,8 @@
 experiment: paper_static   # tag: rsac-report groups runs by (experiment, arm)
 arm: ${algo.name}   # one arm (rsac); the swept env.target is a table row
 defaults:
+  - /grid/base_12k   # collector.total_frames 12000, eval.pretrained true (RL's change; expert_quality's exact arm is this run)
   - override /env: static
-collector:
-  total_frames: 12000
-eval:
-  pretrained: true   # eval_pretrained.json: the policy before RL (RL's change; expert_quality's exact arm is this run)
 hydra:
   sweep:
     dir: multirun/paper_static/${now:%Y-%m-%d_%H-%M-%S}
