@@ -31,6 +31,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from rsac_rl.analysis.runs import load_run
 from rsac_rl.analysis.stats import bootstrap_ci, statistic_for
 
 
@@ -62,13 +63,14 @@ def load_runs(sweeps: list[Path], group: str, row: str | None) -> tuple[dict[str
     before / after RL; and one config per group."""
     runs: dict[str, list[dict]] = defaultdict(list)
     cfgs: dict[str, dict] = {}
-    for ev in sorted(e for sweep in sweeps for e in sweep.glob("*/eval.json")):
-        run = ev.parent
-        cfg = OmegaConf.to_container(OmegaConf.load(run / ".hydra" / "config.yaml"), resolve=True)
+    # the run dirs one level below each sweep, in path order (the order the CIs' bootstrap sees the seeds in)
+    for path in sorted(e.parent for sweep in sweeps for e in sweep.glob("*/eval.json")):
+        run = load_run(path, rollouts=False)
+        cfg = OmegaConf.to_container(run.config, resolve=True)
         kind = cfg["expert"]["kind"] if group == "expert" else cfg.get("arm") or "untagged"
-        after = json.loads(ev.read_text())["targets"]
+        after = run.eval["targets"]
         key = row or next(iter(after))
-        pre_file = run / "eval_pretrained.json"  # absent without eval.pretrained=true (or without pre-training)
+        pre_file = run.path / "eval_pretrained.json"  # absent without eval.pretrained=true (or without pre-training)
         none = {key: {"optimality_ratio": None, "success_rate": None, "spl": None}}
         before = json.loads(pre_file.read_text())["targets"] if pre_file.is_file() else none
         reached = [sum(r.get("success_rate") == 1.0 for k, r in t.items() if k != "random") for t in (before, after)]

@@ -263,15 +263,12 @@ def in_loop(frames: int, *overrides: str) -> dict[str, object]:
     updates and as many plain same-work updates; ``*_interleaved`` are medians over those batches (the first,
     warm-up, batch left out) and ``ratio_*_interleaved`` the median of the per-batch ratios (until 2026-12-24
     the plain chunks ran after the loop, minutes later on this shared box: 15.6 vs 23.9 ms within one run)."""
-    from hydra import compose, initialize_config_dir
-
-    from rsac_rl.configs import conf_dir
+    from rsac_rl.compose import compose_config
     from rsac_rl.training.trainer import Trainer
 
     fast = ["expert.frames=8192", "expert.num_envs=64", "algo.pretrain_steps=100", "eval.plots=false"]
     fast += [f"collector.total_frames={frames}", "logger.backend=''", "checkpoint_interval=100000", *overrides]
-    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        cfg = compose("config", overrides=fast)
+    cfg = compose_config(fast)
     trainer = Trainer(cfg, tempfile.mkdtemp(prefix="bench_loop_"))
     trainer.expert_data()
     trainer.pretrain()

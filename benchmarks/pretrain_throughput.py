@@ -17,11 +17,10 @@ import statistics
 import time
 
 import torch
-from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 
 from rsac_rl.algorithms import make_algorithm
-from rsac_rl.configs import conf_dir, register_configs
+from rsac_rl.compose import compose_config
 
 ROWS, OBS = 60_000, 37
 
@@ -46,8 +45,7 @@ def demos(seed: int = 0) -> TensorDict:
 
 def one_round(parallel: bool, steps: int, data: TensorDict) -> tuple[float, dict[str, torch.Tensor]]:
     """Seconds of one pre-training (``steps`` BC and ``steps`` MC steps) and the loss module's weights."""
-    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        cfg = compose("config", overrides=[f"algo.pretrain_steps={steps}", f"algo.pretrain_parallel={parallel}"])
+    cfg = compose_config([f"algo.pretrain_steps={steps}", f"algo.pretrain_parallel={parallel}"])
     torch.manual_seed(0)
     algo = make_algorithm(cfg.algo, cfg.model, OBS, _spec(), 8)
     t0 = time.perf_counter()
@@ -67,7 +65,6 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     args = ap.parse_args()
     torch.set_num_threads(1)
-    register_configs()
     data = demos()
     times: dict[str, list[float]] = {"sequential": [], "parallel": []}
     weights = {}

@@ -17,11 +17,10 @@ import time
 from pathlib import Path
 
 import torch
-from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
+from rsac_rl.compose import compose_config
 from rsac_rl.config_checks import validate
-from rsac_rl.configs import conf_dir, register_configs
 from rsac_rl.training.trainer import Trainer
 
 
@@ -31,10 +30,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True, help="the new run directory")
     parser.add_argument("overrides", nargs="*", help="Hydra overrides on top of the run's own")
     args = parser.parse_args()
-    register_configs()
     base = list(OmegaConf.load(args.run / ".hydra" / "overrides.yaml"))
-    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        cfg = compose("config", overrides=[*base, *args.overrides, "resume=false"])
+    cfg = compose_config([*base, *args.overrides, "resume=false"])
     validate(cfg)
     t0 = time.perf_counter()
     trainer = Trainer(cfg, args.out)
