@@ -70,25 +70,20 @@ bench: $(STAMP)
 # the paper's grids (Tables 3-7), then issue 15's (expert quality; the ablation with the 8-heading expert, among
 # moving obstacles, without expert experience at 40k frames and for random start/target pairs), 5 seeds each:
 # 230 runs, of which 35 repeat an earlier grid's config and are copied from it and 45 start from an earlier run's
-# pre-training (reuse_runs; benchmarks/paper_reuse.py); fewer seeds: make paper ARGS="seed=0,1"
-GRIDS := paper_static paper_dynamic compare nstep ablation expert_quality mechanisms_headings ablation_dynamic \
-	ablation_no_expert ablation_generalist
+# pre-training (reuse_runs; benchmarks/paper_reuse.py); fewer seeds: make paper ARGS="seed=0,1".
+# The grids, their order and their tables' options live in the experiment registry (rsac_rl/experiments.py:
+# python -m rsac_rl.experiments list); these variables ask it when make paper's recipe runs (after the install)
+EXPERIMENTS = $(BIN)/python -m rsac_rl.experiments
+GRIDS = $(shell $(EXPERIMENTS) grids)
 # two jobs fill both cores: each run's update in one thread (algo.parallel_update=false: same numbers, ~4.5 %
 # less wall time for a pair of jobs than with two threads each, benchmarks/results/parallel_update_grid_fb792ec.json)
 LAUNCH ?= hydra/launcher=joblib hydra.launcher.n_jobs=2 algo.parallel_update=false
 
 # make paper's before / after RL tables (benchmarks/expert_quality_grid.py -> report/before_after_<grid>.{json,md},
 # written before the report, which shows each in its grid's section): the ratio pre-trained and after RL, RL's
-# change, success and collisions, the paired difference from a reference arm
-EXPERT_JSON := benchmarks/results/expert_quality_kinds_32ef32a.json
-TABLES_nstep := --group arm --reference n_step=5
-TABLES_ablation := --group arm --reference full
-TABLES_expert_quality := --expert-json $(EXPERT_JSON)
-TABLES_mechanisms_headings := --group arm --reference full --expert-json $(EXPERT_JSON)
-TABLES_ablation_dynamic := --group arm --reference full
-TABLES_ablation_no_expert := --group arm --reference full
-TABLES_ablation_generalist := --group arm --reference full --row random
-TABLE_GRIDS := nstep ablation expert_quality mechanisms_headings ablation_dynamic ablation_no_expert ablation_generalist
+# change, success and collisions, the paired difference from a reference arm; a grid's options: the registry's
+TABLES = $(shell $(EXPERIMENTS) table-args $(1))
+TABLE_GRIDS = $(shell $(EXPERIMENTS) grids --tables)
 
 sweep: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/rsac-train -m +experiment=nstep $(LAUNCH) hydra.sweep.dir=multirun/nstep $(ARGS)
@@ -105,7 +100,7 @@ paper: $(STAMP)
 	done
 	mkdir -p report
 	$(foreach g,$(filter $(TABLE_GRIDS),$(GRIDS)),\
-	  $(BIN)/python benchmarks/expert_quality_grid.py multirun/paper/$(g) $(TABLES_$(g)) \
+	  $(BIN)/python benchmarks/expert_quality_grid.py multirun/paper/$(g) $(call TABLES,$(g)) \
 	    --markdown report/before_after_$(g).md > report/before_after_$(g).json || exit 1;)
 	$(BIN)/python benchmarks/grid_times.py $(addprefix multirun/paper/,$(GRIDS)) > report/grid_times.json.tmp \
 	  && mv report/grid_times.json.tmp report/grid_times.json

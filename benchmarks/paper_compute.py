@@ -1,6 +1,6 @@
 """How much learner compute ``make paper`` needs, and the least wall time that compute allows on this machine.
 
-Composes every job of every grid in the Makefile's order (as ``benchmarks/paper_reuse.py`` does), drops the
+Composes every job of every grid in ``make paper``'s order (as ``benchmarks/paper_reuse.py`` does), drops the
 copies (a config already run by an earlier grid) and counts, per grid, the gradient steps the trained runs
 take: RL updates (``int(frames_per_batch * utd_ratio)`` per collector batch once ``init_random_frames`` are
 collected, the trainer's rule) and pre-training steps (``algo.pretrain_steps`` per pre-training run, each one

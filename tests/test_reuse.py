@@ -13,6 +13,7 @@ from fixtures.scripts import load_benchmark
 from hydra import compose, initialize_config_dir
 from smoke import run_cli
 
+from rsac_rl import experiments
 from rsac_rl.config_checks import validate
 from rsac_rl.configs import conf_dir, register_configs
 from rsac_rl.training.reuse import run_fingerprint
@@ -52,20 +53,14 @@ def test_fingerprints_of_make_papers_overlapping_grids():
     assert set(full) == {"config", "files", "code", "torch", "packages", "cpu"}
 
 
-def _paper_reuse():
-    """``benchmarks/paper_reuse.py`` as a module (make paper's grids and their jobs)."""
-    return load_benchmark("paper_reuse")
-
-
 def test_every_make_paper_grid_composes():
     """The first and last job of every grid of ``make paper`` compose and validate (the grids' smoke runs are
     behind ``make test-slow``)."""
-    paper_reuse = _paper_reuse()
-    grids = paper_reuse.make_paper_grids()
+    grids = experiments.PAPER_GRIDS
     assert len(grids) == 10 and grids[0] == "paper_static" and grids[-1] == "ablation_generalist"
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
         for grid in grids:
-            jobs = paper_reuse.grid_jobs(grid)
+            jobs = experiments.jobs(grid)
             for overrides in (jobs[0], jobs[-1]):
                 cfg = compose("config", overrides=overrides)
                 validate(cfg)
@@ -75,11 +70,10 @@ def test_every_make_paper_grid_composes():
 @pytest.mark.slow  # composes all 230 jobs: ~45 s
 def test_35_of_make_papers_230_runs_are_repeats():
     """The repeats README and Makefile name are what ``benchmarks/paper_reuse.py`` finds."""
-    paper_reuse = _paper_reuse()
     seen, copies, runs = set(), 0, 0
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        for grid in paper_reuse.make_paper_grids():
-            for overrides in paper_reuse.grid_jobs(grid):
+        for grid in experiments.PAPER_GRIDS:
+            for overrides in experiments.jobs(grid):
                 key = run_fingerprint(compose("config", overrides=overrides))["config"]
                 copies, runs = copies + (key in seen), runs + 1
                 seen.add(key)

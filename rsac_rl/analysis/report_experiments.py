@@ -19,27 +19,16 @@ from pathlib import Path
 from typing import Any
 
 from rsac_rl.analysis.runs import Run
+from rsac_rl.experiments import titles
 
 log = logging.getLogger(__name__)
 
 __all__ = ["EXPERIMENT_TITLES", "split_by_experiment", "write_index"]
 
-#: What each grid of ``conf/experiment/`` is, in the order a combined report shows them (the paper's tables
-#: first); experiments not listed follow in alphabetical order, untagged runs last.
-EXPERIMENT_TITLES: dict[str, str] = {
-    "paper_static": "R-SAC on the 7 targets, static obstacles (the paper's Table 3, Figs. 7-8)",
-    "compare": "DQN, D3QN and R-SAC at (500, 500) (Tables 4 and 6, Figs. 9 and 12)",
-    "paper_dynamic": "R-SAC on the 7 targets, moving obstacles (Table 5, Figs. 10-11)",
-    "nstep": "Multi-step comparison, n = 1, 5, 10 (Figs. 13-14)",
-    "ablation": "Ablation (Table 7, Figs. 15-16)",
-    "expert_quality": "Expert quality: R-SAC pre-trained on each expert (issue #15)",
-    "mechanisms_headings": "Ablation with the 8-heading expert (issue #15)",
-    "ablation_dynamic": "Ablation among moving obstacles (issue #15)",
-    "ablation_no_expert": "Ablation without expert experience, 40k RL frames (issue #15)",
-    "ablation_generalist": "Ablation for random start/target pairs (issue #15)",
-    "generalist": "One policy for every start and target (beyond the paper)",
-    "generalist_layouts": "One policy for unseen fields (beyond the paper)",
-}
+#: What each experiment of ``conf/experiment/`` is, in the order a combined report shows them (the paper's tables
+#: first; the registry's order, :data:`rsac_rl.experiments.EXPERIMENTS`); experiments not listed follow in
+#: alphabetical order, untagged runs last.
+EXPERIMENT_TITLES: dict[str, str] = titles()
 UNTAGGED = "untagged"
 
 
