@@ -299,7 +299,7 @@ API = {
     "analysis": "run loading, statistics, grouping, tables, figures, the report, trajectories",
     "cli": "the console scripts' mains",
 }
-TOP_MODULES = ("configs", "config_checks", "compose", "experiments", "paper", "progress", "threads")
+TOP_MODULES = ("configs", "config_checks", "compose", "experiments", "paper", "progress", "threads", "torchrl_compat")
 
 
 def api_page(package: str) -> str:

@@ -34,11 +34,11 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictModule, TensorDictModule
 from torch import Tensor, nn
 from torchrl.objectives import DiscreteSACLoss, SACLoss
-from torchrl.objectives.sac import compute_rsample_log_prob
 from torchrl.objectives.utils import distance_loss
 from torchrl.objectives.value import TD0Estimator
 from torchrl.objectives.value.functional import td0_return_estimate
 
+from rsac_rl import torchrl_compat as compat
 from rsac_rl.models.residual import ResidualMLP
 
 __all__ = ["BCDiscreteSACLoss", "BCSACLoss", "SACLosses"]
@@ -160,7 +160,7 @@ class BCSACLoss(_BCTerm, _Networks, SACLoss):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        if self._version != 2 or self.skip_done_states:
+        if compat.sac_version(self) != 2 or self.skip_done_states:
             raise TypeError("BCSACLoss computes SAC v2 (no value network) with skip_done_states=False")
         self._check_networks()
 
@@ -168,7 +168,7 @@ class BCSACLoss(_BCTerm, _Networks, SACLoss):
     def draw(self, source: TensorDictBase) -> tuple[Any, Tensor, Tensor]:
         """``(dist, a, log pi(a|s))``: a reparametrised draw of the policy on ``source`` (SACLoss' draw)."""
         dist = self._policy(source)
-        action, log_prob = compute_rsample_log_prob(dist)
+        action, log_prob = compat.rsample_log_prob(dist)
         return dist, action, log_prob
 
     def draw_next(self, td: TensorDictBase) -> tuple[Tensor, Tensor]:
@@ -182,7 +182,7 @@ class BCSACLoss(_BCTerm, _Networks, SACLoss):
         self, td: TensorDictBase, next_action: Tensor, next_log_prob: Tensor, alpha: Tensor
     ) -> tuple[Tensor, Tensor]:
         """``SACLoss.qvalue_v2_loss`` on the drawn ``a'``: ``(loss_qvalue, td_error [B])``."""
-        weights = self._maybe_get_priority_weight(td)
+        weights = compat.priority_weight(self, td)
         with torch.no_grad():
             nxt = td.get("next")
             q_next = self.critics(self.critic_params(target=True), nxt, next_action)
@@ -193,22 +193,22 @@ class BCSACLoss(_BCTerm, _Networks, SACLoss):
         pred = self.critics(self.critic_params(), td).squeeze(-1)
         td_error = abs(pred - target)
         loss = distance_loss(pred, target.expand_as(pred), loss_function=self.loss_function).sum(0)
-        return self._reduce_loss(loss, tensordict=td, weights=weights), td_error.detach().max(0)[0]
+        return compat.reduce_loss(self, loss, td, weights), td_error.detach().max(0)[0]
 
     def actor_terms(
         self, td: TensorDictBase, dist: Any, action: Tensor, log_prob: Tensor, alpha: Tensor
     ) -> dict[str, Tensor]:
         """``SACLoss.actor_loss`` (plus the BC term) and the temperature loss on the drawn ``a``:
         ``loss_actor``, ``loss_alpha``, ``entropy`` and, when the BC term is on, ``loss_bc``."""
-        weights = self._maybe_get_priority_weight(td)
+        weights = compat.priority_weight(self, td)
         q = self.critics(self.critic_params(detach=True), td, action)
         min_q = q.min(0)[0].squeeze(-1)
         bc = None
         if self._wants_bc(td):
             self._bc_term((dist.deterministic_sample - td.get("expert_action")).pow(2).sum(-1), min_q, td)
             bc, self._bc = self._bc, None
-        out = {"loss_actor": self._reduce_loss(alpha * log_prob - min_q, tensordict=td, weights=weights)}
-        out["loss_alpha"] = self._reduce_loss(self._alpha_loss(log_prob.detach()), tensordict=td, weights=weights)
+        out = {"loss_actor": compat.reduce_loss(self, alpha * log_prob - min_q, td, weights)}
+        out["loss_alpha"] = compat.reduce_loss(self, compat.alpha_loss(self, log_prob.detach()), td, weights)
         out["entropy"] = (-log_prob.detach()).mean()
         return out if bc is None else {**out, "loss_bc": bc}
 
@@ -223,7 +223,7 @@ class BCSACLoss(_BCTerm, _Networks, SACLoss):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """``SACLoss.forward`` plus ``loss_bc``; writes ``tensordict["td_error"]`` ``[B]``."""
-        alpha = self._alpha  # read once (it clamps log_alpha in place when bounded): the value every term uses
+        alpha = compat.loss_alpha(self)  # read once (it clamps log_alpha in place when bounded): every term's value
         loss_q, td_error = self.critic_terms(tensordict, *self.draw_next(tensordict), alpha)
         terms = self.actor_terms(tensordict, *self.draw(tensordict), alpha)
         tensordict.set(self.tensor_keys.priority, td_error)
@@ -247,13 +247,13 @@ class BCDiscreteSACLoss(_BCTerm, _Networks, DiscreteSACLoss):
             next_prob = self._policy(nxt).probs
             next_log_prob = torch.log(torch.where(next_prob == 0, 1e-8, next_prob))
             next_action_value = self.critics(self.critic_params(target=True), nxt)
-            next_value = next_action_value.min(0)[0] - self._alpha * next_log_prob
+            next_value = next_action_value.min(0)[0] - compat.loss_alpha(self) * next_log_prob
             next_value = (next_prob * next_value).sum(-1).unsqueeze(-1)
             return self._td0_target(tensordict, next_value).squeeze(-1)
 
     def qvalue_loss(self, tensordict: TensorDictBase) -> tuple[Tensor, dict[str, Tensor]]:
         """TorchRL 0.14's ``DiscreteSACLoss.qvalue_loss`` with the critics on plain tensors: the same numbers."""
-        weights = self._maybe_get_priority_weight(tensordict)
+        weights = compat.priority_weight(self, tensordict)
         target_value = self._compute_target(tensordict)
         action_value = self.critics(self.critic_params(), tensordict)
         action = tensordict.get(self.tensor_keys.action)
@@ -267,13 +267,13 @@ class BCDiscreteSACLoss(_BCTerm, _Networks, DiscreteSACLoss):
         td_error = torch.abs(chosen_action_value - target_value)
         target = target_value.expand_as(chosen_action_value)
         loss = distance_loss(chosen_action_value, target, loss_function=self.loss_function).sum(0)
-        loss = self._reduce_loss(loss, tensordict=tensordict, weights=weights)
+        loss = compat.reduce_loss(self, loss, tensordict, weights)
         return loss, {"td_error": td_error.detach().max(0)[0]}
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[Tensor, dict[str, Tensor]]:
         """TorchRL 0.14's ``DiscreteSACLoss.actor_loss``, keeping the distribution for the BC term (the actor and
         the detached critics called on plain tensors: the same numbers)."""
-        weights = self._maybe_get_priority_weight(tensordict)
+        weights = compat.priority_weight(self, tensordict)
         dist = self._policy(tensordict)  # the actor and the critics on plain tensors (same numbers)
         prob, log_prob = dist.probs, dist.logits
         min_q = self.critics(self.critic_params(detach=True), tensordict).min(0)[0]
@@ -282,8 +282,8 @@ class BCDiscreteSACLoss(_BCTerm, _Networks, DiscreteSACLoss):
             target = tensordict.get("expert_action").reshape(-1).long()
             ce = nn.functional.cross_entropy(logits, target, reduction="none")
             self._bc_term(ce, (prob * min_q).sum(-1), tensordict)
-        loss = (prob * (self._alpha * log_prob - min_q)).sum(-1)
-        loss = self._reduce_loss(loss, tensordict=tensordict, weights=weights)
+        loss = (prob * (compat.loss_alpha(self) * log_prob - min_q)).sum(-1)
+        loss = compat.reduce_loss(self, loss, tensordict, weights)
         return loss, {"log_prob": (log_prob * prob).sum(-1).detach()}
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -30,6 +30,7 @@ from typing import Any
 import torch
 from tensordict import TensorDict, TensorDictBase
 
+from rsac_rl import torchrl_compat as compat
 from rsac_rl.algorithms.sac_bc import BCSACLoss
 from rsac_rl.algorithms.updater import sum_terms
 
@@ -76,7 +77,7 @@ def parallel_forward_backward(
     gradients accumulate into the parameters as ``sum(out[k] for k in loss_keys).backward()`` would (``out =
     loss(td)``), ``td["td_error"]`` is written, and the returned TensorDict holds ``out``'s entries (detached).
     If either half raises, both have ended when the exception (the actor half's first) comes out."""
-    alpha = loss._alpha  # read once: both halves use the same value (it clamps log_alpha in place)
+    alpha = compat.loss_alpha(loss)  # read once: both halves use the same value (it clamps log_alpha in place)
     next_action, next_log_prob = loss.draw_next(td)
     draw = loss.draw(td)
     critic_future = pool.submit(_critic_half, loss, td, next_action, next_log_prob, alpha, "loss_qvalue" in loss_keys)

@@ -32,6 +32,8 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import LossModule, SoftUpdate
 from torchrl.objectives.utils import TargetNetUpdater
 
+from rsac_rl import torchrl_compat as compat
+
 __all__ = ["ForeachSoftUpdate", "Updater", "adam", "copy_targets", "sum_terms"]
 
 
@@ -64,16 +66,8 @@ class ForeachSoftUpdate(SoftUpdate):
     def step(self) -> None:
         if not self.initialized:
             raise RuntimeError(f"{type(self).__name__} must be initialized (init_()) before calling step()")
-        for name in self._target_names:
-            getattr(self.loss_module, name)
-        sources, targets = [], []
-        for key, source in self._sources.items(True, True):
-            target = self._targets.get(f"target_{key}" if isinstance(key, str) else (f"target_{key[0]}", *key[1:]))
-            if target.requires_grad:
-                raise RuntimeError("the target parameter is part of a graph.")
-            sources.append(source.data)
-            targets.append(target.data)
-        torch._foreach_lerp_(targets, sources, 1 - self.eps)
+        sources, targets = compat.soft_update_pairs(self)
+        compat.foreach_lerp_(targets, sources, 1 - self.eps)
 
 
 class Updater:

@@ -20,9 +20,10 @@ from dataclasses import asdict
 from typing import Any
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
+from rsac_rl import torchrl_compat as compat
 from rsac_rl.config_checks import check_section
 from rsac_rl.configs import EnvConfig
 from rsac_rl.envs.aot import batched_step
@@ -327,18 +328,18 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
     def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
         """TorchRL's ``maybe_reset`` (reset the robots whose ``done`` is set), same result, cheaper: only the
         finished rows are rebuilt, instead of a reset of every output and a masked ``where`` over all keys."""
-        done = tensordict._get_str("done", None) if self._simple_done else None
+        done = compat.td_get_str(tensordict, "done") if compat.env_simple_done(self) else None
         if done is not None and not bool(done.any()):
             return tensordict
         if done is None or any(k not in tensordict.keys() for k in _RESET_KEYS):
             return super().maybe_reset(tensordict)
         idx = done.reshape(self.num_envs).nonzero().squeeze(-1)
-        obs = tensordict._get_str("observation", None).clone()
+        obs = compat.td_get_str(tensordict, "observation").clone()
         obs[idx] = self._reset_rows(idx)
         new = {k: self._s[k] for k in STATE_KEYS[:-2]} | {"observation": obs}
         new |= {k: torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device) for k in _RESET_KEYS[-3:]}
         for k, v in new.items():
-            tensordict._set_str(k, v, validated=True, inplace=False, non_blocking=False)
+            compat.td_set_str_unchecked(tensordict, k, v)
         return tensordict
 
     def step_and_maybe_reset(self, tensordict: TensorDictBase) -> tuple[TensorDictBase, TensorDictBase]:
@@ -350,16 +351,15 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
             tensordict.batch_size == self.batch_size
             and tensordict.device == self.device
             and not self.run_type_checks
-            and self._post_step_mdp_hooks is None
-            and not self.__dict__.get("_torchrl_native_autoreset", False)
-            and "_compiled_step_and_maybe_reset" not in self.__dict__
+            and not compat.env_has_post_step_hooks(self)
+            and not compat.env_takes_special_step_path(self)
             and "_step" not in tensordict.keys()
             and "next" not in tensordict.keys()
         )
         if not plain:
             return super().step_and_maybe_reset(tensordict)
         tensordict.set("next", self._step(tensordict))
-        return tensordict, self.maybe_reset(self._step_mdp(tensordict))
+        return tensordict, self.maybe_reset(compat.env_step_mdp(self, tensordict))
 
     def _advance(self, action: torch.Tensor, checked: bool = False) -> dict[str, torch.Tensor]:
         """Validate ``action`` (unless the caller has: ``checked``), step every robot and return the public
@@ -384,11 +384,11 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
             idx = mask.reshape(self.num_envs).nonzero().squeeze(-1)
         if idx.numel():
             self._reset_rows(idx)
-        return TensorDict._new_unsafe(self._reset_outputs(), batch_size=self._td_batch, device=self.device)
+        return compat.new_tensordict_unchecked(self._reset_outputs(), self._td_batch, self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         out = self._advance(tensordict.get("action"))
-        return TensorDict._new_unsafe(out, batch_size=self._td_batch, device=self.device)
+        return compat.new_tensordict_unchecked(out, self._td_batch, self.device)
 
     def _set_seed(self, seed: int | None) -> None:
         self.rng.manual_seed(0 if seed is None else int(seed))

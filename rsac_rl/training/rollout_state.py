@@ -16,19 +16,11 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.data import ReplayBuffer
-from torchrl.envs.transforms import MultiStepTransform
 
+from rsac_rl import torchrl_compat as compat
 from rsac_rl.envs import FieldEnv
 
 __all__ = ["capture", "restore"]
-
-
-def _nstep(replay: ReplayBuffer) -> MultiStepTransform | None:
-    transform = getattr(replay, "_transform", None)
-    for t in transform if transform is not None else ():
-        if isinstance(t, MultiStepTransform):
-            return t
-    return None
 
 
 def _clone(td: TensorDictBase | None) -> TensorDictBase | None:
@@ -37,12 +29,12 @@ def _clone(td: TensorDictBase | None) -> TensorDictBase | None:
 
 def capture(env: FieldEnv, collector: Collector, replay: ReplayBuffer, expert: Any | None) -> dict[str, Any]:
     """The rollout state of a run between two collector batches (plain tensors and TensorDicts)."""
-    nstep = _nstep(replay)
+    nstep = compat.multistep_transform(replay)
     state = {
         **env.rollout_state(),
-        "carrier": collector._carrier.clone(),
-        "traj_pool": collector._traj_pool.state_dict() if getattr(collector, "track_traj_ids", False) else None,
-        "nstep_buffer": _clone(nstep._buffer) if nstep is not None else None,
+        "carrier": compat.collector_carrier(collector).clone(),
+        "traj_pool": compat.traj_pool_state(collector),
+        "nstep_buffer": _clone(compat.multistep_buffer(nstep)) if nstep is not None else None,
     }
     rng = getattr(expert, "rng", None)
     state["expert_rng"] = rng.get_state() if isinstance(rng, torch.Generator) else None
@@ -57,16 +49,15 @@ def restore(
     # the saved values of the entries the new carrier has (the env's outputs and the collector's ids): what the
     # last batch left beside them (its actions, its "next") is written anew by the next step, and the new
     # collector's buffers are built for this carrier's layout (its policy may differ: no random warm-up wrapper)
-    fresh, carrier = collector._carrier, saved["carrier"]
+    fresh, carrier = compat.collector_carrier(collector), saved["carrier"]
     missing = set(fresh.keys(True, True)) - set(carrier.keys(True, True))
     if missing:  # a layout change (a transform, a config key) would leave these at their reset values
         raise ValueError(f"the saved rollout state lacks {sorted(map(str, missing))}: resume with resume=false")
     fresh.update(carrier.select(*fresh.keys(True, True)))
-    if saved["traj_pool"] is not None and getattr(collector, "track_traj_ids", False):
-        collector._traj_pool.load_state_dict(saved["traj_pool"])
-    nstep = _nstep(replay)
+    compat.load_traj_pool_state(collector, saved["traj_pool"])
+    nstep = compat.multistep_transform(replay)
     if nstep is not None:
-        nstep._buffer = _clone(saved["nstep_buffer"])
+        compat.set_multistep_buffer(nstep, _clone(saved["nstep_buffer"]))
     rng = getattr(expert, "rng", None)
     if saved["expert_rng"] is not None and isinstance(rng, torch.Generator):
         rng.set_state(saved["expert_rng"])
