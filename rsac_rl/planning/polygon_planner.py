@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from dataclasses import field as dc_field
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -72,6 +73,8 @@ class FieldGraph:
         prev, next: ``[V, 2]`` each node's neighbours on its ring (for the tangency test).
         adj: ``V`` lists of ``(length, node)`` edges.
         tol: the round-off tolerance in metres.
+        disks: ``[C, 3]`` (cx, cy, R): the grown circles shrunk by ``4 tol`` (inside the obstacles: a
+            segment through one is not visible, no shapely test needed).
     """
 
     free: shapely.Geometry
@@ -81,6 +84,7 @@ class FieldGraph:
     next: np.ndarray
     adj: tuple[tuple[tuple[float, int], ...], ...]
     tol: float
+    disks: np.ndarray = dc_field(default_factory=lambda: np.zeros((0, 3)))
 
     @property
     def num_edges(self) -> int:
@@ -122,12 +126,33 @@ def _tangent(v: np.ndarray, a: np.ndarray, b: np.ndarray, q: np.ndarray) -> np.n
     return ~opposite | (nd == 0)
 
 
-def _covered(test: shapely.Geometry, p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """``[S]``: the free space (widened by tol) covers each segment ``p[s] -> q[s]`` (vectorised, chunked)."""
+def _through_disks(p: np.ndarray, q: np.ndarray, disks: np.ndarray) -> np.ndarray:
+    """``[S]``: segment ``p[s] -> q[s]`` passes strictly inside one of ``disks`` ``[C, 3]`` (cx, cy, R)."""
     out = np.zeros(len(p), dtype=bool)
-    for i in range(0, len(p), _CHUNK):
-        lines = shapely.linestrings(np.stack([p[i : i + _CHUNK], q[i : i + _CHUNK]], 1))
-        out[i : i + _CHUNK] = shapely.covers(test, lines)
+    if not len(disks) or not len(p):
+        return out
+    c, r2 = disks[:, :2], disks[:, 2] ** 2
+    rows = max(1, _CHUNK // len(disks))
+    for i in range(0, len(p), rows):
+        a, d = p[i : i + rows], q[i : i + rows] - p[i : i + rows]
+        f = c[None] - a[:, None]  # [s, C, 2]
+        dd = (d * d).sum(-1)[:, None]
+        t = np.clip((f * d[:, None]).sum(-1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+        gap = f - t[..., None] * d[:, None]
+        out[i : i + rows] = ((gap * gap).sum(-1) < r2).any(-1)
+    return out
+
+
+def _covered(test: shapely.Geometry, p: np.ndarray, q: np.ndarray, disks: np.ndarray | None = None) -> np.ndarray:
+    """``[S]``: the free space (widened by tol) covers each segment ``p[s] -> q[s]`` (vectorised, chunked).
+
+    ``disks`` ``[C, 3]``: disks inside the obstacles (a grown circle's, shrunk by a margin): a segment through
+    one is not covered, and is not handed to shapely (the costly test; an orchard has hundreds of trees)."""
+    out = np.zeros(len(p), dtype=bool)
+    todo = np.flatnonzero(~_through_disks(p, q, disks)) if disks is not None else np.arange(len(p))
+    for i in range(0, len(todo), _CHUNK):
+        idx = todo[i : i + _CHUNK]
+        out[idx] = shapely.covers(test, shapely.linestrings(np.stack([p[idx], q[idx]], 1)))
     return out
 
 
@@ -141,7 +166,7 @@ def visible(
     """
     g = field_graph(field, float(radius), int(circle_sides))
     p2, q2 = (np.asarray(v, dtype=np.float64).reshape(-1, 2) for v in (p, q))
-    return _covered(g.test, p2, q2)
+    return _covered(g.test, p2, q2, g.disks)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -191,13 +216,15 @@ def field_graph(field: Field, grow: float, circle_sides: int = CIRCLE_SIDES) -> 
     nodes, prev, nxt = _reflex_vertices(free, tol)
     adj: list[list[tuple[float, int]]] = [[] for _ in range(len(nodes))]
     i, j = _candidates(nodes, prev, nxt)
-    ok = _covered(test, nodes[i], nodes[j])
+    disks = field.circles().astype(np.float64).reshape(-1, 3)
+    disks[:, 2] = np.maximum(disks[:, 2] + grow - 4 * tol, 0.0)
+    ok = _covered(test, nodes[i], nodes[j], disks)
     i, j = i[ok], j[ok]
     w = np.linalg.norm(nodes[i] - nodes[j], axis=1)
     for a, b, c in zip(i.tolist(), j.tolist(), w.tolist(), strict=True):
         adj[a].append((c, b))
         adj[b].append((c, a))
-    return FieldGraph(free, test, nodes, prev, nxt, tuple(tuple(a) for a in adj), tol)
+    return FieldGraph(free, test, nodes, prev, nxt, tuple(tuple(a) for a in adj), tol, disks)
 
 
 def _end_costs(g: FieldGraph, s: np.ndarray, t: np.ndarray, goal_radius: float) -> tuple[np.ndarray, np.ndarray, float]:
@@ -208,7 +235,7 @@ def _end_costs(g: FieldGraph, s: np.ndarray, t: np.ndarray, goal_radius: float) 
     tt = _tangent(n, g.prev, g.next, np.broadcast_to(t, n.shape))
     p = np.concatenate([np.broadcast_to(s, (int(ts.sum()), 2)), n[tt], s[None]])
     q = np.concatenate([n[ts], np.broadcast_to(t, (int(tt.sum()), 2)), t[None]])
-    ok = _covered(g.test, p, q)
+    ok = _covered(g.test, p, q, g.disks)
     k = int(ts.sum())
     w_s = np.full(v, math.inf)
     h0 = np.full(v, math.inf)

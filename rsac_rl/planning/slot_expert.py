@@ -61,8 +61,8 @@ class SlotExpert(TensorDictModuleBase):
         e = self._experts.get(seed)
         if e is None:
             sub = self.env.env_for_seed(seed)
-            e = self._experts[seed] = PolygonExpert.for_env(sub, seed=self.seed + seed, circle_sides=CIRCLE_SIDES,
-                                                                **self.kwargs)  # fmt: skip
+            kw = {"circle_sides": CIRCLE_SIDES, **self.kwargs}
+            e = self._experts[seed] = PolygonExpert.for_env(sub, seed=self.seed + seed, **kw)
             if len(self._experts) > _KEPT:
                 self._experts.popitem(last=False)
         self._experts.move_to_end(seed)
