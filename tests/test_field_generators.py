@@ -257,3 +257,20 @@ def test_rsac_plan_bad_field_answers_before_torch(tmp_path: Path) -> None:
     )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert p.stdout.split() == ["2", "False"] and p.stderr.count("\n") == 1 and str(bad) in p.stderr
+
+
+def test_disk_prefilter_of_visibility_is_exact():
+    """A segment through a grown circle's inner disk is not visible: the planner skips shapely's test for it,
+    and every answer equals shapely's (random segments in an orchard, through and past its trees)."""
+    from rsac_rl.planning.polygon_planner import _covered, field_graph
+
+    f = generate("orchard", 5)
+    g = field_graph(f, 0.5)
+    rng = np.random.default_rng(0)
+    p = rng.uniform((0, 0), (f.width, f.height), (3000, 2))
+    q = p + rng.normal(0, 8, (3000, 2))
+    nodes = g.nodes[rng.integers(0, len(g.nodes), (1000, 2))]  # node-to-node segments, as the graph tests them
+    p, q = np.concatenate([p, nodes[:, 0]]), np.concatenate([q, nodes[:, 1]])
+    fast, slow = _covered(g.test, p, q, g.disks), _covered(g.test, p, q)
+    assert len(g.disks) == len(f.discs) and (fast == slow).all()
+    assert 0.05 < fast.mean() < 0.95  # both answers occur
