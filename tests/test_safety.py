@@ -440,3 +440,25 @@ def test_rsac_eval_recovery_by_expert(tmp_path):
 def test_recovery_by_is_validated(tmp_path):
     p = run_cli("rsac-eval", tmp_path / "bad", "policy=random", "eval.recovery=true", "eval.recovery_by=teleport")
     assert p.returncode != 0 and "eval.recovery_by='teleport' is invalid" in p.stdout + p.stderr
+
+
+def test_moving_disk_test_matches_dense_sampling_even_when_the_move_is_as_long_as_the_speed():
+    """polygon_moves._disk_hit (is |f + t d| < R + s t for some t in [0, 1]?) against 2,001 sampled t, on
+    random cases and on moves exactly as long as the obstacles' speed (a ~ 0: the case that once let a 0.3 m fan
+    move into a post moving 0.3 m)."""
+    from rsac_rl.safety.polygon_moves import _disk_hit
+
+    g = torch.Generator().manual_seed(0)
+    n = 20000
+    f = (torch.rand(n, 2, generator=g) - 0.5) * 4
+    ang = torch.rand(n, generator=g) * 2 * math.pi
+    speed = 0.3
+    length = torch.where(torch.arange(n) % 2 == 0, torch.full((n,), speed), torch.rand(n, generator=g) * 1.5)
+    d = torch.stack([ang.cos(), ang.sin()], -1) * length[:, None]
+    radius = 0.2 + torch.rand(n, generator=g)
+    ts = torch.linspace(0, 1, 2001)
+    gap = (f[:, None] + ts[:, None] * d[:, None]).norm(dim=-1) - (radius[:, None] + speed * ts)  # [n, T]
+    truth, clear = gap.amin(-1) < -1e-4, gap.amin(-1) > 1e-4  # leave out the grazing cases
+    got = _disk_hit(f[:, 0], f[:, 1], d[:, 0], d[:, 1], radius, speed)
+    assert (got[truth]).all() and not (got[clear]).any()
+    assert truth.sum() > 1000 and clear.sum() > 1000

@@ -75,16 +75,15 @@ def _convex_hit(px, py, dx, dy, planes: torch.Tensor, grow: float, speed: float)
 def _disk_hit(fx, fy, dx, dy, radius: torch.Tensor, speed: float) -> torch.Tensor:  # noqa: ANN001
     """Whether ``f + t d`` (relative to a disk's centre) enters for some ``t`` in ``[0, 1]`` the open disk of
     radius ``radius + speed * t`` (all broadcastable): ``|f + t d|^2 < (radius + speed t)^2``."""
+    # q(t) = a t^2 + 2 b t + cc < 0 for some t in [0, 1]: at an end, or (a > 0) at the vertex t* = -b / a
+    # inside, where q(t*) < 0 <=> b^2 - a cc > 0. No division: a move as long as the obstacles' speed has
+    # a ~ 0, where the roots' quotient loses every digit (a fan move of 0.3 m among posts moving 0.3 m per step
+    # was let through into a post)
     a = dx * dx + dy * dy - speed * speed
     b = fx * dx + fy * dy - radius * speed
     cc = fx * fx + fy * fy - radius * radius
-    disc = b * b - a * cc
-    sq = disc.clamp(min=0.0).sqrt()
-    safe = torch.where(a > 0, a, 1.0)
-    t1, t2 = (-b - sq) / safe, (-b + sq) / safe
-    convex = (a > 0) & (disc > 0) & (t1 < 1) & (t2 > 0)  # the quadratic opens upwards: a root pair in reach
-    end = a + 2 * b + cc < 0  # a <= 0: the minimum over [0, 1] is at an end
-    return (cc < 0) | convex | ((a <= 0) & end)
+    inside = (a > 0) & (b < 0) & (-b < a) & (b * b - a * cc > 0)
+    return (cc < 0) | (a + 2 * b + cc < 0) | inside
 
 
 def _blocked_chunk(
