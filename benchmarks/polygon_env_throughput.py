@@ -127,6 +127,8 @@ def polygon(rounds: int, windows: int, steps: int) -> dict:
     # both cores of the machine (the compiled package's loops are OpenMP-parallel over robots; the eager step
     # is many small ops): measured after the one-thread rounds, on the same envs
     torch.set_num_threads(2)
+    envs["compiled"] = FieldEnv(**kw, compile=True)  # its own package: inductor bakes the thread count in
+    tds["compiled"] = envs["compiled"].reset()
     two: dict[str, list[float]] = {"eager": [], "compiled": []}
     for name in (*two, *reversed(two)):
         env, td, rates = envs[name], tds[name], []

@@ -126,6 +126,10 @@ def batched_step(
     # a polygon field's step has its own options (in the key: the package's path does not hash options)
     options = COMPILE_OPTIONS if cfg.poly is None else POLY_COMPILE_OPTIONS
     key = ("batched_step", cfg, shapes, str(action.device)) + (() if cfg.poly is None else (repr(options),))
+    # inductor writes the intra-op thread count into the package's OpenMP loops: a package built under one
+    # thread stays serial under two (and the other way round), so the count is part of the key (1: as before)
+    threads = torch.get_num_threads()
+    key += (("threads", threads),) if threads > 1 else ()
     run = aot_compiled(BatchedStep(tables, cfg), args, key, package_path("batched_step", key, tables), options)
     n, dtype = len(STATE_KEYS), action.dtype
 
