@@ -12,6 +12,7 @@ the name (``<name>_<commit>[_suffix]``), and ``git log`` for the date the entry 
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 import re
 import subprocess
@@ -117,6 +118,7 @@ def _cell(text: str) -> str:
 
 def index_text() -> str:
     dates = _first_dates()
+    today = datetime.date.today().isoformat()  # an entry not committed yet: it will be, today
     entries = sorted(p for p in RESULTS.iterdir() if p.name != INDEX.name and not p.name.startswith("."))
     lines = [
         "# benchmarks/results: index",
@@ -137,7 +139,7 @@ def index_text() -> str:
         cmd = f"`{_cell(d['command'])}`" if d["command"] else ""
         lines.append(
             f"| [`{name}`]({entry.name}) | {_cell(d['what'])} | {cmd} | {_cell(d['commit'])} | "
-            f"{dates.get(entry.name, '')} | {_cell(d['machine'])} |"
+            f"{dates.get(entry.name, today)} | {_cell(d['machine'])} |"
         )
     return "\n".join(lines) + "\n"
 
