@@ -121,7 +121,7 @@ def field_at(field: Field, obstacles: Any) -> Field:
     """``field`` with its obstacles where ``obstacles`` ``[K, 4]`` (the env's bounding boxes x, y, w, h in its
     order: polygons, rectangles, circles) puts them; ``field`` itself when nothing moved (or ``K`` differs)."""
     from rsac_rl.envs.layouts import field_bounding_boxes
-    from rsac_rl.planning.polygon_expert import translated_field
+    from rsac_rl.planning.field_variants import translated_field
 
     base = np.asarray(field_bounding_boxes(field), dtype=np.float64).reshape(-1, 4)
     boxes = np.asarray(obstacles, dtype=np.float64).reshape(-1, 4)

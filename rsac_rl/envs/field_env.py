@@ -47,6 +47,12 @@ _POOL_MIN = 64
 _RESET_KEYS = (*STATE_KEYS[:-2], "observation", "done", "terminated", "truncated")
 
 
+def check_num_envs(num_envs: Any) -> None:
+    """Raise ValueError unless ``num_envs`` is an integer >= 1 (not a bool)."""
+    if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
+        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+
+
 def _generated_fields(kwargs: Mapping[str, Any]) -> bool:
     """Whether ``FieldEnv(**kwargs)`` draws generated real fields (``layout="random"`` with a real-field
     ``random_layout.generator``: :class:`~rsac_rl.envs.field_slots.GeneratedFieldEnv`)."""
@@ -146,8 +152,7 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         threads: int | None = None,
     ) -> None:
         configure_torch_threads(threads)
-        if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        check_num_envs(num_envs)
         scalars = dict(action=action, max_steps=max_steps, num_headings=num_headings, lidar_rays=lidar_rays)
         scalars |= dict(step_length=step_length, goal_radius=goal_radius, lidar_range=lidar_range)
         scalars |= dict(robot_radius=robot_radius, obstacle_speed=obstacle_speed, edge_target_prob=edge_target_prob)

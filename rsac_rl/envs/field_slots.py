@@ -32,7 +32,7 @@ from typing import Any
 import torch
 from torchrl.envs import EnvBase
 
-from rsac_rl.envs.field_env import FieldEnv
+from rsac_rl.envs.field_env import FieldEnv, check_num_envs
 from rsac_rl.envs.layouts import RandomLayoutSpec
 from rsac_rl.envs.physics import check_action
 from rsac_rl.fields import Field
@@ -86,8 +86,7 @@ class GeneratedFieldEnv(FieldEnv):
         **kwargs: Any,
     ) -> None:
         configure_torch_threads(threads)
-        if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        check_num_envs(num_envs)
         spec = _spec_dict(random_layout)
         self.generator = str(spec.get("generator"))
         if self.generator not in FIELD_GENERATORS:

@@ -98,7 +98,7 @@ def polygon_optimal_lengths(res: TensorDictBase, parts: Any, robot_radius: float
     ``obstacles_start`` ``[N, K, 4]`` (bounding boxes) puts them; one plan per distinct episode."""
     import numpy as np
 
-    from rsac_rl.planning.polygon_expert import translated_field
+    from rsac_rl.planning.field_variants import translated_field
     from rsac_rl.planning.polygon_planner import shortest_path
     from rsac_rl.safety.polygon_moves import obstacle_offsets
 

@@ -41,16 +41,17 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from rsac_rl.fields import MITRE_LIMIT, Field
+from rsac_rl.fields import Field
 from rsac_rl.fields.model import CIRCLE_SIDES
 from rsac_rl.planning.expert import check_expert_args, dart, rotate, unit_headings
+from rsac_rl.planning.field_variants import planning_field, seg_dist, translated_field
 from rsac_rl.planning.polygon_planner import field_graph, shortest_path
 from rsac_rl.safety.polygon_moves import PolyParts, moves_blocked, obstacle_offsets, poly_parts
 
 if TYPE_CHECKING:
     from rsac_rl.envs.field_env import FieldEnv
 
-__all__ = ["PAD", "PAD_REL", "PolygonExpert", "planning_field", "translated_field"]
+__all__ = ["PAD", "PAD_REL", "PolygonExpert", "planning_field", "translated_field"]  # the two: field_variants
 
 #: Extra growth (metres) of every planned path beyond radius + clearance: float32 steps never graze.
 PAD = 1e-2
@@ -64,43 +65,6 @@ _AHEAD = 3
 MOVING_CIRCLE_SIDES = 16
 #: Candidate moves of a moving-field step that is unsafe: 32 headings at these fractions of a step.
 _FAN = (1.0, 0.5)
-
-
-def translated_field(field: Field, offsets: np.ndarray) -> Field:
-    """``field`` with obstacle ``k`` moved by ``offsets[k]`` ``[K, 2]`` (env order: polygons, rectangles,
-    circles); ``field`` itself where every offset is 0."""
-    off = np.asarray(offsets, dtype=np.float64).reshape(-1, 2)
-    if not off.any():
-        return field
-    kp, kr = len(field.polygons), len(field.rectangles)
-    polys = tuple(tuple((x + off[i, 0], y + off[i, 1]) for x, y in p) for i, p in enumerate(field.polygons))
-    rects = tuple((x + off[kp + i, 0], y + off[kp + i, 1], w, h) for i, (x, y, w, h) in enumerate(field.rectangles))
-    discs = tuple((cx + off[kp + kr + i, 0], cy + off[kp + kr + i, 1], r) for i, (cx, cy, r) in enumerate(field.discs))
-    return Field(field.boundary, polys, discs, rects, field.name, field.crs, field.origin, field.contain_body)
-
-
-def planning_field(field: Field, extra: float) -> Field:
-    """``field`` with every non-convex polygon grown by ``extra`` (mitre join, holes filled): what the expert
-    plans on, so its paths also clear the env's bevelled convex pieces of those polygons."""
-    if extra <= 0:
-        return field
-    polys = []
-    for ring in field.polygons:
-        shape = shapely.Polygon(ring)
-        if shape.convex_hull.area - shape.area > 1e-9 * max(shape.area, 1.0):
-            grown = shape.buffer(extra, join_style="mitre", mitre_limit=MITRE_LIMIT)
-            ring = tuple(map(tuple, np.asarray(shapely.Polygon(grown.exterior).exterior.coords)[:-1]))
-        polys.append(ring)
-    return Field(field.boundary, tuple(polys), field.discs, field.rectangles, field.name, field.crs, field.origin,
-                 field.contain_body)  # fmt: skip
-
-
-def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distances ``[B]`` from points ``p`` to segments ``a -> b`` (all ``[B, 2]``)."""
-    ab = b - a
-    den = (ab * ab).sum(-1)
-    u = np.clip(((p - a) * ab).sum(-1) / np.where(den > 0, den, 1.0), 0.0, 1.0)
-    return np.linalg.norm(p - (a + u[:, None] * ab), axis=-1)
 
 
 class PolygonExpert(TensorDictModuleBase):
@@ -258,8 +222,8 @@ class PolygonExpert(TensorDictModuleBase):
         for i in np.flatnonzero(~fresh & (np.linalg.norm(p - self._wp, axis=-1) <= tol)).tolist():
             if self._k[i] < len(self._paths[i]) - 1:  # type: ignore[arg-type]
                 self._set_k(i, int(self._k[i]) + 1, self._wp[i].copy())
-        drift = ~fresh & (_seg_dist(p, self._anchor, self._wp) > tol)
-        far = drift & (_seg_dist(p, self._anchor, self._wp) > self.step_length)
+        drift = ~fresh & (seg_dist(p, self._anchor, self._wp) > tol)
+        far = drift & (seg_dist(p, self._anchor, self._wp) > self.step_length)
         lost = self._reconnect(np.flatnonzero(drift & ~far), p)
         for i in sorted({*np.flatnonzero(fresh | far).tolist(), *lost.tolist()}):
             self._plan_row(i, p[i], t[i], self.plan_field)
@@ -311,7 +275,7 @@ class PolygonExpert(TensorDictModuleBase):
         for i in np.flatnonzero(~fresh & (np.linalg.norm(p - self._wp, axis=-1) <= tol)).tolist():
             if self._k[i] < len(self._paths[i]) - 1:  # type: ignore[arg-type]
                 self._set_k(i, int(self._k[i]) + 1, self._wp[i].copy())
-        fresh |= ~fresh & (_seg_dist(p, self._anchor, self._wp) > tol)
+        fresh |= ~fresh & (seg_dist(p, self._anchor, self._wp) > tol)
         keep = np.flatnonzero(~fresh)
         fresh[keep[self._legs_blocked(keep, p, off)]] = True
         off_np = off.double().numpy()
