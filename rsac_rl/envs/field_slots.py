@@ -93,7 +93,10 @@ class GeneratedFieldEnv(FieldEnv):
             raise ValueError(f"GeneratedFieldEnv needs a real-field generator ({', '.join(FIELD_GENERATORS)})")
         for key in ("start", "target"):
             if kwargs.get(key, "random") != "random":
-                raise ValueError(f"env.{key} must be random on generated fields (each field has its own free space)")
+                raise ValueError(
+                    f"env.{key} must be random on generated fields (each field has its own free space): "
+                    "use env.start=random env.target=random (or +experiment=generalist_fields)"
+                )
         lo, hi = (int(v) for v in layout_seeds)
         if not 0 <= lo < hi:
             raise ValueError(f"env.layout_seeds must be [low, high) with 0 <= low < high, got {layout_seeds}")
