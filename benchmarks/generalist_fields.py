@@ -19,24 +19,25 @@ import argparse
 import json
 import logging
 import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from rsac_rl.configs import env_kwargs
 from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint, trained_env
 from rsac_rl.evaluation.evaluate import evaluate
 from rsac_rl.fields.generators import KINDS
 from rsac_rl.safety import wear
 
+sys.path.insert(0, str(Path(__file__).parent))
+from field_generators import base_env  # noqa: E402  (the checkpoint's env less the keys a benchmark sets)
+
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = ("f2c_test_parcel", "orchard", "farmyard")
 #: Held-out generated fields: seeds from here on (``generalist_fields`` trains on ``[0, 1000000)``).
 HELD_OUT = 1_000_000
-#: Env keys the benchmark sets itself (the rest come from the checkpoint's training env).
-OWN_KEYS = ("layout", "start", "target", "dynamic", "layout_seeds", "random_layout", "compile")
 #: The three ways of running the policy: (name, eval.shield, eval.recovery).
 MODES = (("alone", False, False), ("shielded", True, False), ("takeover", True, True))
 #: Counts summed over a row's fields (rates are recomputed from them).
@@ -130,7 +131,7 @@ def main() -> None:
     ckpt = read_checkpoint(args.checkpoint)
     actor, meta = load_policy(ckpt)
     train = trained_env(ckpt) or {}
-    kw = {k: v for k, v in env_kwargs(train).items() if k not in OWN_KEYS}
+    kw, _ = base_env(ckpt)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT)
     out: dict[str, Any] = {
         "benchmark": "generalist_fields",
