@@ -29,14 +29,13 @@ from rsac_rl.configs import EnvConfig
 from rsac_rl.envs.aot import batched_step
 from rsac_rl.envs.episodes import EpisodePool, draw_episodes
 from rsac_rl.envs.geometry import inflate, points_in_boxes, ray_table
-from rsac_rl.envs.layouts import Layout, RandomLayoutSpec, as_point, load_layout
-from rsac_rl.envs.physics import _clean_unit, _Geometry, check_action, observation
+from rsac_rl.envs.layouts import Layout, RandomLayoutSpec, as_point, draws_generated_fields, load_layout
+from rsac_rl.envs.physics import _clean_unit, _Geometry, check_action, check_num_envs, observation
 from rsac_rl.envs.polygon_env import check_poly_point, polygon_parts
 from rsac_rl.envs.reward import RewardConfig
 from rsac_rl.envs.sampling import LayoutCache
 from rsac_rl.envs.specs import field_specs
 from rsac_rl.envs.step import COMPILE_OPTIONS, STATE_KEYS, StepConfig, StepTables, env_step
-from rsac_rl.fields.generators import FIELD_GENERATORS
 from rsac_rl.threads import configure_torch_threads
 
 log = logging.getLogger(__name__)
@@ -47,29 +46,13 @@ _POOL_MIN = 64
 _RESET_KEYS = (*STATE_KEYS[:-2], "observation", "done", "terminated", "truncated")
 
 
-def check_num_envs(num_envs: Any) -> None:
-    """Raise ValueError unless ``num_envs`` is an integer >= 1 (not a bool)."""
-    if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
-        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-
-
-def _generated_fields(kwargs: Mapping[str, Any]) -> bool:
-    """Whether ``FieldEnv(**kwargs)`` draws generated real fields (``layout="random"`` with a real-field
-    ``random_layout.generator``: :class:`~rsac_rl.envs.field_slots.GeneratedFieldEnv`)."""
-    if kwargs.get("layout") != "random":
-        return False
-    spec = kwargs.get("random_layout")
-    gen = getattr(spec, "generator", None) if isinstance(spec, RandomLayoutSpec) else (spec or {}).get("generator")
-    return gen in FIELD_GENERATORS
-
-
 class _FieldEnvMeta(type(EnvBase)):  # type: ignore[misc]
     """TorchRL's env metaclass takes a ``compile=`` keyword for itself (it compiles the whole
     ``step_and_maybe_reset``, graph breaks included); ``FieldEnv``'s ``compile`` compiles its pure step
     instead, so it is taken out before TorchRL sees it (a dict still goes to TorchRL)."""
 
     def __call__(cls, *args: Any, **kwargs: Any) -> Any:
-        if cls is FieldEnv and not args and _generated_fields(kwargs):  # a real field per episode
+        if cls is FieldEnv and not args and draws_generated_fields(kwargs.get("layout"), kwargs.get("random_layout")):
             from rsac_rl.envs.field_slots import GeneratedFieldEnv
 
             cls = GeneratedFieldEnv
@@ -341,7 +324,8 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         idx = done.reshape(self.num_envs).nonzero().squeeze(-1)
         obs = compat.td_get_str(tensordict, "observation").clone()
         obs[idx] = self._reset_rows(idx)
-        new = {k: self._s[k] for k in STATE_KEYS[:-2]} | {"observation": obs}
+        s = self._s  # once: a generated-fields env joins its slots' states to give it
+        new = {k: s[k] for k in STATE_KEYS[:-2]} | {"observation": obs}
         new |= {k: torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device) for k in _RESET_KEYS[-3:]}
         for k, v in new.items():
             compat.td_set_str_unchecked(tensordict, k, v)

@@ -26,15 +26,15 @@ import logging
 import math
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict
 from typing import Any
 
 import torch
 from torchrl.envs import EnvBase
 
-from rsac_rl.envs.field_env import FieldEnv, check_num_envs
-from rsac_rl.envs.layouts import RandomLayoutSpec
-from rsac_rl.envs.physics import check_action
+from rsac_rl.envs.field_env import FieldEnv
+from rsac_rl.envs.layouts import RandomLayoutSpec, random_spec_dict
+from rsac_rl.envs.physics import check_action, check_num_envs
+from rsac_rl.envs.polygon_geometry import field_obstacle_count
 from rsac_rl.fields import Field
 from rsac_rl.fields.generators import FIELD_GENERATORS, generated_field
 from rsac_rl.threads import configure_torch_threads
@@ -53,12 +53,6 @@ _PROBE_CACHE = 64
 _SHARED = ("step_length", "goal_radius", "lidar_range", "dynamic", "obstacle_speed", "max_steps", "robot_radius",
            "action_mode", "num_headings", "lidar_rays", "min_target_distance", "edge_target_prob", "reward_cfg",
            "obs_dim", "_headings", "_ray_dirs", "_check_headings")  # fmt: skip
-
-
-def _spec_dict(random_layout: RandomLayoutSpec | Mapping[str, Any] | None) -> dict[str, Any]:
-    if isinstance(random_layout, RandomLayoutSpec):
-        return asdict(random_layout)
-    return dict(random_layout or {})
 
 
 class GeneratedFieldEnv(FieldEnv):
@@ -87,7 +81,7 @@ class GeneratedFieldEnv(FieldEnv):
     ) -> None:
         configure_torch_threads(threads)
         check_num_envs(num_envs)
-        spec = _spec_dict(random_layout)
+        spec = random_spec_dict(random_layout)
         self.generator = str(spec.get("generator"))
         if self.generator not in FIELD_GENERATORS:
             raise ValueError(f"GeneratedFieldEnv needs a real-field generator ({', '.join(FIELD_GENERATORS)})")
@@ -132,15 +126,12 @@ class GeneratedFieldEnv(FieldEnv):
                 self._fields.popitem(last=False)
         return f
 
-    def _count(self, f: Field) -> int:
-        return len(f.polygons) + len(f.rectangles) + len(f.discs)
-
     def _draw_slot(self, f: int) -> None:
         """Slot ``f`` gets a newly drawn field (a fresh FieldEnv of its rows, not reset yet)."""
         lo, hi = self.layout_seeds
         for _ in range(_DRAWS):
             s = int(torch.randint(lo, hi, (1,), generator=self.rng, device=self.device))
-            if self._count(self.field(s)) <= self.num_obstacles:
+            if field_obstacle_count(self.field(s)) <= self.num_obstacles:
                 break
         else:
             raise RuntimeError(
@@ -148,10 +139,15 @@ class GeneratedFieldEnv(FieldEnv):
                 f"{self.num_obstacles} obstacles: raise it"
             )
         sub_seed = int(torch.randint(0, 2**62, (1,), generator=self.rng, device=self.device))
+        self._put_slot(f, s, sub_seed)
+        self._age[f], self._fresh[f] = 0, True
+
+    def _put_slot(self, f: int, seed: int, sub_seed: int = 0) -> None:
+        """Slot ``f`` holds a fresh FieldEnv of field ``seed`` (its rows, its own generator seed)."""
         a, b = self.slot_bounds[f]
-        self._slots[f] = FieldEnv(num_envs=b - a, layout=self.field(s), seed=sub_seed, **self._sub_kw)
-        self.slot_seeds[f], self._age[f], self._fresh[f] = s, 0, True
-        self._seed_rows[f] = torch.full((b - a, 1), s, dtype=torch.long, device=self.device)
+        self._slots[f] = FieldEnv(num_envs=b - a, layout=self.field(seed), seed=sub_seed, **self._sub_kw)
+        self.slot_seeds[f] = seed
+        self._seed_rows[f] = torch.full((b - a, 1), seed, dtype=torch.long, device=self.device)
 
     def _build_slots(self) -> None:
         n = len(self.slot_bounds)
@@ -237,11 +233,9 @@ class GeneratedFieldEnv(FieldEnv):
 
     def load_rollout_state(self, saved: Mapping[str, Any]) -> None:
         for f, (s, age, sub_state) in enumerate(saved["slots"]):
-            a, b = self.slot_bounds[f]
-            self._slots[f] = FieldEnv(num_envs=b - a, layout=self.field(s), **self._sub_kw)
+            self._put_slot(f, s)
             self._slots[f].load_rollout_state(sub_state)
-            self.slot_seeds[f], self._age[f] = s, age
-            self._seed_rows[f] = torch.full((b - a, 1), s, dtype=torch.long, device=self.device)
+            self._age[f] = age
         self._fresh = list(saved["fresh"])
         self.rng.set_state(saved["env_rng"])
 

@@ -13,10 +13,11 @@ bounding boxes (polygons, rectangles, circles, in that order), what the env repo
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import torch
 import yaml
@@ -202,6 +203,19 @@ def random_layout(seed: int, spec: RandomLayoutSpec = RandomLayoutSpec()) -> Lay
             continue
         obs.append(tuple(round(float(v), 3) for v in (*xy, *wh)))  # type: ignore[arg-type]
     return Layout(spec.width, spec.height, tuple(obs), name=f"random:{seed}")
+
+
+def random_spec_dict(random_layout: RandomLayoutSpec | Mapping[str, Any] | None) -> dict[str, Any]:
+    """``env.random_layout`` as a plain dict (a spec, a mapping or None)."""
+    if isinstance(random_layout, RandomLayoutSpec):
+        return asdict(random_layout)
+    return dict(random_layout or {})
+
+
+def draws_generated_fields(layout: Any, random_layout: RandomLayoutSpec | Mapping[str, Any] | None) -> bool:
+    """Whether an env of ``layout`` / ``random_layout`` draws generated real fields (``layout="random"`` with a
+    real-field generator: :class:`~rsac_rl.envs.field_slots.GeneratedFieldEnv`)."""
+    return layout == "random" and random_spec_dict(random_layout).get("generator") in FIELD_GENERATORS
 
 
 def load_layout(spec: str | Path | Layout | Field | None) -> Layout:

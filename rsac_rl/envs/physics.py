@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 
@@ -138,6 +139,12 @@ def _static_hits(p0: torch.Tensor, d: torch.Tensor, boxes: torch.Tensor) -> torc
     n, k = boxes.shape[:2]
     px, py, dx, dy = (c.repeat_interleave(k) for c in (*p0.unbind(-1), *d.unbind(-1)))
     return entry_time_xy(px, py, dx, dy, *box_planes(boxes)).reshape(n, k).amin(-1)
+
+
+def check_num_envs(num_envs: Any) -> None:
+    """Raise ValueError unless ``num_envs`` is an integer >= 1 (not a bool)."""
+    if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
+        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
 
 
 def check_action(action: torch.Tensor, n: int, num_headings: int | None) -> None:

@@ -51,7 +51,14 @@ from rsac_rl.safety.polygon_moves import PolyParts, moves_blocked, obstacle_offs
 if TYPE_CHECKING:
     from rsac_rl.envs.field_env import FieldEnv
 
-__all__ = ["PAD", "PAD_REL", "PolygonExpert", "planning_field", "translated_field"]  # the two: field_variants
+__all__ = [
+    "FAST_CIRCLE_SIDES",
+    "PAD",
+    "PAD_REL",
+    "PolygonExpert",
+    "planning_field",
+    "translated_field",
+]  # the two: field_variants
 
 #: Extra growth (metres) of every planned path beyond radius + clearance: float32 steps never graze.
 PAD = 1e-2
@@ -59,10 +66,10 @@ PAD = 1e-2
 PAD_REL = 0.42
 #: Moving obstacles: legs of a kept path checked against the obstacles' current places every step.
 _AHEAD = 3
-#: Moving obstacles: the sides of the planner's polygons about circles. Every re-plan builds the graph of the
-#: field where its obstacles are now (an orchard's hundreds of moving trees: ~1 s at 32 sides); 16 sides build
-#: ~4x faster, the path around a tree at most 1 / cos(pi / 16) = 1.02x the arc (the optimum moves anyway).
-MOVING_CIRCLE_SIDES = 16
+#: The sides of the planner's polygons about circles where graphs are many (a graph per re-plan among moving
+#: obstacles; a graph per generated field, :mod:`.slot_expert`): an orchard's hundreds of trees build ~4x faster
+#: than at the exact planner's 32, a path around a tree at most 1 / cos(pi / 16) = 1.02x the arc.
+FAST_CIRCLE_SIDES = 16
 #: Candidate moves of a moving-field step that is unsafe: 32 headings at these fractions of a step.
 _FAN = (1.0, 0.5)
 
@@ -132,8 +139,8 @@ class PolygonExpert(TensorDictModuleBase):
         if parts is None:
             raise ValueError(f"{env.describe()['layout']!r} is no polygon field: use ExpertPolicy.for_env")
         speed = env.obstacle_speed if env._cfg.moving else 0.0
-        if speed > 0:  # a new graph per robot and re-plan: coarser circles (MOVING_CIRCLE_SIDES)
-            kwargs.setdefault("circle_sides", MOVING_CIRCLE_SIDES)
+        if speed > 0:  # a new graph per robot and re-plan: coarser circles
+            kwargs.setdefault("circle_sides", FAST_CIRCLE_SIDES)
         return cls(parts, env.step_length, env.goal_radius, env.robot_radius, env.action_mode, env.num_headings,
                    obstacle_speed=speed, **kwargs)  # fmt: skip
 

@@ -17,7 +17,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from rsac_rl.planning.polygon_expert import PolygonExpert
+from rsac_rl.planning.polygon_expert import FAST_CIRCLE_SIDES, PolygonExpert
 
 if TYPE_CHECKING:
     from rsac_rl.envs.field_slots import GeneratedFieldEnv
@@ -26,9 +26,6 @@ __all__ = ["SlotExpert"]
 
 #: Field experts kept (least recently used dropped): a few generations of the env's slots.
 _KEPT = 256
-#: The planner's polygons about circles: 16 (not the exact planner's 32): graphs of orchards (hundreds of trees)
-#: build ~4x faster; a path around a tree is at most 1 / cos(pi / 16) = 1.02x the arc's length.
-CIRCLE_SIDES = 16
 
 
 class SlotExpert(TensorDictModuleBase):
@@ -44,8 +41,9 @@ class SlotExpert(TensorDictModuleBase):
 
     def __init__(self, env: GeneratedFieldEnv, **kwargs: Any) -> None:
         super().__init__()
-        self.env, self.kwargs = env, kwargs
+        self.env = env
         self.seed = int(kwargs.pop("seed", 0))
+        self.kwargs = kwargs  # the rest, for every field's expert
         self.action_mode = env.action_mode
         self._experts: OrderedDict[int, PolygonExpert] = OrderedDict()
         self.in_keys = ["position", "target", "obstacles", "layout_seed"]
@@ -61,7 +59,7 @@ class SlotExpert(TensorDictModuleBase):
         e = self._experts.get(seed)
         if e is None:
             sub = self.env.env_for_seed(seed)
-            kw = {"circle_sides": CIRCLE_SIDES, **self.kwargs}
+            kw = {"circle_sides": FAST_CIRCLE_SIDES, **self.kwargs}
             e = self._experts[seed] = PolygonExpert.for_env(sub, seed=self.seed + seed, **kw)
             if len(self._experts) > _KEPT:
                 self._experts.popitem(last=False)
