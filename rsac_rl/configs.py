@@ -14,6 +14,7 @@ consumer sets).
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -92,6 +93,36 @@ class RandomLayoutConfig:
 
 
 @dataclass
+class RobotConfig:
+    """``env.robot``: the robot's kinematics (:mod:`rsac_rl.envs.kinematics`); speeds and turns per step."""
+
+    kinematics: str = choice("holonomic", "holonomic", "unicycle", "ackermann")
+    v_min: float = 0.0  # slowest (most negative: reverse) forward speed; <= 0
+    v_max: float | None = None  # fastest forward speed (None: step_length)
+    w_max: float = math.pi / 4  # unicycle: largest turn rate (radians per step)
+    accel: float = 0.0  # largest speed change per step (0: none)
+    w_accel: float = 0.0  # unicycle: largest turn-rate change per step (0: none)
+    min_turn_radius: float | None = None  # ackermann: smallest turning radius (None: 4 step lengths)
+    max_steer: float = 0.6  # ackermann: largest steering angle (radians)
+    steer_rate: float = 0.0  # ackermann: largest steering change per step (0: none)
+    arc_tolerance: float | None = None  # arcs tested on chords within this (None: 1 % of step_length)
+    start_heading: Any = "random"  # random | target (facing it) | an angle in radians
+
+
+@dataclass
+class NoiseConfig:
+    """``env.noise``: sensor and actuation noise and latency (:mod:`rsac_rl.envs.noise`); all off by default."""
+
+    lidar_std: float = num(0.0, lo=0, lo_incl=True)  # lidar range noise (field units, per reading)
+    lidar_dropout: float = num(0.0, lo=0, hi=1, lo_incl=True, hi_incl=False)  # probability a ray returns nothing
+    pose_std: float = num(0.0, lo=0, lo_incl=True)  # observed position error per axis (field units)
+    heading_std: float = num(0.0, lo=0, lo_incl=True)  # observed heading error (radians)
+    action_std: float = num(0.0, lo=0, lo_incl=True)  # executed action error (action units)
+    latency_steps: int = num(0, lo=0, lo_incl=True)  # the action executes this many steps late
+    randomize: bool = False  # each episode draws each level uniformly in [0, level] (domain randomisation)
+
+
+@dataclass
 class EnvConfig:
     """``env``: the keyword arguments of :class:`~rsac_rl.envs.FieldEnv` (less num_envs, seed, device)."""
 
@@ -114,6 +145,8 @@ class EnvConfig:
     random_layout: RandomLayoutConfig = MISSING
     reward: EnvRewardConfig = MISSING
     compile: bool = MISSING
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
 
 
 @dataclass

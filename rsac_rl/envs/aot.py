@@ -21,7 +21,7 @@ from typing import Any
 import torch
 
 from rsac_rl.envs.polygon_dense import dense_tables
-from rsac_rl.envs.step import COMPILE_OPTIONS, OUTPUT_KEYS, STATE_KEYS, StepConfig, StepTables, env_step
+from rsac_rl.envs.step import COMPILE_OPTIONS, OUTPUT_KEYS, StepConfig, StepTables, env_step, state_keys
 
 log = logging.getLogger(__name__)
 
@@ -40,12 +40,25 @@ def package_path(name: str, key: tuple, tables: StepTables, sources: Iterable[st
     (baked into the package) and, besides the step's own modules, the modules named in ``sources``."""
     from torch._inductor.runtime.cache_dir_utils import cache_dir
 
-    from rsac_rl.envs import geometry, physics, polygon_dense, polygon_geometry, polygon_physics, reward, step
+    from rsac_rl.envs import (
+        ego_lidar,
+        geometry,
+        kinematics,
+        noise,
+        physics,
+        polygon_dense,
+        polygon_geometry,
+        polygon_physics,
+        reward,
+        robot_step,
+        step,
+    )
 
     h = hashlib.sha256(f"{key!r} {torch.__version__}".encode())
     for t in (*tables.rays, tables.field, tables.headings, *(tables.poly or ())):
         h.update(t.cpu().numpy().tobytes() if isinstance(t, torch.Tensor) else repr(t).encode())
     mods = (geometry, physics, polygon_dense, polygon_geometry, polygon_physics, reward, step, sys.modules[__name__])
+    mods += (ego_lidar, kinematics, noise, robot_step)
     for mod in (*mods, *(sys.modules[m] for m in sources)):
         h.update(Path(mod.__file__ or "").read_bytes())
     return Path(cache_dir()) / "rsac_rl_aoti" / f"{name}_{h.hexdigest()[:24]}.pt2"
@@ -94,18 +107,21 @@ def _call_package(runner: Callable, xs: list[torch.Tensor]) -> list[torch.Tensor
 
 class BatchedStep(torch.nn.Module):
     """:func:`~rsac_rl.envs.step.env_step` of ``N`` robots on flat positional tensors, for export:
-    ``forward(*STATE_KEYS tensors, action[, theta])`` returns the new state's :data:`STATE_KEYS` tensors, then
-    the step's :data:`OUTPUT_KEYS` (``theta`` only for moving obstacles)."""
+    ``forward(*state_keys(cfg) tensors, action[, theta][, noise])`` returns the new state's tensors, then the
+    step's :data:`OUTPUT_KEYS` (``theta`` only for moving obstacles, ``noise`` only with ``cfg.noise``)."""
 
     def __init__(self, tables: StepTables, cfg: StepConfig) -> None:
         super().__init__()
-        self.tables, self.cfg = tables, cfg
+        self.tables, self.cfg, self.keys = tables, cfg, state_keys(cfg)
 
     def forward(self, *xs: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        n = len(STATE_KEYS)
-        theta = xs[n + 1] if self.cfg.moving else None
-        new, out = env_step(dict(zip(STATE_KEYS, xs[:n], strict=True)), xs[n], theta, self.tables, self.cfg)
-        return (*(new[k] for k in STATE_KEYS), *(out[k] for k in OUTPUT_KEYS))
+        n = len(self.keys)
+        rest = list(xs[n + 1 :])
+        theta = rest.pop(0) if self.cfg.moving else None
+        noise = rest.pop(0) if self.cfg.noise is not None else None
+        state = dict(zip(self.keys, xs[:n], strict=True))
+        new, out = env_step(state, xs[n], theta, self.tables, self.cfg, noise)
+        return (*(new[k] for k in self.keys), *(out[k] for k in OUTPUT_KEYS))
 
 
 def batched_step(
@@ -114,11 +130,14 @@ def batched_step(
     theta: torch.Tensor | None,
     tables: StepTables,
     cfg: StepConfig,
+    noise: torch.Tensor | None = None,
 ) -> Callable[..., tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]]:
     """An AOTInductor-compiled :func:`~rsac_rl.envs.step.env_step` for the shapes of ``state`` / ``action`` /
     ``theta`` (examples), with ``env_step``'s signature; the same numbers as ``torch.compile(env_step,
     options=COMPILE_OPTIONS)``, without dynamo's per-call entry and guards."""
-    args = (*(state[k] for k in STATE_KEYS), action, *(() if theta is None else (theta,)))
+    keys = state_keys(cfg)
+    extra = (*(() if theta is None else (theta,)), *(() if noise is None else (noise,)))
+    args = (*(state[k] for k in keys), action, *extra)
     if cfg.poly is not None and tables.poly is not None and tables.dense is None and action.device.type == "cpu":
         # the CPU step's grid-culled, unpadded lists (derived from tables.poly and cfg: the path's hash holds)
         tables = tables._replace(dense=dense_tables(tables.poly, cfg.geometry, cfg.poly))
@@ -131,11 +150,11 @@ def batched_step(
     threads = torch.get_num_threads()
     key += (("threads", threads),) if threads > 1 else ()
     run = aot_compiled(BatchedStep(tables, cfg), args, key, package_path("batched_step", key, tables), options)
-    n, dtype = len(STATE_KEYS), action.dtype
+    n, dtype = len(keys), action.dtype
 
-    def step(state, action, theta, tables=None, cfg=None):  # noqa: ANN001, ANN202  (env_step's signature)
-        xs = [*(state[k] for k in STATE_KEYS), action.to(dtype).reshape(args[n].shape)]
-        ys = run(xs + ([] if theta is None else [theta]))
-        return dict(zip(STATE_KEYS, ys[:n], strict=True)), dict(zip(OUTPUT_KEYS, ys[n:], strict=True))
+    def step(state, action, theta, tables=None, cfg=None, noise=None):  # noqa: ANN001, ANN202  (env_step's)
+        xs = [*(state[k] for k in keys), action.to(dtype).reshape(args[n].shape)]
+        ys = run(xs + ([] if theta is None else [theta]) + ([] if noise is None else [noise]))
+        return dict(zip(keys, ys[:n], strict=True)), dict(zip(OUTPUT_KEYS, ys[n:], strict=True))
 
     return step

@@ -33,9 +33,10 @@ from rsac_rl.envs.layouts import Layout, RandomLayoutSpec, as_point, draws_gener
 from rsac_rl.envs.physics import _clean_unit, _Geometry, check_action, check_num_envs, observation
 from rsac_rl.envs.polygon_env import check_poly_point, polygon_parts
 from rsac_rl.envs.reward import RewardConfig
+from rsac_rl.envs.robot_state import RobotState
 from rsac_rl.envs.sampling import LayoutCache
 from rsac_rl.envs.specs import field_specs
-from rsac_rl.envs.step import COMPILE_OPTIONS, STATE_KEYS, StepConfig, StepTables, env_step
+from rsac_rl.envs.step import COMPILE_OPTIONS, STATE_KEYS, StepConfig, StepTables, env_step, public_keys
 from rsac_rl.threads import configure_torch_threads
 
 log = logging.getLogger(__name__)
@@ -94,6 +95,9 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
             and kept on disk; ``torch.compile`` if that fails): faster for thousands of robots.
         threads: torch intra-op threads (process-global); None: :mod:`rsac_rl.threads`'s rule, once per process
             (``RSAC_THREADS``, else a setting of the user's, else 1: more fall off a cliff beside a busy core).
+        robot: ``env.robot`` (:class:`~rsac_rl.configs.RobotConfig`): ``kinematics`` ``holonomic`` (default),
+            ``unicycle`` or ``ackermann`` (:mod:`rsac_rl.envs.kinematics`; continuous actions only).
+        noise: ``env.noise`` (:class:`~rsac_rl.configs.NoiseConfig`, :mod:`rsac_rl.envs.noise`); off by default.
 
     TensorDict contract (``N = num_envs``, ``K`` obstacles, ``R = lidar_rays``):
         inputs: ``action`` ``[N, 2]`` float (continuous) or ``[N]`` int64 (discrete).
@@ -101,7 +105,10 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         ``observation`` ``[N, 5 + 2R]`` float32: position scaled to ``[-1, 1]``, vector to the target and
         its length (divided by the field's longer side), lidar ranges divided by ``lidar_range``, and
         their change since the previous step divided by ``2 * step_length`` (what moving obstacles need;
-        zero in static fields); ``position`` ``[N, 2]``, ``target`` ``[N, 2]``, ``obstacles``
+        zero in static fields); a steering robot's ``[N, 9 + 2R]`` instead
+        (:func:`~rsac_rl.envs.robot_step.ego_observation`), with ``heading`` ``[N, 1]`` (radians from +x)
+        and ``velocity`` ``[N, 2]`` (speed, turn rate or steering angle) among the outputs; ``position``
+        ``[N, 2]``, ``target`` ``[N, 2]``, ``obstacles``
         ``[N, K, 4]`` (x, y, w, h; a polygon field's: bounding boxes) in field units; ``path_length``
         ``[N, 1]``, ``steps`` ``[N, 1]`` int64; ``success``, ``collision``, ``out_of_field`` ``[N, 1]`` bool
         (for the episode so far); ``layout_seed`` ``[N, 1]`` int64 (-1 for a fixed layout); ``reward``
@@ -133,6 +140,8 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         compile: bool = False,
         device: str | torch.device = "cpu",
         threads: int | None = None,
+        robot: Mapping[str, Any] | None = None,
+        noise: Mapping[str, Any] | None = None,
     ) -> None:
         configure_torch_threads(threads)
         check_num_envs(num_envs)
@@ -141,12 +150,14 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         scalars |= dict(robot_radius=robot_radius, obstacle_speed=obstacle_speed, edge_target_prob=edge_target_prob)
         check_section(EnvConfig, {**scalars, "min_target_distance": min_target_distance}, "env")  # the ranges
         self.step_length, self.goal_radius, self.lidar_range = map(float, (step_length, goal_radius, lidar_range))
+        self.robot = RobotState.build(robot, noise, self.step_length, action, lidar_rays)
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.num_envs = num_envs
         self.dynamic = bool(dynamic)
         self.obstacle_speed = float(obstacle_speed)
         self.max_steps = max_steps
-        self.robot_radius = float(robot_radius)
+        self.body_radius = float(robot_radius)  # the robot's own; a steering robot is simulated tolerance larger
+        self.robot_radius = self.body_radius + self.robot.tolerance
         self.action_mode = action
         self.num_headings = num_headings
         self.lidar_rays = lidar_rays
@@ -198,7 +209,7 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         K = self.layout_spec.num_obstacles if self.layout is None else self.layout.num_obstacles
         N, R = self.num_envs, self.lidar_rays
         self.num_obstacles = K
-        self.obs_dim = 5 + 2 * R
+        self.obs_dim = self.robot.obs_dim(R)
         dev = self.device
         self.rng = torch.Generator(device=dev)
         self.rng.manual_seed(0 if seed is None else int(seed))
@@ -212,7 +223,10 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         sizes = (float(self.width), float(self.height), self.step_length, self.goal_radius, self.robot_radius)
         geom = self._geom = _Geometry(*sizes, self.obstacle_speed, self.lidar_range)
         discrete = self.action_mode == "discrete"
-        self._cfg = StepConfig(geom, self.reward_cfg, int(self.max_steps), discrete, self.dynamic and K > 0, poly_geom)
+        moving = self.dynamic and K > 0
+        self._cfg = StepConfig(
+            geom, self.reward_cfg, int(self.max_steps), discrete, moving, poly_geom, *self.robot.specs
+        )
         self._check_headings = self.num_headings if discrete else None
         self._layout_cache = None if self.layout is not None else LayoutCache(self.layout_spec, self.layout_seeds)
         self._pool = EpisodePool(functools.partial(draw_episodes, self), max(_POOL_MIN, 2 * N))
@@ -234,7 +248,9 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
             "out_of_field": torch.zeros(N, 1, **flag),
             "dist": torch.zeros(N, **zeros),
             "lidar": torch.zeros(N, R, **zeros),
-        }
+        } | self.robot.initial_state(N, R, dev)
+        self._public = public_keys(self._cfg)
+        self._obs = torch.zeros(N, self.obs_dim, device=dev)  # steering / noisy robots: the last observation
         self._td_batch = torch.Size([N])
         self._use_compiled_step(compile)
 
@@ -254,8 +270,9 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         n, k = self.num_envs, self.num_obstacles
         action = torch.zeros(n, 2) if self.action_mode == "continuous" else torch.zeros(n, dtype=torch.long)
         theta = torch.zeros(n, k, device=self.device) if self._cfg.moving else None
+        noise = self.robot.draw_noise(n, self.lidar_rays, self.rng, self.device, example=True)
         try:
-            return batched_step(self._s, action.to(self.device), theta, self._tables, self._cfg)
+            return batched_step(self._s, action.to(self.device), theta, self._tables, self._cfg, noise)
         except Exception as e:  # noqa: BLE001
             log.warning("AOTInductor compilation failed (%s: %s); using torch.compile", type(e).__name__, e)
             return torch.compile(env_step, fullgraph=True, dynamic=False, options=COMPILE_OPTIONS)
@@ -270,7 +287,8 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
-        specs = field_specs(self.num_envs, self.num_obstacles, self.obs_dim, self.action_mode, self.num_headings)
+        n, k, steer = self.num_envs, self.num_obstacles, self.robot.kin is not None
+        specs = field_specs(n, k, self.obs_dim, self.action_mode, self.num_headings, steering=steer)
         self.observation_spec, self.action_spec, self.reward_spec, self.done_spec = specs
 
     # ------------------------------------------------------------------ helpers
@@ -302,13 +320,23 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         for k in ("success", "collision", "out_of_field"):
             s[k][idx] = False
         self._s = s
-        return rows["observation"]
+        if not self.robot.active:
+            return rows["observation"]
+        obs = self.robot.reset_rows(self, s, idx)
+        self._obs = self._obs.clone()
+        self._obs[idx] = obs
+        return obs
 
     def _reset_outputs(self) -> dict[str, torch.Tensor]:
         """The reset outputs of every robot (the public state, its observation and False done flags)."""
         s = self._s
-        out = {k: s[k] for k in STATE_KEYS[:-2]}
-        out["observation"] = observation(s["position"], s["target"], s["lidar"], s["lidar"], self._field, self._geom)
+        out = {k: s[k] for k in self._public}
+        if self.robot.active:
+            out["observation"] = self._obs
+        else:
+            out["observation"] = observation(
+                s["position"], s["target"], s["lidar"], s["lidar"], self._field, self._geom
+            )
         false = torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device)
         out["done"], out["terminated"], out["truncated"] = false, false.clone(), false.clone()
         return out
@@ -325,7 +353,7 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         obs = compat.td_get_str(tensordict, "observation").clone()
         obs[idx] = self._reset_rows(idx)
         s = self._s  # once: a generated-fields env joins its slots' states to give it
-        new = {k: s[k] for k in STATE_KEYS[:-2]} | {"observation": obs}
+        new = {k: s[k] for k in self._public} | {"observation": obs}
         new |= {k: torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device) for k in _RESET_KEYS[-3:]}
         for k, v in new.items():
             compat.td_set_str_unchecked(tensordict, k, v)
@@ -358,9 +386,14 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         theta = None
         if self._cfg.moving:
             theta = torch.rand(self.num_envs, self.num_obstacles, generator=self.rng, device=self.device)
-        new, out = self._step_fn(self._s, action, theta, self._tables, self._cfg)
+        if self.robot.active:
+            noise = self.robot.draw_noise(self.num_envs, self.lidar_rays, self.rng, self.device)
+            new, out = self._step_fn(self._s, action, theta, self._tables, self._cfg, noise)
+            self._obs = out["observation"]
+        else:
+            new, out = self._step_fn(self._s, action, theta, self._tables, self._cfg)
         self._s = new
-        for k in STATE_KEYS[:-2]:
+        for k in self._public:
             out[k] = new[k]
         return out
 
@@ -387,13 +420,15 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         """Where every robot is mid-episode (state tensors, generator, drawn episodes): what a resumed run
         needs to continue bit for bit (:mod:`rsac_rl.training.rollout_state`)."""
         return {"env": {k: v.clone() for k, v in self._s.items()}, "env_rng": self.rng.get_state(),
-                "pool": self._pool.state()}  # fmt: skip
+                "pool": self._pool.state(), "observation": self._obs.clone()}  # fmt: skip
 
     def load_rollout_state(self, saved: Mapping[str, Any]) -> None:
         """Put back what :meth:`rollout_state` returned."""
         self._s = {k: v.clone() for k, v in saved["env"].items()}
         self.rng.set_state(saved["env_rng"])
         self._pool.load_state(saved["pool"])
+        if "observation" in saved:
+            self._obs = saved["observation"].clone()
 
     # ------------------------------------------------------------------ conveniences
     def heading_vectors(self) -> torch.Tensor:
@@ -408,6 +443,7 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
             "step_length": self.step_length,
             "goal_radius": self.goal_radius,
             "robot_radius": self.robot_radius,
+            "kinematics": self.robot.kind,
             "dynamic": self.dynamic,
             "layout": None if self.layout is None else self.layout.name,
         }

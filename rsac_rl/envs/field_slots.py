@@ -52,7 +52,7 @@ _PROBE_CACHE = 64
 #: FieldEnv's attributes every slot shares, copied from the first slot.
 _SHARED = ("step_length", "goal_radius", "lidar_range", "dynamic", "obstacle_speed", "max_steps", "robot_radius",
            "action_mode", "num_headings", "lidar_rays", "min_target_distance", "edge_target_prob", "reward_cfg",
-           "obs_dim", "_headings", "_ray_dirs", "_check_headings")  # fmt: skip
+           "obs_dim", "_headings", "_ray_dirs", "_check_headings", "robot", "body_radius", "_public")  # fmt: skip
 
 
 class GeneratedFieldEnv(FieldEnv):
@@ -108,6 +108,11 @@ class GeneratedFieldEnv(FieldEnv):
         self._probes: OrderedDict[int, FieldEnv] = OrderedDict()
         self._build_slots()
         first = self._slots[0]
+        if first.robot.active:
+            raise ValueError(
+                "env.robot.kinematics other than holonomic and env.noise are not supported on generated fields "
+                "yet: use a fixed field (env.layout=FILE.geojson or KIND:SEED) or the rectangle layouts"
+            )
         for name in _SHARED:
             setattr(self, name, getattr(first, name))
         self._start = self._target = None

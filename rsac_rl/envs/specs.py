@@ -9,9 +9,10 @@ __all__ = ["field_specs"]
 
 
 def field_specs(
-    n: int, k: int, obs_dim: int, action_mode: str, num_headings: int
+    n: int, k: int, obs_dim: int, action_mode: str, num_headings: int, steering: bool = False
 ) -> tuple[Composite, TensorSpec, TensorSpec, Composite]:
-    """Observation, action, reward and done specs of ``n`` robots among ``k`` obstacles.
+    """Observation, action, reward and done specs of ``n`` robots among ``k`` obstacles (``steering``: with
+    ``heading`` ``[n, 1]`` and ``velocity`` ``[n, 2]``).
 
     Returns:
         ``(observation_spec, action_spec, reward_spec, done_spec)``; the action is ``[n, 2]`` in ``[-1, 1]``
@@ -31,6 +32,9 @@ def field_specs(
         out_of_field=Categorical(shape=(n, 1), **flag),
         shape=(n,),
     )
+    if steering:
+        observation["heading"] = Unbounded(shape=(n, 1), dtype=torch.float32)
+        observation["velocity"] = Unbounded(shape=(n, 2), dtype=torch.float32)
     if action_mode == "continuous":
         action: TensorSpec = Bounded(low=-1.0, high=1.0, shape=(n, 2), dtype=torch.float32)
     else:

@@ -23,13 +23,24 @@ from typing import NamedTuple
 import torch
 
 from rsac_rl.envs.geometry import RayTable
+from rsac_rl.envs.kinematics import Kinematics
+from rsac_rl.envs.noise import NoiseSpec
 from rsac_rl.envs.physics import _Geometry, displacement, observation, physics_step
 from rsac_rl.envs.polygon_dense import DenseTables
 from rsac_rl.envs.polygon_geometry import PolyGeometry, PolyTables
 from rsac_rl.envs.polygon_physics import poly_physics_step
 from rsac_rl.envs.reward import RewardConfig, step_reward
 
-__all__ = ["COMPILE_OPTIONS", "OUTPUT_KEYS", "STATE_KEYS", "StepConfig", "StepTables", "env_step"]
+__all__ = [
+    "COMPILE_OPTIONS",
+    "OUTPUT_KEYS",
+    "STATE_KEYS",
+    "StepConfig",
+    "StepTables",
+    "env_step",
+    "public_keys",
+    "state_keys",
+]
 
 #: Inductor options for the compiled ``env_step`` (AOTInductor or ``torch.compile``). Its tiling heuristics
 #: leave loops that read the obstacles' ``[N, K, 4]`` rows (stride 4) scalar; without them they are vectorised
@@ -60,8 +71,10 @@ class StepConfig:
     """The constants of :func:`env_step` (hashable: a compiled step specialises on them).
 
     Attributes: ``geometry`` (field size, radii, speeds), ``reward`` (magnitudes), ``max_steps``
-    (truncation), ``discrete`` (heading-index actions), ``moving`` (obstacles move: ``theta`` given) and
-    ``poly`` (a polygon field: :mod:`rsac_rl.envs.polygon_physics` steps it; None: the rectangle step).
+    (truncation), ``discrete`` (heading-index actions), ``moving`` (obstacles move: ``theta`` given),
+    ``poly`` (a polygon field: :mod:`rsac_rl.envs.polygon_physics` steps it; None: the rectangle step),
+    ``kin`` (a steering robot, :mod:`rsac_rl.envs.kinematics`; None: holonomic) and ``noise``
+    (:mod:`rsac_rl.envs.noise`; None: none); with either, :mod:`rsac_rl.envs.robot_step` steps it.
     """
 
     geometry: _Geometry
@@ -70,6 +83,32 @@ class StepConfig:
     discrete: bool
     moving: bool
     poly: PolyGeometry | None = None
+    kin: Kinematics | None = None
+    noise: NoiseSpec | None = None
+
+
+def state_keys(cfg: StepConfig) -> tuple[str, ...]:
+    """The state's keys for ``cfg``: :data:`STATE_KEYS`, then ``heading``, ``velocity`` (steering robots)
+    and ``noise_scale``, ``action_queue``, ``seen_lidar`` (noise on)."""
+    keys = STATE_KEYS
+    if cfg.kin is not None:
+        keys += ("heading", "velocity")
+    if cfg.noise is not None:
+        keys += ("noise_scale", "action_queue", "seen_lidar")
+    return keys
+
+
+def public_keys(cfg: StepConfig) -> tuple[str, ...]:
+    """The state keys the env outputs: the first nine of :data:`STATE_KEYS`, and ``heading``, ``velocity``
+    for a steering robot."""
+    return STATE_KEYS[:-2] + (("heading", "velocity") if cfg.kin is not None else ())
+
+
+def physics(p0, disp, xywh, target, theta, tables, cfg, g):  # noqa: ANN001, ANN201
+    """The rectangle or polygon physics of one move (:func:`~rsac_rl.envs.physics.physics_step`'s returns)."""
+    if cfg.poly is not None and tables.poly is not None:
+        return poly_physics_step(p0, disp, xywh, target, theta, tables.poly, g, cfg.poly, tables.dense)
+    return physics_step(p0, disp, xywh, target, theta, tables.rays, tables.field, g)
 
 
 class StepTables(NamedTuple):
@@ -92,6 +131,7 @@ def env_step(
     theta: torch.Tensor | None,
     tables: StepTables,
     cfg: StepConfig,
+    noise: torch.Tensor | None = None,
 ) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
     """One step of ``N`` robots (motion, swept collisions, reward, flags, lidar, obstacle motion).
 
@@ -100,10 +140,13 @@ def env_step(
         action: ``[N, 2]`` float in ``[-1, 1]`` (continuous) or ``[N]`` heading indices, already validated.
         theta: ``[N, K]`` uniform ``[0, 1)`` draws of the obstacles' move directions (None: static field).
         tables, cfg: the env's constants.
+        noise: ``[N, 2R + 5]`` standard normal draws (:mod:`rsac_rl.envs.noise`; None: no noise).
 
     Returns:
         The state after the step (new tensors) and the step's outputs :data:`OUTPUT_KEYS`.
     """
+    if cfg.kin is not None or cfg.noise is not None:
+        return _robot_step(state, action, theta, tables, cfg, noise)
     g = cfg.geometry
     p0 = state["position"]
     headings = tables.headings if cfg.discrete else None
@@ -134,6 +177,61 @@ def env_step(
     }
     out = {
         "observation": observation(new_pos, state["target"], lidar, state["lidar"], tables.field, g),
+        "reward": reward.unsqueeze(-1),
+        "done": terminated | truncated,
+        "terminated": terminated,
+        "truncated": truncated,
+    }
+    return new, out
+
+
+def _robot_step(
+    state: dict[str, torch.Tensor],
+    action: torch.Tensor,
+    theta: torch.Tensor | None,
+    tables: StepTables,
+    cfg: StepConfig,
+    noise: torch.Tensor | None,
+) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+    """:func:`env_step` of a steering or noisy robot (:mod:`rsac_rl.envs.robot_step`)."""
+    from rsac_rl.envs.robot_step import holonomic_disp, robot_actuation, robot_lidar, robot_motion, robot_observation
+
+    g = cfg.geometry
+    theta = theta if cfg.moving else None
+    executed, queue = robot_actuation(state, action, noise, cfg)
+    new = dict(state)
+    if cfg.kin is None:
+        disp = holonomic_disp(executed, g)
+        new_pos, new_xywh, step_len, success, collision, left, dist, lidar = physics(
+            state["position"], disp, state["obstacles"], state["target"], theta, tables, cfg, g
+        )
+    else:
+        new_pos, new_xywh, step_len, success, collision, left, dist, heading, vel = robot_motion(
+            state, executed, theta, tables, cfg
+        )
+        lidar = robot_lidar(new_pos, heading, new_xywh, tables, cfg)
+        new["heading"], new["velocity"] = heading[:, None], vel
+    reward, out_now = step_reward(cfg.reward, state["dist"], dist, success, collision, left, g.step_length)
+    terminated = (success | collision).unsqueeze(-1)
+    steps = state["steps"] + 1
+    truncated = (steps >= cfg.max_steps) & ~terminated
+    new |= {
+        "position": new_pos,
+        "obstacles": new_xywh,
+        "path_length": state["path_length"] + step_len.unsqueeze(-1),
+        "steps": steps,
+        "success": state["success"] | success.unsqueeze(-1),
+        "collision": state["collision"] | collision.unsqueeze(-1),
+        "out_of_field": state["out_of_field"] | out_now.unsqueeze(-1),
+        "dist": dist,
+        "lidar": lidar,
+    }
+    prev_seen = state["seen_lidar"] if cfg.noise is not None else state["lidar"]
+    obs, seen = robot_observation(new, prev_seen, noise, tables, cfg)
+    if cfg.noise is not None:
+        new["seen_lidar"], new["action_queue"] = seen, queue
+    out = {
+        "observation": obs,
         "reward": reward.unsqueeze(-1),
         "done": terminated | truncated,
         "terminated": terminated,
