@@ -99,7 +99,8 @@ def test_limits_are_never_exceeded(kind: str):
     for _ in range(300):
         td.set("action", torch.rand(64, 2, generator=g) * 2.4 - 1.2)  # outside [-1, 1] too: clipped
         out = env.step(td)["next"]
-        moving = ~(out["done"] | out["collision"]).squeeze(-1)
+        stopped = (out["position"] == td["position"]).all(-1) & (out["velocity"][:, 0] == 0)  # by a wall: cancelled
+        moving = ~(out["done"] | out["collision"]).squeeze(-1) & ~stopped
         v, u = out["velocity"][:, 0], out["velocity"][:, 1]
         assert bool(((v >= -2.0 - 1e-6) & (v <= 5.0 + 1e-6)).all())
         assert bool(((v - prev_v[:, 0]).abs()[moving] <= 1.0 + 1e-5).all())
@@ -300,3 +301,49 @@ def test_egocentric_observation_is_rotation_invariant():
                    robot={"kinematics": "unicycle", "start_heading": 0.0})  # fmt: skip
     td = env.reset()
     assert td["observation"][0, 6] > 0 and abs(float(td["observation"][0, 7])) < 1e-6
+
+
+def _free_of_moving_field(env: FieldEnv, row: int, radius: float) -> bool:
+    """Robot ``row`` keeps ``radius`` from every obstacle where it is now (polygons translated, circles)."""
+    field = env.layout.field
+    off = (env._s["obstacles"][row, :, :2] - env._tables.poly.base[:, :2]).double().numpy()
+    shapes = [shapely.Polygon(p) for p in field.polygons]
+    shapes += [shapely.box(x, y, x + w, y + h) for x, y, w, h in field.rectangles]
+    shapes = [shapely.affinity.translate(s, *off[i]) for i, s in enumerate(shapes)]
+    k = len(shapes)
+    shapes += [shapely.Point(cx + off[k + i, 0], cy + off[k + i, 1]).buffer(r, 64) for i, (cx, cy, r) in
+               enumerate(field.discs)]  # fmt: skip
+    p = shapely.Point(*env._s["position"][row].double().tolist())
+    return all(s.distance(p) >= radius - 1e-3 for s in shapes) and field.shape.buffer(1e-3).contains(p)
+
+
+@pytest.mark.parametrize("kind", ["unicycle", "ackermann"])
+def test_no_steering_robot_inside_a_moving_polygon_obstacle(kind: str):
+    """The shipped farmyard with moving obstacles (fence posts, buildings): random arcs never end inside one."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "conf" / "fields" / "farmyard.geojson"
+    env = FieldEnv(num_envs=24, layout=str(path), start="random", target="random", dynamic=True, obstacle_speed=0.5,
+                   step_length=2.0, robot_radius=0.5, robot={"kinematics": kind, "v_min": -1.0}, seed=2)  # fmt: skip
+    g = torch.Generator().manual_seed(0)
+    td = env.reset()
+    hits = 0
+    for _ in range(30):
+        _, td = env.step_and_maybe_reset(td.set("action", torch.rand(24, 2, generator=g) * 2 - 1))
+        hits += int(td["collision"].sum())
+        assert all(_free_of_moving_field(env, i, 0.5) for i in range(24))
+
+
+def test_compiled_steering_step_equals_eager():
+    kw = dict(num_envs=64, start="random", target="random", dynamic=True, robot={"kinematics": "unicycle"},
+              noise={"lidar_std": 1.0, "latency_steps": 1})  # fmt: skip
+    a, b = FieldEnv(**kw, seed=1), FieldEnv(**kw, seed=1, compile=True)
+    g = torch.Generator().manual_seed(0)
+    ta, tb = a.reset(), b.reset()
+    for _ in range(15):
+        act = torch.rand(64, 2, generator=g) * 2 - 1
+        _, ta = a.step_and_maybe_reset(ta.set("action", act))
+        _, tb = b.step_and_maybe_reset(tb.set("action", act.clone()))
+        assert torch.allclose(ta["position"], tb["position"], atol=1e-3)
+        assert torch.allclose(ta["observation"], tb["observation"], atol=1e-3)
+        assert torch.equal(ta["done"], tb["done"])

@@ -38,14 +38,14 @@ def ego_rect_lidar(
     if boxes.shape[-2] == 0:
         return t_wall.clamp(max=max_range)
     inv = 1.0 / u  # +-inf on a zero component: slab times +-inf or NaN (never a hit), as in the table form
-    lo = (boxes[..., :2] - p[:, None])[:, None]  # [N, 1, K, 2]
-    hi = lo + boxes[..., 2:][:, None]
-    ix, iy = inv[..., 0, None], inv[..., 1, None]  # [N, R, 1]
-    tx1, tx2 = lo[..., 0] * ix, hi[..., 0] * ix  # [N, R, K]
-    ty1, ty2 = lo[..., 1] * iy, hi[..., 1] * iy
+    lo = boxes[..., :2] - p[:, None]  # [N, K, 2]
+    hi = lo + boxes[..., 2:]
+    ix, iy = inv[:, None, :, 0], inv[:, None, :, 1]  # [N, 1, R]: the rays innermost (a compiled loop vectorises R)
+    tx1, tx2 = lo[..., 0, None] * ix, hi[..., 0, None] * ix  # [N, K, R]
+    ty1, ty2 = lo[..., 1, None] * iy, hi[..., 1, None] * iy
     t_lo = torch.maximum(torch.minimum(tx1, tx2), torch.minimum(ty1, ty2)).clamp(min=0.0)
     t_hi = torch.minimum(torch.maximum(tx1, tx2), torch.maximum(ty1, ty2))
-    t_box = torch.where(t_lo < t_hi, t_lo, math.inf).amin(-1)
+    t_box = torch.where(t_lo < t_hi, t_lo, math.inf).amin(1)
     return torch.minimum(t_wall, t_box).clamp(max=max_range)
 
 

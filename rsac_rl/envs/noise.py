@@ -107,7 +107,7 @@ def actuate(
         hist = torch.cat([queue, a[:, None]], 1)  # [N, L + 1, 2]
         k = (scale[:, 5] * lag).round().long()  # this robot's latency
         a = hist.gather(1, (lag - k)[:, None, None].expand(-1, 1, 2)).squeeze(1)
-        queue = hist[:, 1:]
+        queue = hist[:, 1:].clone(memory_format=torch.contiguous_format)  # contiguous: a compiled step's input
     if spec.action_std:
         a = (a + (spec.action_std * scale[:, 4:5]) * z.clamp(-_CLIP, _CLIP)).clamp(-1.0, 1.0)
     return a, queue

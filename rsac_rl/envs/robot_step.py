@@ -4,10 +4,9 @@ and latency (``env.robot``, ``env.noise``); the holonomic noiseless step never c
 1. Actuation (:func:`rsac_rl.envs.noise.actuate`): the action executed is the one given ``latency_steps``
    ago, plus action noise.
 2. Motion: holonomic, the paper's displacement; steering (:mod:`rsac_rl.envs.kinematics`), the speed and
-   turn after their limits, the exact arc, tested as ``m`` chords, each one step of the physics with the
-   obstacles moving ``1/m`` of their move (the same direction for the whole step, so their path is the
-   holonomic step's). A chord that collides leaves the robot at its start; one that reaches the goal stops
-   there; later chords stand still. The heading follows the arc to where the robot stopped.
+   turn after their limits and the exact arc, its ``m`` chords tested at once
+   (:func:`rsac_rl.envs.arc_physics.arc_physics`: the goal stops the robot in the disk; a collision or a
+   move out of the field cancels the step). The heading follows the arc to where the robot stopped.
 3. Sensing: the lidar at the end pose (turning with the robot: :mod:`rsac_rl.envs.ego_lidar`), then the
    noise of :func:`rsac_rl.envs.noise.sense` on what the policy observes (the physics and the reward use
    the true state).
@@ -19,12 +18,12 @@ Extra state (:func:`rsac_rl.envs.step.state_keys`): ``heading`` ``[N, 1]`` and `
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import TYPE_CHECKING
 
 import torch
 
+from rsac_rl.envs.arc_physics import arc_physics
 from rsac_rl.envs.ego_lidar import ego_directions, ego_poly_lidar, ego_rect_lidar
 from rsac_rl.envs.geometry import inflate
 from rsac_rl.envs.kinematics import Kinematics, arc_points, commands
@@ -94,13 +93,6 @@ def robot_lidar(
     return ego_rect_lidar(pos, u, inflate(xywh, g.robot_radius), tables.field, g.lidar_range)
 
 
-def _chord_physics(p, d, xywh, target, theta, tables, cfg, g):  # noqa: ANN001, ANN202
-    """One chord of the physics with no lidar (``tables`` with no rays)."""
-    from rsac_rl.envs.step import physics
-
-    return physics(p, d, xywh, target, theta, tables, cfg, g)
-
-
 def robot_motion(
     state: dict[str, torch.Tensor],
     action: torch.Tensor,
@@ -108,41 +100,24 @@ def robot_motion(
     tables: StepTables,
     cfg: StepConfig,
 ) -> tuple[torch.Tensor, ...]:
-    """Motion and physics of a steering robot for executed ``action`` ``[N, 2]``: returns ``physics``'s
-    tuple (lidar excluded), then the new heading ``[N]`` and velocity ``[N, 2]``."""
+    """Motion and physics of a steering robot for executed ``action`` ``[N, 2]``
+    (:func:`~rsac_rl.envs.arc_physics.arc_physics` on the arc's chords): returns ``physics``'s tuple (lidar
+    excluded), then the new heading ``[N]`` and velocity ``[N, 2]``."""
     kin, g = cfg.kin, cfg.geometry
     assert kin is not None
     p0, h0 = state["position"], state["heading"][:, 0]
     vel, turn = commands(action, state["velocity"], kin)
     m = kin.substeps
-    fr = torch.arange(1, m + 1, dtype=torch.float32, device=p0.device) / m
-    pts, hds = arc_points(p0, h0, vel[:, 0], turn, fr)
-    g_sub = dataclasses.replace(g, obstacle_speed=g.obstacle_speed / m)
-    quiet = tables._replace(rays=tables.rays._replace(inv=tables.rays.inv[:0]))
-    if tables.poly is not None:
-        quiet = quiet._replace(poly=tables.poly._replace(rays=tables.poly.rays[:0]))
-    pos, heading, xywh, target = p0, h0, state["obstacles"], state["target"]
-    active = torch.ones_like(p0[:, 0], dtype=torch.bool)
-    length = torch.zeros_like(p0[:, 0])
-    success = collision = left = torch.zeros_like(active)
-    prev_pt, prev_h = p0, h0
-    dist = state["dist"]
-    for j in range(m):
-        d = torch.where(active[:, None], pts[j] - prev_pt, 0.0)
-        new_pos, xywh, step_len, succ, coll, out, dist, _ = _chord_physics(
-            pos, d, xywh, target, theta, quiet, cfg, g_sub
-        )
-        chord = d.norm(dim=-1).clamp(min=1e-12)
-        frac = step_len / chord  # of this chord (1 unless it stopped or slid)
-        step_len = step_len * (vel[:, 0].abs() / m / chord).clamp(min=1.0)  # the arc's length, not the chord's
-        frac = torch.where(succ, frac.clamp(max=1.0), torch.where(coll, 0.0, 1.0))
-        heading = torch.where(active, prev_h + (hds[j] - prev_h) * frac, heading)
-        prev_pt, prev_h = pts[j], hds[j]
-        success, collision, left = success | succ, collision | coll, left | (out & active)
-        active = active & ~succ & ~coll
-        pos, length = new_pos, length + step_len
-    heading = torch.remainder(heading + math.pi, 2 * math.pi) - math.pi
-    vel = torch.where(collision[:, None], 0.0, vel)  # a robot that hit something has stopped
+    fr = torch.arange(0, m + 1, dtype=torch.float32, device=p0.device) / m
+    pts, _ = arc_points(p0, h0, vel[:, 0], turn, fr)
+    poly = None
+    if cfg.poly is not None and tables.poly is not None:
+        poly = (tables.poly, cfg.poly, tables.dense)
+    out = arc_physics(pts, state["obstacles"], state["target"], theta, tables.field, g, poly)
+    pos, xywh, travelled, success, collision, left, dist = out
+    heading = torch.remainder(h0 + turn * travelled + math.pi, 2 * math.pi) - math.pi
+    vel = torch.where((collision | left)[:, None], 0.0, vel)  # a robot that hit something or a wall has stopped
+    length = vel[:, 0].abs() * travelled  # the arc's length
     return pos, xywh, length, success, collision, left, dist, heading, vel
 
 
