@@ -1,8 +1,10 @@
 """``rsac-export checkpoint=PATH format=onnx|pt2 out=FILE``: a trained policy for a robot.
 
 Writes the checkpoint's deterministic policy (``rsac_rl.deploy.export``); ``rsac_rl.deploy.runtime`` runs an
-ONNX file with numpy and onnxruntime only. Bad arguments or an unreadable checkpoint: one line
-``[rsac_rl] ERROR: ...``, exit 2; the arguments and the checkpoint's presence are checked before torch loads.
+ONNX file with numpy and onnxruntime only, for every ``env.robot.kinematics`` (a steering robot's file records
+its kinematics; the runtime turns the action into its ``(v, w)`` or ``(v, steering angle)`` command). Bad
+arguments or an unreadable checkpoint: one line ``[rsac_rl] ERROR: ...``, exit 2; the arguments and the
+checkpoint's presence are checked before torch loads.
 """
 
 from __future__ import annotations
@@ -22,7 +24,9 @@ FORMATS = ("onnx", "pt2")
 
 USAGE = """usage: rsac-export checkpoint=PATH [format=onnx|pt2] [out=FILE]
 
-Export a trained policy (the deterministic actor of an rsac-train checkpoint) for a robot.
+Export a trained policy (the deterministic actor of an rsac-train checkpoint) for a robot: holonomic, or
+steering (env.robot.kinematics=unicycle|ackermann: the file records the kinematics, and the runtime returns
+the command (v, w) or (v, steering angle) within the robot's limits).
 
 arguments:
   checkpoint=PATH  a checkpoint of a run: RUN/checkpoints/last.pt, best.pt or pretrained.pt (required)
@@ -52,6 +56,21 @@ def _args(argv: Sequence[str]) -> dict[str, str]:
     return args
 
 
+def _robot(out: Path, fmt: str) -> str:
+    """``", unicycle robot"`` (or ackermann) for a steering policy's file, ``""`` for a holonomic one."""
+    import json
+
+    if fmt == "onnx":
+        import onnx
+
+        meta = {p.key: p.value for p in onnx.load(str(out), load_external_data=False).metadata_props}
+        constants = json.loads(meta.get("rsac_rl", "{}"))
+    else:
+        constants = json.loads(out.with_suffix(out.suffix + ".json").read_text())
+    kin = constants.get("kinematics")
+    return "" if kin is None else f", {kin['kind']} robot"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``rsac-export``; returns (and exits with) 0, or 2 on bad input."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -68,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, ImportError) as e:
         sys.stderr.write(error_line(str(e)))
         return 2
-    log.info("wrote %s (%s)", out, args["format"])
+    log.info("wrote %s (%s%s)", out, args["format"], _robot(out, args["format"]))
     return 0
 
 

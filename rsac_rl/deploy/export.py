@@ -5,7 +5,10 @@ program (``rsac-export``). The exported network is the policy's deterministic ac
 * discrete SAC: the most probable heading, DQN / D3QN: the greedy heading (``[B]`` int64).
 
 The file carries the env constants a robot needs to build observations and turn actions into moves
-(``rsac_rl.deploy.runtime``): field size, lidar rays and range, step length, number of headings.
+(``rsac_rl.deploy.runtime``): field size, lidar rays and range, step length, number of headings; for a
+steering robot (``env.robot.kinematics=unicycle|ackermann``) also ``kinematics``, the constants that turn
+the action into its command (:data:`rsac_rl.deploy.steering.KINEMATICS_KEYS`). A holonomic policy's file has
+no ``kinematics`` key (as before steering robots existed), which the runtime reads as holonomic.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import torch
 from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint, trained_env
 from rsac_rl.models.policy import GreedyNet
 
-__all__ = ["DeterministicPolicy", "export_onnx", "export_pt2", "policy_constants"]
+__all__ = ["DeterministicPolicy", "export_onnx", "export_pt2", "policy_constants", "steering_constants"]
 
 #: The env keys the runtime needs, recorded in every exported file.
 CONSTANT_KEYS = ("step_length", "lidar_range", "num_headings", "lidar_rays")
@@ -35,7 +38,9 @@ class DeterministicPolicy(GreedyNet):
 
 
 def policy_constants(ckpt: dict[str, Any]) -> dict[str, Any]:
-    """The env constants of a checkpoint (field size, lidar rays and range, step length, headings, action)."""
+    """The env constants of a checkpoint (field size, lidar rays and range, step length, headings, action;
+    ``kinematics`` for a steering robot: :func:`steering_constants`); ValueError on a steering checkpoint
+    whose observation width is not ``9 + 2R``."""
     from rsac_rl.envs import FieldEnv
     from rsac_rl.envs.layouts import RandomLayoutSpec, load_layout
 
@@ -47,7 +52,27 @@ def policy_constants(ckpt: dict[str, Any]) -> dict[str, Any]:
     out["width"], out["height"] = float(field.width), float(field.height)
     meta = ckpt["policy_meta"]
     out |= {"action": meta["action"], "algo": meta.get("algo", "rsac"), "obs_dim": int(meta["obs_dim"])}
+    kin = steering_constants(env)
+    if kin is not None:
+        if out["obs_dim"] != 9 + 2 * out["lidar_rays"]:
+            raise ValueError(
+                f"a {kin['kind']} policy observes 9 + 2 * lidar_rays = {9 + 2 * out['lidar_rays']} values, "
+                f"the checkpoint's observes {out['obs_dim']}"
+            )
+        out["kinematics"] = kin
     return out
+
+
+def steering_constants(env: dict[str, Any]) -> dict[str, Any] | None:
+    """The steering robot's constants of an ``env`` config (:data:`~rsac_rl.deploy.steering.KINEMATICS_KEYS`,
+    as ``rsac_rl.envs.kinematics.make_kinematics`` builds them); None for a holonomic robot."""
+    from rsac_rl.deploy.steering import KINEMATICS_KEYS
+    from rsac_rl.envs.kinematics import make_kinematics
+
+    kin = make_kinematics(env.get("robot"), float(env["step_length"]))
+    if kin is None:
+        return None
+    return {k: getattr(kin, k) for k in KINEMATICS_KEYS}
 
 
 def export_onnx(checkpoint: str | Path, out: str | Path, opset: int = 18) -> Path:

@@ -1,6 +1,7 @@
 """Run an exported policy on a robot with numpy and onnxruntime only (no torch, no TorchRL).
 
-Control loop (one decision per step; ``read_pose``, ``read_lidar``, ``drive`` are the robot's own)::
+Control loop of a holonomic robot (one decision per step; ``read_pose``, ``read_lidar``, ``drive`` are the
+robot's own)::
 
     policy = OnnxPolicy("policy.onnx")                     # constants: field size, lidar, step length
     prev = None
@@ -10,20 +11,36 @@ Control loop (one decision per step; ``read_pose``, ``read_lidar``, ``drive`` ar
         drive(move)
         prev = lidar
 
+A steering robot (``policy.kinematics`` is not None: ``unicycle`` or ``ackermann``) also gives its heading
+and its previous command, and gets a command back::
+
+    cmd = np.zeros(2)                                      # (v, w) or (v, steering angle); at rest
+    while not arrived:
+        lidar = read_lidar()                               # [R] ray k at heading + 2*pi*k/R (turns with it)
+        xy, heading = read_pose()
+        cmd = policy.act(xy, target, lidar, prev, heading=heading, velocity=cmd)
+        drive(cmd)                                         # v per step, w rad/step or the steering angle
+        prev = lidar
+
 Shapes: ``position``, ``target`` ``[2]`` or ``[N, 2]`` (field units, origin at the lower-left corner);
-``lidar`` ``[R]`` or ``[N, R]`` ranges (capped at ``lidar_range``); observations ``[N, 5 + 2R]`` float32.
+``heading`` ``[]``, ``[N]`` or ``[N, 1]`` (radians, from +x toward +y); ``velocity`` ``[2]`` or ``[N, 2]``;
+``lidar`` ``[R]`` or ``[N, R]`` ranges (capped at ``lidar_range``); observations ``[N, 5 + 2R]`` float32
+(holonomic) or ``[N, 9 + 2R]`` (steering).
 """
 
 from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["OnnxPolicy", "displacement", "headings", "observation"]
+from rsac_rl.deploy.steering import command, ego_observation, heading_change
+
+__all__ = ["OnnxPolicy", "command", "displacement", "ego_observation", "heading_change", "headings", "observation"]
 
 
 def observation(
@@ -36,11 +53,22 @@ def observation(
     height: float,
     lidar_range: float,
     step_length: float,
+    heading: Any | None = None,
+    velocity: Any | None = None,
+    kinematics: Mapping[str, Any] | None = None,
 ) -> np.ndarray:
-    """The policy's observation ``[N, 5 + 2R]``, exactly as ``FieldEnv`` builds it: position scaled to
-    ``[-1, 1]``, the vector to the target and its length (over the field's longer side), lidar ranges over
-    ``lidar_range`` and their change since the previous step over ``2 * step_length`` (clipped to
-    ``[-1, 1]``; zero without ``prev_lidar``, as at an episode's start)."""
+    """The policy's observation, exactly as ``FieldEnv`` builds it.
+
+    Holonomic (``kinematics`` None) ``[N, 5 + 2R]``: position scaled to ``[-1, 1]``, the vector to the target
+    and its length (over the field's longer side), lidar ranges over ``lidar_range`` and their change since
+    the previous step over ``2 * step_length`` (clipped to ``[-1, 1]``; zero without ``prev_lidar``, as at an
+    episode's start). A steering robot (``kinematics``: the exported constants' ``kinematics``) ``[N, 9 + 2R]``
+    from its ``heading`` and ``velocity`` too: :func:`~rsac_rl.deploy.steering.ego_observation`."""
+    if kinematics is not None:
+        if heading is None:
+            raise ValueError(f"a {kinematics['kind']} robot's observation needs its heading")
+        geom = dict(width=width, height=height, lidar_range=lidar_range, step_length=step_length)
+        return ego_observation(position, heading, target, velocity, lidar, prev_lidar, kinematics=kinematics, **geom)
     pos = np.atleast_2d(np.asarray(position, dtype=np.float32))
     tgt = np.atleast_2d(np.asarray(target, dtype=np.float32))
     ranges = np.minimum(np.atleast_2d(np.asarray(lidar, dtype=np.float32)), np.float32(lidar_range))
@@ -82,7 +110,8 @@ class OnnxPolicy:
     """An exported policy file (``rsac-export format=onnx``) in onnxruntime.
 
     ``policy(obs [N, D]) -> action`` (``[N, 2]`` float32 or ``[N]`` int64 headings); :meth:`act` goes from
-    the robot's readings to the move. ``constants`` holds what the file recorded about its env.
+    the robot's readings to the move (holonomic) or the command (steering). ``constants`` holds what the file
+    recorded about its env; ``kinematics`` its steering robot's constants (None: holonomic).
 
     Args:
         path: the ``.onnx`` file.
@@ -113,15 +142,36 @@ class OnnxPolicy:
         if "rsac_rl" not in meta:
             raise ValueError(f"{path}: not an rsac-export file (no rsac_rl metadata)")
         self.constants: dict[str, Any] = json.loads(meta["rsac_rl"])
+        self.kinematics: dict[str, Any] | None = self.constants.get("kinematics")  # absent: holonomic
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         return self.session.run(None, {"observation": np.asarray(obs, dtype=np.float32)})[0]
 
-    def act(self, position: Any, target: Any, lidar: Any, prev_lidar: Any | None = None) -> np.ndarray:
-        """The move ``[N, 2]`` (or ``[2]`` for one robot) toward ``target`` from the robot's readings."""
+    def act(
+        self,
+        position: Any,
+        target: Any,
+        lidar: Any,
+        prev_lidar: Any | None = None,
+        *,
+        heading: Any | None = None,
+        velocity: Any | None = None,
+    ) -> np.ndarray:
+        """What the robot does next, ``[N, 2]`` (or ``[2]`` for one robot given as ``position`` ``[2]``).
+
+        Holonomic: the move toward ``target``. Steering: the command ``(v, w)`` (unicycle) or ``(v, steering
+        angle)`` (ackermann) after the limits, from the ``heading`` and the previous command ``velocity``
+        (None: at rest), as the env executes it (:func:`~rsac_rl.deploy.steering.command`)."""
         c = self.constants
         geom = {k: c[k] for k in ("width", "height", "lidar_range", "step_length")}
-        action = self(observation(position, target, lidar, prev_lidar, **geom))
-        discrete = c["action"] == "discrete"
-        move = displacement(action, c["step_length"], c["num_headings"] if discrete else None)
-        return move[0] if np.ndim(position) == 1 else move
+        kin = self.kinematics
+        if kin is None:
+            action = self(observation(position, target, lidar, prev_lidar, **geom))
+            discrete = c["action"] == "discrete"
+            out = displacement(action, c["step_length"], c["num_headings"] if discrete else None)
+        else:
+            if heading is None:
+                raise ValueError(f"a {kin['kind']} robot's act needs its heading")
+            obs = ego_observation(position, heading, target, velocity, lidar, prev_lidar, kinematics=kin, **geom)
+            out = command(self(obs), velocity, kin)  # velocity None: at rest, in both
+        return out[0] if np.ndim(position) == 1 else out
