@@ -5,6 +5,12 @@ One decision of the ONNX policy (onnxruntime, observation built with ``rsac_rl.d
 (``plan_batch``, the expert's per-step replan among moving obstacles) on the same state; and the batched
 figures (1,024 robots). The policy is the committed demo run's (3x256 residual-like actor).
 
+``unicycle``: the same for a steering robot (``env.robot.kinematics=unicycle``): the demo's network shape
+with a ``9 + 2R`` input (seeded, untrained weights: the time does not depend on them), the observation built
+with the runtime's ``ego_observation`` and the action turned into the ``(v, w)`` command; no planner (the
+exact planner plans for the holonomic robot). ``unicycle_over_holonomic_act``: its ``onnx_runtime_act``
+over the holonomic one's.
+
     python benchmarks/deploy_latency.py [--repeats 500]
 """
 
@@ -12,7 +18,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import platform
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -22,6 +31,8 @@ import torch
 from rsac_rl.deploy.export import export_onnx, export_pt2
 from rsac_rl.deploy.runtime import OnnxPolicy
 from rsac_rl.envs import FieldEnv
+from rsac_rl.evaluation.checkpoint import atomic_save, read_checkpoint, trained_env
+from rsac_rl.models.policy import build_policy
 from rsac_rl.planning import plan_batch
 
 CKPT = Path(__file__).resolve().parent / "results" / "demo_run" / "checkpoints" / "best.pt"
@@ -60,6 +71,43 @@ def measure(policy: OnnxPolicy, program: torch.nn.Module, n: int, repeats: int) 
     return row
 
 
+def steering_checkpoint(path: Path, kinematics: str = "unicycle") -> Path:
+    """A checkpoint of the demo's network shape for a ``kinematics`` robot (``9 + 2R`` inputs, seeded weights)."""
+    demo = read_checkpoint(CKPT)
+    env = {**(trained_env(demo) or {}), "robot": {"kinematics": kinematics}}
+    meta = {**demo["policy_meta"], "obs_dim": 9 + 2 * int(env.get("lidar_rays", 16))}
+    torch.manual_seed(0)
+    atomic_save({"policy_meta": meta, "actor": build_policy(meta).state_dict(), "cfg": {"env": env}}, path)
+    return path
+
+
+def measure_steering(policy: OnnxPolicy, program: torch.nn.Module, n: int, repeats: int) -> dict[str, float]:
+    """The latencies of a steering policy for ``n`` robots on one seeded state (moving obstacles)."""
+    c = policy.constants
+    env = FieldEnv(
+        num_envs=n, dynamic=True, start="random", target="random", seed=0, robot={"kinematics": c["kinematics"]["kind"]}
+    )
+    td = env.reset()
+    pos, tgt, obs = td["position"].numpy(), td["target"].numpy(), td["observation"]
+    heading, lidar = td["heading"].numpy(), env._lidar.numpy()
+    vel = torch.rand(n, 2, generator=torch.Generator().manual_seed(0)).numpy()  # a previous command in motion
+
+    def act() -> object:
+        return policy.act(pos, tgt, lidar, lidar, heading=heading, velocity=vel)
+
+    row = {
+        "onnx_runtime_act": median_s(act, repeats),
+        "onnx_runtime_network_only": median_s(lambda: policy(obs.numpy()), repeats),
+        "torch_export_program": median_s(lambda: program(obs), repeats),
+    }
+    return {k: round(1e3 * v, 4) for k, v in row.items()}
+
+
+def _commit() -> str:
+    git = ["git", "-C", str(Path(__file__).resolve().parents[1]), "rev-parse", "--short", "HEAD"]
+    return subprocess.run(git, capture_output=True, text=True).stdout.strip() or "unknown"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=500)
@@ -69,8 +117,18 @@ def main() -> None:
     policy = OnnxPolicy(export_onnx(CKPT, tmp / "p.onnx"))
     program = torch.export.load(str(export_pt2(CKPT, tmp / "p.pt2"))).module()
     out: dict[str, object] = {"benchmark": "deploy_latency", "unit": "ms per decision (median)", "threads": 1}
+    out |= {"commit": _commit(), "machine": platform.processor() or platform.machine()}
+    out["command"] = " ".join(["python", "benchmarks/deploy_latency.py", *sys.argv[1:]])
     out["robots_1"] = measure(policy, program, 1, args.repeats)
     out["robots_1024"] = measure(policy, program, 1024, max(args.repeats // 10, 20))
+    steer = OnnxPolicy(export_onnx(steering_checkpoint(tmp / "unicycle.pt"), tmp / "u.onnx"))
+    steer_program = torch.export.load(str(export_pt2(tmp / "unicycle.pt", tmp / "u.pt2"))).module()
+    uni = {"robots_1": measure_steering(steer, steer_program, 1, args.repeats)}
+    uni["robots_1024"] = measure_steering(steer, steer_program, 1024, max(args.repeats // 10, 20))
+    out["unicycle"] = uni
+    out["unicycle_over_holonomic_act"] = {
+        k: round(uni[k]["onnx_runtime_act"] / out[k]["onnx_runtime_act"], 2) for k in ("robots_1", "robots_1024")
+    }
     print(json.dumps(out, indent=1))
 
 
