@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import subprocess
@@ -117,7 +118,8 @@ def main() -> None:
     policy = OnnxPolicy(export_onnx(CKPT, tmp / "p.onnx"))
     program = torch.export.load(str(export_pt2(CKPT, tmp / "p.pt2"))).module()
     out: dict[str, object] = {"benchmark": "deploy_latency", "unit": "ms per decision (median)", "threads": 1}
-    out |= {"commit": _commit(), "machine": platform.processor() or platform.machine()}
+    out |= {"commit": _commit(), "machine": platform.processor() or platform.machine(), "cores": os.cpu_count()}
+    out["load_average_1min_at_start"] = round(os.getloadavg()[0], 2)  # other work on the machine
     out["command"] = " ".join(["python", "benchmarks/deploy_latency.py", *sys.argv[1:]])
     out["robots_1"] = measure(policy, program, 1, args.repeats)
     out["robots_1024"] = measure(policy, program, 1024, max(args.repeats // 10, 20))
