@@ -8,8 +8,8 @@ figures (1,024 robots). The policy is the committed demo run's (3x256 residual-l
 ``unicycle``: the same for a steering robot (``env.robot.kinematics=unicycle``): the demo's network shape
 with a ``9 + 2R`` input (seeded, untrained weights: the time does not depend on them), the observation built
 with the runtime's ``ego_observation`` and the action turned into the ``(v, w)`` command; no planner (the
-exact planner plans for the holonomic robot). ``unicycle_over_holonomic_act``: its ``onnx_runtime_act``
-over the holonomic one's.
+exact planner plans for the holonomic robot). ``unicycle_over_holonomic_act``: the two ``act`` calls timed
+in turn (one of each per repeat, so that other work on the machine slows both alike), medians and ratio.
 
     python benchmarks/deploy_latency.py [--repeats 500]
 """
@@ -25,6 +25,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -37,6 +38,18 @@ from rsac_rl.models.policy import build_policy
 from rsac_rl.planning import plan_batch
 
 CKPT = Path(__file__).resolve().parent / "results" / "demo_run" / "checkpoints" / "best.pt"
+
+
+def interleaved_median_s(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+    """Median wall time of each ``fns`` entry, the entries called in turn ``repeats`` times (after warm-up)."""
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for i in range(repeats + 20):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            if i >= 20:
+                times[k].append(time.perf_counter() - t0)
+    return {k: statistics.median(v) for k, v in times.items()}
 
 
 def median_s(fn, repeats: int) -> float:
@@ -82,20 +95,28 @@ def steering_checkpoint(path: Path, kinematics: str = "unicycle") -> Path:
     return path
 
 
-def measure_steering(policy: OnnxPolicy, program: torch.nn.Module, n: int, repeats: int) -> dict[str, float]:
-    """The latencies of a steering policy for ``n`` robots on one seeded state (moving obstacles)."""
-    c = policy.constants
-    env = FieldEnv(
-        num_envs=n, dynamic=True, start="random", target="random", seed=0, robot={"kinematics": c["kinematics"]["kind"]}
-    )
+def steering_act(policy: OnnxPolicy, n: int) -> tuple[Callable[[], object], torch.Tensor]:
+    """One decision of ``n`` steering robots on one seeded state (moving obstacles), and its observation."""
+    kind = policy.constants["kinematics"]["kind"]
+    env = FieldEnv(num_envs=n, dynamic=True, start="random", target="random", seed=0, robot={"kinematics": kind})
     td = env.reset()
     pos, tgt, obs = td["position"].numpy(), td["target"].numpy(), td["observation"]
     heading, lidar = td["heading"].numpy(), env._lidar.numpy()
     vel = torch.rand(n, 2, generator=torch.Generator().manual_seed(0)).numpy()  # a previous command in motion
+    return lambda: policy.act(pos, tgt, lidar, lidar, heading=heading, velocity=vel), obs
 
-    def act() -> object:
-        return policy.act(pos, tgt, lidar, lidar, heading=heading, velocity=vel)
 
+def holonomic_act(policy: OnnxPolicy, n: int) -> Callable[[], object]:
+    """One decision of ``n`` holonomic robots on the state :func:`measure` times."""
+    td = FieldEnv(num_envs=n, dynamic=True, start="random", target="random", seed=0).reset()
+    lidar = td["observation"][:, 5 : 5 + policy.constants["lidar_rays"]].numpy() * policy.constants["lidar_range"]
+    pos, tgt = td["position"].numpy(), td["target"].numpy()
+    return lambda: policy.act(pos, tgt, lidar, lidar)
+
+
+def measure_steering(policy: OnnxPolicy, program: torch.nn.Module, n: int, repeats: int) -> dict[str, float]:
+    """The latencies of a steering policy for ``n`` robots on one seeded state (moving obstacles)."""
+    act, obs = steering_act(policy, n)
     row = {
         "onnx_runtime_act": median_s(act, repeats),
         "onnx_runtime_network_only": median_s(lambda: policy(obs.numpy()), repeats),
@@ -118,7 +139,7 @@ def main() -> None:
     policy = OnnxPolicy(export_onnx(CKPT, tmp / "p.onnx"))
     program = torch.export.load(str(export_pt2(CKPT, tmp / "p.pt2"))).module()
     out: dict[str, object] = {"benchmark": "deploy_latency", "unit": "ms per decision (median)", "threads": 1}
-    out |= {"commit": _commit(), "machine": platform.processor() or platform.machine(), "cores": os.cpu_count()}
+    out |= {"commit": _commit(), "cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()}
     out["load_average_1min_at_start"] = round(os.getloadavg()[0], 2)  # other work on the machine
     out["command"] = " ".join(["python", "benchmarks/deploy_latency.py", *sys.argv[1:]])
     out["robots_1"] = measure(policy, program, 1, args.repeats)
@@ -128,9 +149,12 @@ def main() -> None:
     uni = {"robots_1": measure_steering(steer, steer_program, 1, args.repeats)}
     uni["robots_1024"] = measure_steering(steer, steer_program, 1024, max(args.repeats // 10, 20))
     out["unicycle"] = uni
-    out["unicycle_over_holonomic_act"] = {
-        k: round(uni[k]["onnx_runtime_act"] / out[k]["onnx_runtime_act"], 2) for k in ("robots_1", "robots_1024")
-    }
+    paired = {}
+    for n, reps in ((1, args.repeats), (1024, max(args.repeats // 10, 20))):
+        t = interleaved_median_s({"holonomic": holonomic_act(policy, n), "unicycle": steering_act(steer, n)[0]}, reps)
+        row = {f"{k}_act": round(1e3 * v, 4) for k, v in t.items()}
+        paired[f"robots_{n}"] = row | {"ratio": round(t["unicycle"] / t["holonomic"], 2)}
+    out["unicycle_over_holonomic_act"] = paired
     print(json.dumps(out, indent=1))
 
 
