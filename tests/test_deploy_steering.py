@@ -145,6 +145,14 @@ from rsac_rl.deploy.runtime import OnnxPolicy
 policy = OnnxPolicy({str(out)!r})
 d = np.load({str(tmp_path / "in.npz")!r})
 cmd = policy.act(d["position"], d["target"], d["lidar"], d["prev_lidar"], heading=d["heading"], velocity=d["velocity"])
+one = policy.act(d["position"][0], d["target"][0], d["lidar"][0], d["prev_lidar"][0], heading=d["heading"][0, 0],
+                 velocity=d["velocity"][0])
+assert one.shape == (2,) and np.array_equal(one, cmd[0]), (one, cmd[0])  # one robot, unbatched
+try:
+    policy.act(d["position"], d["target"], d["lidar"])
+    raise AssertionError("a steering policy acted without a heading")
+except ValueError as e:
+    assert "heading" in str(e)
 np.savez({str(tmp_path / "out.npz")!r}, act=policy(d["obs"]), cmd=cmd)
 assert not any(m.split('.')[0] in ('torch', 'torchrl', 'tensordict') for m in sys.modules), 'imported torch'
 print(json.dumps(policy.constants))
