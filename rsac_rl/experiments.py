@@ -109,6 +109,9 @@ EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment("generalist", "One policy for every start and target (beyond the paper)"),
     Experiment("generalist_layouts", "One policy for unseen fields (beyond the paper)"),
     Experiment("generalist_fields", "One policy for unseen real fields (beyond the paper, issue #27)"),
+    Experiment("unicycle", "R-SAC for a differential-drive robot on the 7 targets (issue #29)"),
+    Experiment("ackermann", "R-SAC for a car-like robot on the 7 targets (issue #29)"),
+    Experiment("robust", "Policies for the robustness table, with and without domain randomisation (issue #29)"),
 )
 
 #: ``make paper``'s grids in the order it runs them (Tables 3-7, then issue 15's), 230 runs at 5 seeds.

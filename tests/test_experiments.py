@@ -60,7 +60,7 @@ def test_sweep_axes_and_jobs():
 
 
 def test_shared_config_files_compose_into_the_experiments():
-    """``conf/grid/base_12k.yaml`` (9 grids) and ``conf/targets/paper7_random.yaml`` (the generalists)."""
+    """``conf/grid/base_12k.yaml`` (9 paper grids and issue 29's 3) and ``conf/targets/paper7_random.yaml`` (the generalists)."""
     with composer(hydra=True) as compose:
         cfgs = {e.name: compose([f"+experiment={e.name}"]) for e in experiments.EXPERIMENTS}
     for name, cfg in cfgs.items():
@@ -68,7 +68,8 @@ def test_shared_config_files_compose_into_the_experiments():
         params = cfg.hydra.sweeper.params
         assert ({} if params is None else {k: str(v) for k, v in params.items()}) == experiments.sweep_axes(name)
     base = [n for n, c in cfgs.items() if c.collector.total_frames == 12000 and c.eval.pretrained]
-    assert sorted(base) == sorted(set(experiments.PAPER_GRIDS) - {"ablation_no_expert"})
+    steering = {"unicycle", "ackermann", "robust"}  # issue 29's grids
+    assert sorted(base) == sorted((set(experiments.PAPER_GRIDS) - {"ablation_no_expert"}) | steering)
     paper7 = [*([x, y] for x, y in paper.TARGETS), "random"]
     for name in ("generalist", "ablation_generalist"):
         ev = OmegaConf.to_container(cfgs[name].eval, resolve=True)

@@ -27,6 +27,26 @@ random_layout:           # how layout=random draws a field
   generator: rects       # rects (training: independent, may overlap) | touching | overlapping | compound (L/U) | real fields: polygons | orchard | farmyard | fields (the three in turn)
   field_slots: 16        # real fields: this many fields at once, the robots split evenly among them
   slot_lifetime: 0       # real fields: a field is replaced when all its robots finish an episode, or after this many steps (0: max_steps; its robots are then truncated)
+robot:                   # the robot's kinematics (rsac_rl/envs/kinematics.py); speeds and turns per step
+  kinematics: holonomic  # holonomic (the paper's point robot) | unicycle (differential drive) | ackermann (car-like)
+  v_min: 0.0             # slowest forward speed (negative: reverse allowed); steering robots
+  v_max: null            # fastest forward speed (null: step_length)
+  w_max: 0.7853981633974483  # unicycle: largest turn rate (radians per step; pi/4)
+  accel: 0.0             # largest speed change per step (0: no limit)
+  w_accel: 0.0           # unicycle: largest turn-rate change per step (0: no limit)
+  min_turn_radius: null  # ackermann: smallest turning radius (null: 4 step lengths)
+  max_steer: 0.6         # ackermann: largest steering angle (radians)
+  steer_rate: 0.0        # ackermann: largest steering change per step (0: no limit)
+  arc_tolerance: null    # arcs are tested on chords within this; the robot is simulated this much larger (null: 1 % of step_length)
+  start_heading: random  # random | target (facing it) | an angle in radians
+noise:                   # sensor and actuation noise (rsac_rl/envs/noise.py); Gaussians truncated at 3 std; all off
+  lidar_std: 0.0         # lidar range noise (field units, per reading)
+  lidar_dropout: 0.0     # probability that a ray returns nothing (reads lidar_range)
+  pose_std: 0.0          # observed position error per axis (field units; i.i.d. per step)
+  heading_std: 0.0       # observed heading error (radians; steering robots)
+  action_std: 0.0        # executed action error (action units, per component)
+  latency_steps: 0       # the action executes this many steps late (continuous actions)
+  randomize: false       # domain randomisation: each episode draws each level uniformly in [0, level]
 reward:                  # Section 3.3 magnitudes (see rsac_rl/envs/field_env.py)
   progress: 1.0          # x (previous distance - distance) / step_length
   closer: 0.0            # added when the robot got closer than at the previous step
