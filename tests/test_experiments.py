@@ -60,7 +60,7 @@ def test_sweep_axes_and_jobs():
 
 
 def test_shared_config_files_compose_into_the_experiments():
-    """``conf/grid/base_12k.yaml`` (9 paper grids and issue 29's 3) and ``conf/targets/paper7_random.yaml`` (the generalists)."""
+    """``conf/grid/base_12k.yaml`` (9 paper grids, issue 29's 3) and ``conf/targets/paper7_random.yaml``."""
     with composer(hydra=True) as compose:
         cfgs = {e.name: compose([f"+experiment={e.name}"]) for e in experiments.EXPERIMENTS}
     for name, cfg in cfgs.items():
