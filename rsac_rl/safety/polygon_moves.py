@@ -27,7 +27,7 @@ import torch
 from rsac_rl.envs.polygon_geometry import PolyGeometry, PolyTables
 from rsac_rl.fields import Field
 
-__all__ = ["PolyParts", "moves_blocked", "obstacle_offsets", "poly_parts"]
+__all__ = ["PolyParts", "chords_blocked", "moves_blocked", "obstacle_offsets", "poly_parts"]
 
 #: Plane denominators below this are parallel (as :func:`rsac_rl.envs.polygon_physics.convex_entry`).
 _EPS = 1e-9
@@ -59,7 +59,7 @@ def obstacle_offsets(obstacles: torch.Tensor, t: PolyTables) -> torch.Tensor:
     return obstacles[..., :2] - t.base[:, :2].to(obstacles.device, obstacles.dtype)
 
 
-def _convex_hit(px, py, dx, dy, planes: torch.Tensor, grow: float, speed: float) -> torch.Tensor:  # noqa: ANN001
+def _convex_hit(px, py, dx, dy, planes: torch.Tensor, grow: float | torch.Tensor, speed: float) -> torch.Tensor:  # noqa: ANN001
     """Whether ``p + t d`` (planes ``[..., 1]``) enters for some ``t`` in ``[0, 1]`` the open interior of convex
     pieces ``[3, ..., Q]`` whose planes sit at ``c + grow + speed * t``: ``[...]`` bool (Cyrus-Beck)."""
     nx, ny, c = planes.unbind(0)
@@ -140,3 +140,57 @@ def moves_blocked(
         for i in range(0, n, step)
     ]
     return torch.cat(parts, 0) if parts else torch.zeros(0, m, dtype=torch.bool, device=pos.device)
+
+
+def _chords_chunk(
+    start: torch.Tensor, moves: torch.Tensor, off: torch.Tensor, t: PolyTables, pg: PolyGeometry, grow: torch.Tensor,
+    speed: float,
+) -> torch.Tensor:  # fmt: skip
+    """:func:`chords_blocked` on one chunk of rows (``[n, M, 2]``, ``[n, M, 2]``, ``[n, K, 2]``, ``[n, M]``)."""
+    n, m = moves.shape[:2]
+    kp = pg.num_polygons
+    out = torch.zeros(n, m, dtype=torch.bool, device=start.device)
+    dx, dy = moves[..., 0, None], moves[..., 1, None]  # [n, M, 1]
+    if kp:
+        planes = t.planes.view(3, kp, -1, t.planes.shape[-1])  # [3, Kp, Pk, Q]
+        sx = start[..., 0, None] - off[:, None, :kp, 0]  # [n, M, Kp]
+        sy = start[..., 1, None] - off[:, None, :kp, 1]
+        g = grow[..., None, None, None]  # [n, M, 1, 1, 1]
+        hit = _convex_hit(*(v[..., None, None] for v in (sx, sy, dx, dy)), planes, g, speed)  # [n, M, Kp, Pk]
+        out |= hit.flatten(2).any(-1)
+    if pg.num_circles:
+        c = t.circles[:, :2] + off[:, kp:]  # [n, C, 2]
+        fx = start[..., 0, None] - c[:, None, :, 0]  # [n, M, C]
+        fy = start[..., 1, None] - c[:, None, :, 1]
+        out |= _disk_hit(fx, fy, dx, dy, t.circles[:, 2] + grow[..., None], speed).any(-1)
+    return out
+
+
+def chords_blocked(
+    start: torch.Tensor,
+    moves: torch.Tensor,
+    offsets: torch.Tensor,
+    t: PolyTables,
+    pg: PolyGeometry,
+    grow: torch.Tensor,
+    speed: float = 0.0,
+) -> torch.Tensor:
+    """:func:`moves_blocked` with a start point and a growth per move (the chords of arc plans).
+
+    Args:
+        start: ``[N, M, 2]`` each move's start; moves: ``[N, M, 2]`` displacements.
+        offsets: ``[N, K, 2]`` the obstacles' translations now; grow: ``[N, M]`` each move's growth;
+        speed: how far an obstacle can move during one move.
+
+    Returns:
+        ``[N, M]`` bool (a zero move from a point within its growth of an obstacle counts as blocked).
+    """
+    n, m = moves.shape[:2]
+    per_row = max(1, m * max(t.planes.shape[1], 1) * max(t.planes.shape[-1], 1) + m * max(pg.num_circles, 1))
+    step = max(1, _CHUNK // per_row)
+    parts = [
+        _chords_chunk(start[i : i + step], moves[i : i + step], offsets[i : i + step], t, pg, grow[i : i + step],
+                      float(speed))
+        for i in range(0, n, step)
+    ]  # fmt: skip
+    return torch.cat(parts, 0) if parts else torch.zeros(0, m, dtype=torch.bool, device=start.device)

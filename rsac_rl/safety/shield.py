@@ -27,6 +27,21 @@ Shape contract: the wrapped policy reads the env's TensorDict ``[N]`` and writes
 ``[-1, 1]`` or ``[N]`` heading indices); the shield also reads ``position`` ``[N, 2]`` and ``obstacles``
 ``[N, K, 4]``, rewrites ``action`` and writes ``shield_intervention`` ``[N, 1]`` bool (the proposal was
 replaced) and ``shield_unresolved`` ``[N, 1]`` bool (no candidate passed the test; discrete only).
+
+Steering robots (``env.robot.kin`` set; :mod:`rsac_rl.safety.arc_moves`): the candidates are arcs the
+kinematics can drive in one step from the robot's ``velocity``, each followed by a braking plan when the
+speed has an acceleration limit; an unsafe proposal becomes the closest safe candidate in action space, the
+braking action when none passes (``shield_unresolved``: still safe, by induction). The shield also reads
+``heading`` ``[N, 1]`` and ``velocity`` ``[N, 2]``.
+
+Noise (``env.noise``): the shield sees the pose the robot sees: ``estimated_position`` ``[N, 2]`` (and
+``estimated_heading`` ``[N, 1]``) when the TensorDict has them, else, with ``pose_std`` or
+``heading_std``, the pose decoded from the ``observation`` (its first two entries: the position scaled to
+``[-1, 1]``; a steering robot's next two: the heading's cosine and sine). Obstacles grow by the error's
+bound (:func:`rsac_rl.envs.noise.pose_bound`, for an arc also ``3 heading_std`` per unit of arc length).
+The guarantee of no collision (continuous actions) holds for pose errors within those bounds, with
+``latency_steps = 0`` and ``action_std = 0`` (the shield's action is the one executed); the exact
+statement for steering robots is in :mod:`rsac_rl.safety.arc_moves`.
 """
 
 from __future__ import annotations
@@ -40,12 +55,15 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from rsac_rl.envs.geometry import entry_time, inflate
+from rsac_rl.envs.noise import pose_bound
 from rsac_rl.envs.physics import displacement
+from rsac_rl.safety.arc_moves import ArcFan
 from rsac_rl.safety.polygon_moves import moves_blocked, obstacle_offsets, poly_parts
 
 __all__ = ["RandomWarmup", "SafetyShield", "in_episode"]
 
 _MARGIN = 1e-3  # extra growth of every box: float32 round-off never decides a collision
+_DECODE = 1e-6  # the pose decoded from a float32 observation is off by this (relative to the field's size)
 
 
 class SafetyShield(TensorDictModuleBase):
@@ -54,7 +72,18 @@ class SafetyShield(TensorDictModuleBase):
     resets the counters (``decisions``, ``interventions``, ``unresolved``, over robots still in their first
     episode)."""
 
-    def __init__(self, policy: Any, headings: int = 32, fractions: tuple[float, ...] = (1.0, 0.6, 0.3)) -> None:
+    def __init__(
+        self,
+        policy: Any,
+        headings: int = 32,
+        fractions: tuple[float, ...] = (1.0, 0.6, 0.3),
+        speeds: int = 7,
+        turns: int = 9,
+        brake_horizon: bool = True,
+    ) -> None:
+        """``headings`` x ``fractions``: the holonomic fan; ``speeds`` x ``turns``: a steering robot's grid of
+        reachable commands; ``brake_horizon``: test the braking plan after each arc (False only to show it
+        matters: with an acceleration limit the shield is then unsafe)."""
         super().__init__()
         self.policy = policy
         self.in_keys = [*getattr(policy, "in_keys", ["observation"]), "position", "obstacles"]
@@ -63,6 +92,8 @@ class SafetyShield(TensorDictModuleBase):
         fan = torch.stack([ang.cos(), ang.sin()], -1).float()
         self.register_buffer("_fan", torch.cat([fan * f for f in fractions]), persistent=False)  # [C, 2] / step
         self.env: Any = None
+        self.arc_grid, self.brake_horizon = (speeds, turns), brake_horizon
+        self._arc: ArcFan | None = None
 
     def bind_env(self, env: Any) -> None:
         """Take the env's geometry and action mode; reset the counters."""
@@ -73,7 +104,11 @@ class SafetyShield(TensorDictModuleBase):
             )
         self.env = env
         speed = env.obstacle_speed if env.dynamic else 0.0
-        self.grow = env.robot_radius + speed + _MARGIN
+        self._estimate = _sees_noisy_pose(env)
+        self._pose_err = pose_bound(getattr(env.robot, "noise", None)) if self._estimate else 0.0
+        if self._estimate:
+            self._pose_err += _DECODE * max(float(env.width), float(env.height))
+        self.grow = env.robot_radius + speed + _MARGIN + self._pose_err
         self.discrete = env.action_mode == "discrete"
         self.headings = env.heading_vectors() if self.discrete else None
         # discrete fallbacks when no heading is safe (best effort: obstacles grown by half, then none of their speed)
@@ -81,6 +116,12 @@ class SafetyShield(TensorDictModuleBase):
         self._field = torch.tensor([float(env.width), float(env.height)], device=env.device)
         self._fan = self._fan.to(env.device)
         self._poly = poly_parts(env)  # None: the rectangle geometry
+        self._arc = None
+        if getattr(getattr(env, "robot", None), "kin", None) is not None:
+            spec = env.robot.noise
+            heading_err = 3.0 * spec.heading_std + _DECODE if self._estimate and spec is not None else 0.0
+            self._arc = ArcFan(env, *self.arc_grid, horizon=self.brake_horizon, margin=_MARGIN,
+                               pose_err=self._pose_err, heading_err=heading_err)  # fmt: skip
         self.decisions = self.interventions = self.unresolved = 0
         if hasattr(self.policy, "bind_env"):
             self.policy.bind_env(env)
@@ -115,13 +156,38 @@ class SafetyShield(TensorDictModuleBase):
         if self._poly is None:
             return self._unsafe(pos, moves, inflate(obstacles, grow))
         t, pg = self._poly.tables, self._poly.geometry
-        base = self.env.robot_radius + _MARGIN  # the rest of grow is obstacle motion: planes that move out
+        base = self.env.robot_radius + _MARGIN + self._pose_err  # the rest of grow is obstacle motion
         speed = max(grow - base, 0.0)
         return moves_blocked(pos, moves, obstacle_offsets(obstacles, t), t, pg, base, speed)
 
+    def _pose(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The pose the shield plans from: position ``[N, 2]`` and heading ``[N]`` (None: holonomic), true or
+        estimated (module docstring)."""
+        steer = self._arc is not None
+        if "estimated_position" in tensordict.keys():
+            pos = tensordict.get("estimated_position")
+            heading = tensordict.get("estimated_heading")[:, 0] if steer else None
+            return pos, heading
+        if self._estimate:
+            obs = tensordict.get("observation")
+            pos = (obs[:, :2] + 1.0) * 0.5 * self._field
+            return pos, torch.atan2(obs[:, 3], obs[:, 2]) if steer else None
+        return tensordict.get("position"), tensordict.get("heading")[:, 0] if steer else None
+
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensordict = self.policy(tensordict)
-        action, pos, obstacles = tensordict.get("action"), tensordict.get("position"), tensordict.get("obstacles")
+        action, obstacles = tensordict.get("action"), tensordict.get("obstacles")
+        pos, heading = self._pose(tensordict)
+        if self._arc is not None:
+            assert heading is not None
+            velocity = tensordict.get("velocity")
+            action, unsafe, unresolved = self._arc.decide(action, pos, heading, velocity, obstacles)
+            if unsafe.any():
+                tensordict.set("action", action)
+            tensordict.set("shield_intervention", unsafe.unsqueeze(-1))
+            tensordict.set("shield_unresolved", unresolved.unsqueeze(-1))
+            self._count(tensordict, unsafe, unresolved)
+            return tensordict
         proposed = self._moves(action, pos)
         unsafe = self._hits(pos, proposed[:, None], obstacles, self.grow)[:, 0]
         unresolved = torch.zeros_like(unsafe)
@@ -180,6 +246,12 @@ class SafetyShield(TensorDictModuleBase):
         self.decisions += int(active.sum())
         self.interventions += int((unsafe & active).sum())
         self.unresolved += int((unresolved & active).sum())
+
+
+def _sees_noisy_pose(env: Any) -> bool:
+    """Whether the robot of ``env`` observes its pose with noise (``pose_std`` or ``heading_std``)."""
+    spec = getattr(getattr(env, "robot", None), "noise", None)
+    return spec is not None and (spec.pose_std > 0 or (env.robot.kin is not None and spec.heading_std > 0))
 
 
 def in_episode(tensordict: TensorDictBase, max_steps: int | None) -> torch.Tensor:
