@@ -19,7 +19,9 @@ Without a limit ``H = 1`` (the stop action brakes at once). Steps whose speed is
 (i) the pose the shield is given is within ``pose_err`` (position) and ``heading_err`` (heading) of the true
 one, (ii) ``noise.latency_steps = 0`` and ``noise.action_std = 0`` (the executed action is the shield's),
 (iii) with pose or heading error on a polygon field, a robot that starts within ``pose_err`` of the field's
-boundary may freeze there (the band along the boundary is treated as an obstacle, see below). Proof: the
+boundary may freeze there (the band along the boundary is treated as an obstacle, see below), (iv) the env
+never hits a standing robot (on a polygon field whose pieces' bevels reach past their bounding boxes grown
+by the radius, e.g. an L cut along a diagonal, it can: an env bug, see tests/test_steering_shield.py). Proof: the
 executed action is either a plan that passed the test, or the braking action (when no candidate passes);
 by induction the braking action is the next step of the last plan that passed (plans end in braking, and
 braking is a function of the true ``velocity``, which the env reports exactly), and that plan was tested

@@ -10,6 +10,9 @@ Cyrus-Beck test whose planes move outwards at ``speed`` (disks: a quadratic in `
 the obstacles grown by ``grow + speed`` it lets a robot that an obstacle came close to step away from it (a
 full step away outruns an obstacle slower than the robot).
 
+:func:`chords_blocked` asks the same for moves that each have their own start and growth (the chords of a
+steering robot's arcs, :mod:`rsac_rl.safety.arc_moves`).
+
 The field's outside is not tested: the env stops a move that would leave the field before the boundary, on
 the same line, so the move it makes is a part of the tested one.
 
