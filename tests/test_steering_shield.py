@@ -18,7 +18,7 @@ from rsac_rl.safety import SafetyShield
 L_SHAPE = ((20, 20), (40, 20), (40, 28), (28, 28), (28, 40), (20, 40))
 L_FIELD = Field(((0, 0), (60, 0), (60, 60), (0, 60)), polygons=(L_SHAPE,), name="L")
 #: a polygon field whose pieces' bevels stay inside their bounding boxes grown by the radius (a rectangle, a
-#: diamond, a bar): on the L field a standing robot can be hit (the env bug of the xfail test below)
+#: diamond, a bar); the L field: see test_a_standing_robot_is_never_hit_on_a_polygon_field
 P_FIELD = Field(((0, 0), (60, 0), (60, 60), (0, 60)),
                 polygons=(((20, 20), (40, 20), (40, 28), (20, 28)), ((45, 38), (52, 45), (45, 52), (38, 45)),
                           ((10, 34), (17, 34), (17, 52), (10, 52))), name="P")  # fmt: skip
@@ -57,8 +57,8 @@ def _rollout(env: FieldEnv, policy, steps: int, estimate=None) -> dict[str, int]
 @pytest.mark.parametrize("field", ["paper", "P"])
 @pytest.mark.parametrize("kind", ["unicycle", "ackermann"])
 def test_the_replayed_arc_ends_where_the_env_puts_the_robot(field: str, kind: str):
-    """:meth:`ArcFan.chords` of the first step sums to the env's move, wall clips and boundary stops included
-    (robots start anywhere, many at a wall, with random velocities and actions)."""
+    """:meth:`ArcFan.chords` of the first step sums to the env's move (robots start anywhere, many at a wall,
+    with random velocities and actions); a step that would leave the field the env cancels: the robot stays."""
     env = FieldEnv(num_envs=256, start="random", target="random", robot={"kinematics": kind, "accel": 1.0},
                    lidar_rays=0, seed=4, **FIELDS[field])  # fmt: skip
     shield = SafetyShield(UniformRandomPolicy(seed=1))
@@ -76,8 +76,11 @@ def test_the_replayed_arc_ends_where_the_env_puts_the_robot(field: str, kind: st
     end = pos + chords.disp[:, : fan.kin.substeps].sum(1)
     out = env.step(td.set("action", action))["next"]
     free = ~(out["success"] | out["collision"]).reshape(-1)
-    assert free.sum() > 200 and bool(out["out_of_field"].any())
-    torch.testing.assert_close(out["position"][free], end[free], atol=1e-4, rtol=0)
+    stayed = free & (out["position"] == pos).all(-1) & (out["velocity"][:, 0] == 0) & ((end - pos).norm(dim=-1) > 1e-3)
+    assert free.sum() > 200 and bool(out["out_of_field"].any()) and bool(stayed.any())
+    assert bool(out["out_of_field"][stayed].all())  # cancelled at the boundary, not elsewhere
+    moved = free & ~stayed
+    torch.testing.assert_close(out["position"][moved], end[moved], atol=1e-4, rtol=0)
 
 
 def _size(field: str) -> tuple[float, float]:
@@ -184,13 +187,11 @@ def test_without_the_braking_horizon_an_accelerating_robot_crashes():
     assert crashed == 0 and x > 100.0  # it did drive most of the way, and stopped before the wall
 
 
-@pytest.mark.xfail(strict=True, reason="env bug: polygon_physics._move cancels a move by the bounding box grown by "
-                   "robot_radius + 1 mm, but the bevelled pieces of a non-convex obstacle reach farther")  # fmt: skip
 def test_a_standing_robot_is_never_hit_on_a_polygon_field():
     """What the shield's "a standing robot is safe" needs of the env. Robots stand 0.535 from the L's corner
     (radius 0.52: clear); the L moves 0.1 per step. The L's pieces are cut along the diagonal (20, 20)-(28, 28),
-    and grown by the radius with one bevel at that corner they reach 0.04 left of x = 20 - 0.52, past the box
-    the env tests to cancel a move: about a third of the standing robots are hit."""
+    and grown by the radius with one bevel at that corner they reach 0.04 left of x = 20 - 0.52: the env cancels
+    a move whose bounding box grown by sqrt(2) radii covers the robot (by the radius alone, 82 of 256 were hit)."""
     env = FieldEnv(num_envs=256, layout=L_FIELD, dynamic=True, obstacle_speed=0.1, robot_radius=0.52,
                    start=(19.374, 20.1), target=(5.0, 50.0), lidar_rays=0, seed=0)  # fmt: skip
     td = env.reset()

@@ -31,7 +31,7 @@ from rsac_rl.envs.episodes import EpisodePool, draw_episodes
 from rsac_rl.envs.geometry import inflate, points_in_boxes, ray_table
 from rsac_rl.envs.layouts import Layout, RandomLayoutSpec, as_point, draws_generated_fields, load_layout
 from rsac_rl.envs.physics import _clean_unit, _Geometry, check_action, check_num_envs, observation
-from rsac_rl.envs.polygon_env import check_poly_point, polygon_parts
+from rsac_rl.envs.polygon_env import check_poly_point, check_step_free, polygon_parts
 from rsac_rl.envs.reward import RewardConfig
 from rsac_rl.envs.robot_state import RobotState
 from rsac_rl.envs.sampling import LayoutCache
@@ -174,6 +174,7 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
             if math.dist(self._start, self._target) <= self.goal_radius:
                 raise ValueError("env.target lies within goal_radius of env.start: nothing to do")
         self._init_state(seed, compile)
+        check_step_free(self, ((self._start, "env.start"), (self._target, "env.target")))
         self._make_specs()
 
     def _init_layout(

@@ -4,13 +4,14 @@ and the free starts and targets of new episodes (the step itself: :mod:`rsac_rl.
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import torch
 
 from rsac_rl.envs.polygon_geometry import PolyGeometry, PolyTables, poly_tables, uses_polygons
 from rsac_rl.envs.polygon_physics import free_points
-from rsac_rl.fields import check_point
+from rsac_rl.fields import FieldError, check_point
 
 if TYPE_CHECKING:
     from rsac_rl.envs.field_env import FieldEnv
@@ -56,6 +57,21 @@ def check_poly_point(env: FieldEnv, pt: tuple[float, float], name: str) -> bool:
     assert field is not None
     check_point(field, pt, name, env.robot_radius)
     return True
+
+
+def check_step_free(env: FieldEnv, points: Sequence[tuple[tuple[float, float] | None, str]]) -> None:
+    """For a polygon field: raise :class:`~rsac_rl.fields.FieldError` where a fixed point is free by the exact
+    distance (:func:`check_poly_point`) but inside an obstacle as the step grows it (convex pieces' corners
+    bevelled: up to ``sqrt(2)`` times the radius), where every step would count as a collision."""
+    t, pg = env._tables.poly, env._cfg.poly
+    if t is None or pg is None:
+        return
+    for pt, name in points:
+        if pt is not None and not bool(free_points(torch.tensor([pt], dtype=torch.float32), t, pg, env.robot_radius)):
+            raise FieldError(
+                f"{name}={list(pt)} is within the robot's radius ({env.robot_radius:g}, grown at corners by up to "
+                "sqrt(2)) of an obstacle or the boundary as the step tests it: move it a little further away"
+            )
 
 
 def sample_poly_points(env: FieldEnv, m: int, avoid: torch.Tensor | None, min_distance: float) -> torch.Tensor:

@@ -120,13 +120,15 @@ def _move(
 ) -> torch.Tensor:
     """The obstacles' moves ``[N, K, 2]`` this step: ``obstacle_speed`` along ``theta`` ``[N, K]``, clipped to
     the offset boxes, cancelled where the robot ``p0`` or the ``target`` ``[N, 2]`` lies in the obstacle's
-    bounding box (``xywh`` ``[N, K, 4]``) swept by the move and grown by ``robot_radius`` + 1 mm (for a
-    rectangle: the rectangle step's rule; for other shapes a superset of the exact sweep, cheap)."""
+    bounding box (``xywh`` ``[N, K, 4]``) swept by the move and grown by ``sqrt(2) robot_radius`` + 1 mm
+    (a superset of the exact sweep, cheap: a convex piece grown with bevelled corners reaches up to
+    ``sqrt(2) robot_radius`` past its box, so a box grown by the radius alone let a piece's corner sweep over
+    a robot standing beside it)."""
     ang = theta * (2 * math.pi)
     offsets = xywh[..., :2] - t.base[:, :2]
     want = offsets + torch.stack([ang.cos(), ang.sin()], -1) * g.obstacle_speed
     v = torch.minimum(torch.maximum(want, t.lo), t.hi) - offsets
-    m = g.robot_radius + _BLOCK
+    m = math.sqrt(2.0) * g.robot_radius + _BLOCK
     x0, y0, w, h = xywh.unbind(-1)
     vx, vy = v.unbind(-1)
     box = (x0 + vx.clamp(max=0.0) - m, y0 + vy.clamp(max=0.0) - m, x0 + w + vx.clamp(min=0.0) + m)

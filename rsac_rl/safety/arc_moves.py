@@ -2,8 +2,8 @@
 
 A candidate is an action; the env turns it into the executed speed and turn with its limits
 (:func:`rsac_rl.envs.kinematics.commands`, from the robot's ``velocity``) and drives the exact arc as ``m``
-chords (:func:`rsac_rl.envs.kinematics.arc_points`), each clipped to a rectangle field or stopped before a
-polygon field's boundary. :class:`ArcFan` replays exactly that, chord by chord, and tests every chord in
+chords (:func:`rsac_rl.envs.kinematics.arc_points`); a step whose arc leaves the field is cancelled
+(:func:`rsac_rl.envs.arc_physics.arc_physics`). :class:`ArcFan` replays exactly that, chord by chord, and tests every chord in
 the obstacles' frame: rectangles grown by ``robot_radius`` (which holds the chord tolerance) + the distance
 the obstacle can have moved by the chord's end; on a polygon field the env's pieces and disks whose planes
 move out at the obstacles' speed (:func:`rsac_rl.safety.polygon_moves.chords_blocked`).
@@ -18,19 +18,17 @@ Without a limit ``H = 1`` (the stop action brakes at once). Steps whose speed is
 **Guarantee.** If the robot starts at rest and wears the shield every step, it never collides, provided
 (i) the pose the shield is given is within ``pose_err`` (position) and ``heading_err`` (heading) of the true
 one, (ii) ``noise.latency_steps = 0`` and ``noise.action_std = 0`` (the executed action is the shield's),
-(iii) with pose or heading error on a polygon field, a robot that starts within ``pose_err`` of the field's
-boundary may freeze there (the band along the boundary is treated as an obstacle, see below), (iv) the env
-never hits a standing robot (on a polygon field whose pieces' bevels reach past their bounding boxes grown
-by the radius, e.g. an L cut along a diagonal, it can: an env bug, see tests/test_steering_shield.py). Proof: the
+(iii) the env never hits a standing robot (it cancels every obstacle move that would sweep over it: on a
+polygon field the obstacle's bounding box grown by sqrt(2) radii, the reach of its bevelled pieces;
+tests/test_steering_shield.py). Proof: the
 executed action is either a plan that passed the test, or the braking action (when no candidate passes);
 by induction the braking action is the next step of the last plan that passed (plans end in braking, and
 braking is a function of the true ``velocity``, which the env reports exactly), and that plan was tested
 against the obstacles grown by all their possible motion until the robot stands. A tested plan misses in
 truth: from a true pose ``(p, h)`` and an estimate ``(p + e, h + eta)`` the arcs differ by a rotation about
 the start, so after an arc length ``L`` the points differ by at most ``|e| + 2 sin(|eta| / 2) L <= pose_err
-+ heading_err L``; a rectangle field's clip is non-expansive, so the bound survives it; on a polygon field a
-boundary stop would break it, so with pose error a chord that enters the boundary's outside grown by the
-bound is unsafe (then the true path never stops at the boundary). Candidates are tested with the obstacles
++ heading_err L``; a step the env cancels at the boundary leaves the robot standing (safe), and the plan is
+tested as if the arc went on, so either outcome is covered. Candidates are tested with the obstacles
 grown by that bound per chord, plus a 1e-3 margin (float round-off never decides).
 
 Shape contract: positions ``[N, 2]``, headings ``[N]``, velocities ``[N, 2]`` (speed, turn command),
@@ -145,9 +143,11 @@ class ArcFan:
     # ------------------------------------------------------------------ plans
     def chords(self, pos: torch.Tensor, heading: torch.Tensor, velocity: torch.Tensor, action: torch.Tensor) -> Chords:
         """The chords of the plans "``action`` ``[R, 2]``, then brake" from poses ``pos`` ``[R, 2]``,
-        ``heading`` ``[R]`` and ``velocity`` ``[R, 2]``, each chord as the env makes it."""
+        ``heading`` ``[R]`` and ``velocity`` ``[R, 2]``: the nominal arcs. The env cancels a step whose arc
+        leaves the field (:func:`~rsac_rl.envs.arc_physics.arc_physics`: the robot stays and stops, which is
+        safe), so testing the arc as if it went on covers both outcomes, whichever the true pose gives."""
         k, m = self.kin, self.kin.substeps
-        fr = torch.arange(1, m + 1, dtype=torch.float32, device=pos.device) / m
+        fr = torch.arange(0, m + 1, dtype=torch.float32, device=pos.device) / m
         p, h, prev, act = pos.to(torch.float32), heading.to(torch.float32), velocity.to(torch.float32), action
         length = torch.zeros_like(p[:, 0])
         starts, disps, lives, errs = [], [], [], []
@@ -157,31 +157,16 @@ class ArcFan:
             prev, turn = commands(act, prev, k)
             v = prev[:, 0]
             pts, _ = arc_points(p, h, v, turn, fr)
-            prev_pt, live = p, v.abs() > STAND
+            live = v.abs() > STAND
             for j in range(m):
-                d = pts[j] - prev_pt
-                moved = self._boundary(p, d)
                 length = length + v.abs() / m
-                starts.append(p)
-                disps.append(moved)
+                starts.append(pts[j])
+                disps.append(pts[j + 1] - pts[j])
                 lives.append(live)
                 errs.append(self.pose_err + self.heading_err * length)
-                p, prev_pt = p + moved, pts[j]
-            h = torch.remainder(h + turn + math.pi, 2 * math.pi) - math.pi
+            p, h = pts[m], torch.remainder(h + turn + math.pi, 2 * math.pi) - math.pi
         time = torch.arange(self.steps * m, dtype=torch.float32, device=pos.device) / m
         return Chords(torch.stack(starts, 1), torch.stack(disps, 1), torch.stack(lives, 1), torch.stack(errs, 1), time)
-
-    def _boundary(self, p: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
-        """The chord ``[R, 2]`` the env makes of ``d`` from ``p``: its end clipped to a rectangle field, or
-        stopped ``back_off`` before a polygon field's boundary (:func:`~rsac_rl.envs.polygon_physics.
-        poly_physics_step`)."""
-        if self.poly is None:
-            return torch.minimum((p + d).clamp(min=0.0), self.field) - p
-        t, pg = self.poly.tables, self.poly.geometry
-        ox, oy, dx, dy = (x[:, None, None] for x in (*p.unbind(-1), *d.unbind(-1)))
-        t_out = convex_entry(ox, oy, dx, dy, t.out_planes, pg.wall_growth).amin(-1)
-        back = pg.back_off / d.norm(dim=-1).clamp(min=1e-9)
-        return d * torch.where(t_out.isfinite(), (t_out - back).clamp(min=0.0), 1.0)[:, None]
 
     def _hits(self, c: Chords, obstacles: torch.Tensor) -> torch.Tensor:
         """``[R, S]`` whether each chord can enter an obstacle ``[R, K, 4]`` (module docstring)."""
