@@ -27,6 +27,8 @@ if TYPE_CHECKING:
 
 #: Every ``expert.kind`` (:func:`make_expert`).
 EXPERT_KINDS = ("exact", "noisy", "headings", "bug")
+#: The kinds with a steering-robot version (:class:`~rsac_rl.planning.steering_expert.SteeringExpert`).
+STEERING_KINDS = ("exact", "noisy")
 
 
 def unit_headings(n: int) -> torch.Tensor:
@@ -209,6 +211,7 @@ class ExpertPolicy(TensorDictModuleBase):
         pos, tgt = pos.reshape(-1, 2), tgt.reshape(-1, 2)
         obs = obs.reshape(pos.shape[0], -1, 4)
         wp, cost = self.plan(pos, tgt, obs)
+        self.last_waypoint = wp  # [B, 2]: the next path vertex (read by the steering expert)
         offset = wp - pos
         if self.label_noise > 0:
             offset = self._perturb(pos, offset, obs)
@@ -299,10 +302,25 @@ def make_expert(
         noise: DART noise on the executed action (labels stay the kind's own clean action).
         seed: seed of the expert's noise generator.
 
+    A steering env (``env.robot.kinematics`` unicycle or ackermann) gets the
+    :class:`~rsac_rl.planning.steering_expert.SteeringExpert` tracking the kind's holonomic path (``exact``
+    and ``noisy`` only; DART ``noise`` then perturbs its turn command).
+
     Raises:
-        ValueError: an unknown ``kind``, or ``headings`` on a discrete env (whose expert already acts on
+        ValueError: an unknown ``kind``, a kind with no steering version on a steering env, or ``headings``
+            on a discrete env (whose expert already acts on
             ``env.num_headings`` headings).
     """
+    if getattr(getattr(env, "robot", None), "kin", None) is not None:  # a steering robot: pure pursuit
+        from rsac_rl.planning.steering_expert import SteeringExpert
+
+        if kind not in STEERING_KINDS:
+            raise ValueError(
+                f"expert.kind={kind!r} has no steering version (env.robot.kinematics={env.robot.kind}): "
+                f"one of {', '.join(STEERING_KINDS)}"
+            )
+        extra = {"label_noise": kind_noise} if kind == "noisy" else {}
+        return SteeringExpert.for_env(env, clearance=clearance, noise=noise, seed=seed, **extra)
     if kind == "exact":
         return ExpertPolicy.for_env(env, clearance=clearance, noise=noise, seed=seed)
     if kind == "noisy":

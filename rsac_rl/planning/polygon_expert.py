@@ -308,6 +308,7 @@ class PolygonExpert(TensorDictModuleBase):
             self._follow(p, t, new)
         held = np.asarray([x is not None for x in self._paths], dtype=bool)
         wp_np = np.where(held[:, None], self._wp, t)  # no path at all: head for the target
+        self.last_waypoint = torch.as_tensor(wp_np, dtype=torch.float32)  # [B, 2] (read by the steering expert)
         cost_np = self._cost(p, t)
         offset = torch.as_tensor(wp_np, dtype=torch.float32) - pos.float().cpu()
         moving = off if self.obstacle_speed > 0 else None

@@ -75,6 +75,7 @@ class SlotExpert(TensorDictModuleBase):
         n = seeds.shape[0]
         pos = flat.get("position")
         cols: dict[str, torch.Tensor] = {}
+        wp = torch.zeros(n, 2)
         for s in seeds.unique().tolist():
             rows = (seeds == s).nonzero().squeeze(-1)
             e = self.expert(int(s))
@@ -82,11 +83,13 @@ class SlotExpert(TensorDictModuleBase):
             sub = flat.select("position", "target", "obstacles", *(("steps",) if "steps" in flat.keys() else ()))[rows]
             sub.set("obstacles", sub.get("obstacles")[:, :k])
             e(sub)
+            wp[rows] = e.last_waypoint
             for key in self.out_keys:
                 v = sub.get(key)
                 if key not in cols:
                     cols[key] = v.new_zeros((n, *v.shape[1:]))
                 cols[key][rows] = v
+        self.last_waypoint = wp  # [B, 2]: each row's next path vertex (read by the steering expert)
         for key, v in cols.items():
             td.set(key, v.reshape(*lead, *v.shape[1:]).to(pos.device))
         return td

@@ -1,0 +1,297 @@
+"""The expert of a steering robot (``env.robot.kinematics`` unicycle or ackermann): a pure-pursuit tracker of
+the holonomic expert's path.
+
+:class:`SteeringExpert` wraps the env's holonomic expert (:class:`~rsac_rl.planning.expert.ExpertPolicy` on
+rectangle worlds, :class:`~rsac_rl.planning.polygon_expert.PolygonExpert` on polygon fields, or the slot
+expert of generated fields), calls it on the same TensorDict, and turns what it wants into the env's
+steering action ``[B, 2]`` in ``[-1, 1]`` (the inverse of :func:`~rsac_rl.envs.kinematics.commands`'
+affine speed map):
+
+* the *carrot* ``P = position + expert_action * step_length``: the end of the holonomic expert's step, on a
+  collision-free segment towards its next waypoint (at most a step away; moving obstacles: the expert's
+  hold or escape step);
+* the *waypoint* ``W``: the holonomic expert's next path vertex (``last_waypoint``; the carrot where the
+  expert exposes none).
+
+**Unicycle.** With heading error ``alpha`` to the carrot above ``turn_in_place`` the robot turns in place
+(``v = 0``, ``w = clip(alpha)``); otherwise it drives the pure-pursuit arc through the carrot (curvature
+``2 sin(alpha) / L``, i.e. ``w = 2 alpha``, arc length ``L alpha / sin(alpha)``), scaled down along the same
+arc to the speed and turn limits: it slows near the goal (the carrot is never beyond it) and in turns. The
+arc stays within ``L tan(alpha / 2) / 2`` of the holonomic step's chord, which the planner's extra clearance
+(:func:`steering_clearance`) covers.
+
+**Ackermann.** Pure pursuit on the lookahead point (the waypoint, or the point ``lookahead`` along the
+segment to it), the curvature clipped to ``1 / min_turn_radius``; when the point is behind the robot or
+inside its turning circle and the robot can reverse (``v_min < 0``), it backs up with the opposite steering
+lock (its heading turns towards the point), else it drives straight until the point leaves the circle.
+
+**Safety filter.** Every chosen arc is tested as the env tests it (the arc's ``kin.substeps`` chords, the
+obstacles grown by ``env.robot_radius`` plus a hair, and by the obstacle speed where they move); an arc that
+could enter an obstacle or leave the field is replaced by the safe candidate closest to it (unicycle: the
+turn in place, always safe; ackermann: a fan of speeds and steering angles), or by standing still.
+
+The expert is stateless (beyond its wrapped expert's checked path cache): any batch of states works (DAgger's
+flattened batches, a takeover's subset). It reads ``heading`` ``[B, 1]`` and ``velocity`` ``[B, 2]`` besides
+the holonomic expert's keys.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+
+from rsac_rl.envs.geometry import entry_time, inflate
+from rsac_rl.envs.kinematics import Kinematics, arc_points, commands, wrap_angle
+
+if TYPE_CHECKING:
+    from rsac_rl.envs.field_env import FieldEnv
+
+__all__ = ["SteeringExpert", "steering_clearance"]
+
+#: Extra growth of the safety filter beyond ``env.robot_radius`` (float32 chords never graze).
+_HAIR = 1e-3
+#: Ackermann fallback fan: speed fractions (of v_max; of -v_min for reversing) and steering fractions.
+_FAN_SPEED = (1.0, 0.5, 0.25)
+_FAN_STEER = (-1.0, -0.5, 0.0, 0.5, 1.0)
+
+
+def steering_clearance(env: FieldEnv, sagitta: float | None = None) -> float:
+    """The extra planning clearance of a steering robot's path: the arcs' largest distance from the planned
+    chord (``sagitta``, default 5 % of a step) and two chord tolerances (field units)."""
+    s = 0.05 * env.step_length if sagitta is None else float(sagitta)
+    return s + 2 * env.robot.tolerance
+
+
+def to_action(v: torch.Tensor, u: torch.Tensor, kin: Kinematics) -> torch.Tensor:
+    """The action ``[B, 2]`` in ``[-1, 1]`` commanding speed ``v`` ``[B]`` and turn rate / steering ``u``."""
+    a0 = 2 * (v - kin.v_min) / (kin.v_max - kin.v_min) - 1
+    return torch.stack([a0, u / kin.turn_max], -1).clamp(-1.0, 1.0)
+
+
+class SteeringExpert(TensorDictModuleBase):
+    """Pure-pursuit expert of a steering robot (see the module docstring).
+
+    Args:
+        holonomic: the env's holonomic expert (built with the extra clearance, no DART noise).
+        env: the env (its kinematics, size, radius, obstacle speed and polygon tables).
+        noise: DART noise: N(0, ``noise``) added to the executed turn command (``action[:, 1]``); the label
+            stays clean, and a noisy arc that could collide executes the clean one.
+        seed: seed of the noise generator.
+        turn_in_place: unicycle: the heading error (radians) above which it turns in place (default: the
+            error whose pure-pursuit arc leaves the chord by ``sagitta``... at a full step: ~0.2 rad).
+        lookahead: ackermann: the pursuit distance along the segment to the waypoint (default: 2 turning radii).
+
+    TensorDict contract: reads ``position`` ``[B, 2]``, ``target`` ``[B, 2]``, ``obstacles`` ``[B, K, 4]``,
+    ``heading`` ``[B, 1]``, ``velocity`` ``[B, 2]`` (zeros where absent) and what ``holonomic`` reads; writes
+    ``action`` ``[B, 2]`` (with DART noise), ``expert_action`` ``[B, 2]`` (clean) and ``expert_cost_to_go``
+    ``[B]`` (the holonomic expert's: the planned length to the goal disk).
+    """
+
+    def __init__(
+        self,
+        holonomic: TensorDictModuleBase,
+        env: FieldEnv,
+        noise: float = 0.0,
+        seed: int = 0,
+        turn_in_place: float | None = None,
+        lookahead: float | None = None,
+    ) -> None:
+        super().__init__()
+        kin = env.robot.kin
+        if kin is None:
+            raise ValueError("SteeringExpert needs a steering env (env.robot.kinematics unicycle or ackermann)")
+        if noise < 0:
+            raise ValueError(f"noise must be >= 0, got {noise}")
+        from rsac_rl.safety.polygon_moves import poly_parts
+
+        self.holonomic, self.kin = holonomic, kin
+        self.step_length, self.goal_radius = float(env.step_length), float(env.goal_radius)
+        self.radius = float(env.robot_radius)
+        self.size = torch.tensor([float(env.width), float(env.height)])
+        self.speed = float(env.obstacle_speed) if env.dynamic else 0.0
+        self.parts = None if getattr(env, "generated_fields", False) else poly_parts(env)
+        self.generated = bool(getattr(env, "generated_fields", False))
+        self.noise = float(noise)
+        self.rng = torch.Generator().manual_seed(int(seed))
+        self.turn_in_place = 0.2 if turn_in_place is None else float(turn_in_place)
+        self.min_radius = kin.wheelbase / math.tan(kin.turn_max) if kin.kind == "ackermann" else 0.0
+        self.lookahead = 2 * self.min_radius if lookahead is None else float(lookahead)
+        self.in_keys = [*holonomic.in_keys, "heading", "velocity"]
+        self.out_keys = ["action", "expert_action", "expert_cost_to_go"]
+
+    # ------------------------------------------------------------------ the wanted points
+    def _points(self, td: TensorDictBase, pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The carrot ``[B, 2]``, the waypoint ``[B, 2]`` and the cost-to-go ``[B]`` of the holonomic expert."""
+        keys = [k for k in self.holonomic.in_keys if k in td.keys()]
+        sub = td.select(*keys, *(("steps",) if "steps" in td.keys() else ())).reshape(-1).clone(False)
+        self.holonomic(sub)
+        clean = sub.get("expert_action").reshape(-1, 2).float().cpu()
+        carrot = pos + clean * self.step_length
+        wp = getattr(self.holonomic, "last_waypoint", None)
+        if wp is None or wp.shape != carrot.shape:
+            wp = carrot
+        wp = torch.where((clean.norm(dim=-1, keepdim=True) < 1e-6), carrot, wp.float().cpu())  # a hold stays held
+        return carrot, wp, sub.get("expert_cost_to_go").reshape(-1).float().cpu()
+
+    # ------------------------------------------------------------------ the two trackers
+    def _unicycle(self, pos: torch.Tensor, heading: torch.Tensor, carrot: torch.Tensor) -> torch.Tensor:
+        """Speed and turn rate ``[B, 2]``: turn in place on a large heading error, else the pure-pursuit arc
+        through the carrot, shortened to the limits."""
+        kin = self.kin
+        d = carrot - pos
+        dist = d.norm(dim=-1)
+        alpha = wrap_angle(torch.atan2(d[:, 1], d[:, 0]) - heading)
+        sin = torch.where(alpha.abs() > 1e-6, torch.sin(alpha), 1.0)
+        arc = dist * torch.where(alpha.abs() > 1e-6, alpha / sin, 1.0).abs().clamp(max=1e6)
+        w = 2 * alpha
+        scale = torch.ones_like(dist)
+        scale = torch.minimum(scale, kin.turn_max / w.abs().clamp(min=1e-12))
+        scale = torch.minimum(scale, kin.v_max / arc.clamp(min=1e-12))
+        v, w = arc * scale, w * scale
+        spin = (alpha.abs() > self.turn_in_place) & (dist > 1e-6)
+        v = torch.where(spin, 0.0, v)
+        w = torch.where(spin, alpha.clamp(-kin.turn_max, kin.turn_max), w)
+        still = dist <= 1e-6
+        return torch.stack([torch.where(still, 0.0, v), torch.where(still, 0.0, w)], -1)
+
+    def _ackermann(self, pos: torch.Tensor, heading: torch.Tensor, carrot: torch.Tensor, wp: torch.Tensor) -> torch.Tensor:
+        """Speed and steering angle ``[B, 2]``: pure pursuit on the lookahead point with the curvature
+        clipped to the turning radius; reverse with opposite lock when the point is behind or in the circle."""
+        kin, r = self.kin, self.min_radius
+        d = wp - pos
+        far = d.norm(dim=-1, keepdim=True)
+        point = torch.where(far > self.lookahead, pos + d / far.clamp(min=1e-9) * self.lookahead, wp)
+        rel = point - pos
+        c, s = heading.cos(), heading.sin()
+        x, y = rel[:, 0] * c + rel[:, 1] * s, rel[:, 1] * c - rel[:, 0] * s
+        ld2 = (x * x + y * y).clamp(min=1e-12)
+        kappa = (2 * y / ld2).clamp(-1 / r, 1 / r)
+        side = torch.where(y >= 0, 1.0, -1.0)
+        inside = x * x + (y.abs() - r) ** 2 < r * r * (1 - 1e-6)
+        behind = x < 0
+        # speed: never past the carrot's distance (the goal), slower in tight turns
+        reach = (carrot - pos).norm(dim=-1)
+        v = torch.minimum(torch.full_like(x, kin.v_max), reach) * (1 - 0.5 * (kappa.abs() * r))
+        v = torch.maximum(v, torch.minimum(reach, torch.full_like(x, 0.25 * kin.v_max)))
+        steer = torch.atan(kappa * kin.wheelbase)
+        trapped = (inside | behind) & (reach > 1e-6)
+        if kin.v_min < 0:
+            v = torch.where(trapped, torch.full_like(v, kin.v_min), v)
+            steer = torch.where(trapped, -side * kin.turn_max, steer)
+        else:  # cannot reverse: straight on until the point leaves the circle (behind: a full-lock loop)
+            steer = torch.where(inside & ~behind, 0.0, torch.where(behind, side * kin.turn_max, steer))
+        return torch.stack([torch.where(reach > 1e-6, v, 0.0), steer], -1)
+
+    # ------------------------------------------------------------------ the safety filter
+    def _segments_blocked(self, starts: torch.Tensor, moves: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        """``[B, S]`` bool: the segments ``starts + t moves`` ``[B, S, 2]`` could enter an obstacle (grown by
+        the env's simulated radius, a hair and the obstacle speed) or end outside the field."""
+        grow = self.radius + _HAIR
+        end = starts + moves
+        out = ((end < -1e-6) | (end > self.size + 1e-6)).any(-1)
+        if self.parts is None:
+            boxes = inflate(obs.float().cpu(), grow + self.speed).unsqueeze(1)  # [B, 1, K, 4]
+            if boxes.shape[-2] == 0:
+                return out
+            hit = entry_time(starts.unsqueeze(-2), moves.unsqueeze(-2), boxes).isfinite().any(-1)
+            return hit | out
+        from rsac_rl.safety.polygon_moves import moves_blocked, obstacle_offsets
+
+        t, pg = self.parts.tables, self.parts.geometry
+        b, s = starts.shape[:2]
+        off = obstacle_offsets(obs.float(), t).to(t.planes.device) if self.speed > 0 else None
+        if off is not None:
+            off = off.repeat_interleave(s, 0)
+        hit = moves_blocked(
+            starts.reshape(b * s, 2).to(t.planes.device), moves.reshape(b * s, 1, 2).to(t.planes.device),
+            off, t, pg, grow, self.speed,
+        )  # fmt: skip
+        return hit.reshape(b, s).cpu() | out
+
+    def _blocked(self, pos: torch.Tensor, heading: torch.Tensor, prev: torch.Tensor, acts: torch.Tensor,
+                 obs: torch.Tensor) -> torch.Tensor:  # fmt: skip
+        """``[B, C]`` bool: candidate actions ``[B, C, 2]`` whose executed arc (limits applied, the env's
+        chords) could collide or leave the field; a standing robot is never blocked."""
+        b, c = acts.shape[:2]
+        flat = acts.reshape(b * c, 2)
+        rep = lambda x: x.repeat_interleave(c, 0)  # noqa: E731
+        vel, turn = commands(flat, rep(prev), self.kin)
+        m = self.kin.substeps
+        fr = torch.arange(0, m + 1, dtype=torch.float32) / m
+        pts, _ = arc_points(rep(pos), rep(heading), vel[:, 0], turn, fr)  # [m + 1, B C, 2]
+        starts = pts[:-1].permute(1, 0, 2).reshape(b, c * m, 2)
+        moves = (pts[1:] - pts[:-1]).permute(1, 0, 2).reshape(b, c * m, 2)
+        hit = self._segments_blocked(starts, moves, obs).reshape(b, c, m).any(-1)
+        return hit & (vel[:, 0].abs() > 1e-9).reshape(b, c)
+
+    def _fan(self, want: torch.Tensor, heading: torch.Tensor, pos: torch.Tensor, carrot: torch.Tensor) -> torch.Tensor:
+        """Fallback candidates ``[B, C, 2]`` (commands ``(v, u)``) for the wanted commands ``want`` ``[B, 2]``."""
+        kin = self.kin
+        if kin.kind == "unicycle":
+            d = carrot - pos
+            alpha = wrap_angle(torch.atan2(d[:, 1], d[:, 0]) - heading).clamp(-kin.turn_max, kin.turn_max)
+            spin = torch.stack([torch.zeros_like(alpha), alpha], -1)
+            return torch.stack([want, spin], 1)
+        speeds = [f * kin.v_max for f in _FAN_SPEED] + ([f * kin.v_min for f in _FAN_SPEED] if kin.v_min < 0 else [])
+        grid = torch.tensor([(v, f * kin.turn_max) for v in speeds for f in _FAN_STEER])
+        return torch.cat([want[:, None], grid.expand(want.shape[0], -1, -1)], 1)
+
+    def _safe(self, want: torch.Tensor, pos: torch.Tensor, heading: torch.Tensor, prev: torch.Tensor,
+              carrot: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:  # fmt: skip
+        """The action ``[B, 2]``: the wanted commands' if their arc is safe, else the safe fan candidate
+        closest to them (action space), else standing still (steering kept)."""
+        cand = self._fan(want, heading, pos, carrot)
+        acts = to_action(cand[..., 0].reshape(-1), cand[..., 1].reshape(-1), self.kin).reshape(cand.shape)
+        hit = self._blocked(pos, heading, prev, acts, obs)
+        dist = (acts - acts[:, :1]).norm(dim=-1) + 1e-3 * torch.arange(acts.shape[1])  # ties: the earlier
+        best = dist.masked_fill(hit, math.inf).argmin(-1)
+        chosen = acts[torch.arange(acts.shape[0]), best]
+        stop = to_action(torch.zeros(1), torch.zeros(1), self.kin)[0]
+        stop = stop.expand_as(chosen).clone()
+        stop[:, 1] = acts[:, 0, 1] if self.kin.kind == "ackermann" else 0.0
+        return torch.where(hit.all(-1, keepdim=True), stop, chosen)
+
+    # ------------------------------------------------------------------ acting
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        """Read the state (see the class docstring); write ``action``, ``expert_action`` ``[..., 2]`` and
+        ``expert_cost_to_go`` ``[...]``."""
+        pos0 = td.get("position")
+        lead, dev = pos0.shape[:-1], pos0.device
+        pos = pos0.reshape(-1, 2).float().cpu()
+        b = pos.shape[0]
+        heading = td.get("heading", None)
+        heading = torch.zeros(b) if heading is None else heading.reshape(-1).float().cpu()
+        prev = td.get("velocity", None)
+        prev = torch.zeros(b, 2) if prev is None else prev.reshape(-1, 2).float().cpu()
+        obs = td.get("obstacles").reshape(b, -1, 4)
+        carrot, wp, cost = self._points(td, pos)
+        if self.kin.kind == "unicycle":
+            want = self._unicycle(pos, heading, carrot)
+        else:
+            want = self._ackermann(pos, heading, carrot, wp)
+        clean = self._safe(want, pos, heading, prev, carrot, obs)
+        act = clean
+        if self.noise > 0:
+            noisy = clean.clone()
+            noisy[:, 1] = (noisy[:, 1] + torch.randn(b, generator=self.rng) * self.noise).clamp(-1, 1)
+            bad = self._blocked(pos, heading, prev, noisy[:, None], obs)[:, 0]
+            act = torch.where(bad[:, None], clean, noisy)
+        td.set("action", act.reshape(*lead, 2).to(dev))
+        td.set("expert_action", clean.reshape(*lead, 2).to(dev))
+        td.set("expert_cost_to_go", cost.reshape(lead).to(dev))
+        return td
+
+    @classmethod
+    def for_env(cls, env: FieldEnv, clearance: float = 0.0, noise: float = 0.0, seed: int = 0,
+                **holo_kwargs: Any) -> SteeringExpert:  # fmt: skip
+        """The steering expert of ``env``: its holonomic expert (``holo_kwargs``: label_noise) planned with
+        ``clearance`` plus :func:`steering_clearance`, no DART noise (this expert adds its own)."""
+        from rsac_rl.planning.expert import ExpertPolicy
+
+        extra = steering_clearance(env)
+        holo = ExpertPolicy.for_env(env, clearance=clearance + extra, noise=0.0, seed=seed, **holo_kwargs)
+        return cls(holo, env, noise=noise, seed=seed)
