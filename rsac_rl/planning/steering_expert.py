@@ -158,9 +158,12 @@ class SteeringExpert(TensorDictModuleBase):
         still = dist <= 1e-6
         return torch.stack([torch.where(still, 0.0, v), torch.where(still, 0.0, w)], -1)
 
-    def _ackermann(self, pos: torch.Tensor, heading: torch.Tensor, carrot: torch.Tensor, wp: torch.Tensor) -> torch.Tensor:
-        """Speed and steering angle ``[B, 2]``: pure pursuit on the lookahead point with the curvature
-        clipped to the turning radius; reverse with opposite lock when the point is behind or in the circle."""
+    def _ackermann(
+        self, pos: torch.Tensor, heading: torch.Tensor, carrot: torch.Tensor, wp: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Speed and steering angle ``[B, 2]`` and the lookahead point ``[B, 2]``: pure pursuit on the point
+        with the curvature clipped to the turning radius; reverse with opposite lock when the point is behind
+        or in the circle."""
         kin, r = self.kin, self.min_radius
         d = wp - pos
         far = d.norm(dim=-1, keepdim=True)
@@ -184,21 +187,23 @@ class SteeringExpert(TensorDictModuleBase):
             steer = torch.where(trapped, -side * kin.turn_max, steer)
         else:  # cannot reverse: straight on until the point leaves the circle (behind: a full-lock loop)
             steer = torch.where(inside & ~behind, 0.0, torch.where(behind, side * kin.turn_max, steer))
-        return torch.stack([torch.where(reach > 1e-6, v, 0.0), steer], -1)
+        return torch.stack([torch.where(reach > 1e-6, v, 0.0), steer], -1), point
 
     # ------------------------------------------------------------------ the safety filter
-    def _segments_blocked(self, starts: torch.Tensor, moves: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
-        """``[B, S]`` bool: the segments ``starts + t moves`` ``[B, S, 2]`` could enter an obstacle (grown by
-        the env's simulated radius, a hair and the obstacle speed) or end outside the field."""
+    def _segments_blocked(
+        self, starts: torch.Tensor, moves: torch.Tensor, obs: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``[B, S]`` bool twice: the segments ``starts + t moves`` ``[B, S, 2]`` could enter an obstacle (grown
+        by the env's simulated radius, a hair and the obstacle speed); they end outside the field."""
         grow = self.radius + _HAIR
         end = starts + moves
         out = ((end < -1e-6) | (end > self.size + 1e-6)).any(-1)
         if self.parts is None:
             boxes = inflate(obs.float().cpu(), grow + self.speed).unsqueeze(1)  # [B, 1, K, 4]
             if boxes.shape[-2] == 0:
-                return out
+                return torch.zeros_like(out), out
             hit = entry_time(starts.unsqueeze(-2), moves.unsqueeze(-2), boxes).isfinite().any(-1)
-            return hit | out
+            return hit, out
         from rsac_rl.safety.polygon_moves import moves_blocked, obstacle_offsets
 
         t, pg = self.parts.tables, self.parts.geometry
@@ -210,12 +215,13 @@ class SteeringExpert(TensorDictModuleBase):
             starts.reshape(b * s, 2).to(t.planes.device), moves.reshape(b * s, 1, 2).to(t.planes.device),
             off, t, pg, grow, self.speed,
         )  # fmt: skip
-        return hit.reshape(b, s).cpu() | out
+        return hit.reshape(b, s).cpu(), out
 
     def _blocked(self, pos: torch.Tensor, heading: torch.Tensor, prev: torch.Tensor, acts: torch.Tensor,
-                 obs: torch.Tensor) -> torch.Tensor:  # fmt: skip
-        """``[B, C]`` bool: candidate actions ``[B, C, 2]`` whose executed arc (limits applied, the env's
-        chords) could collide or leave the field; a standing robot is never blocked."""
+                 obs: torch.Tensor) -> tuple[torch.Tensor, ...]:  # fmt: skip
+        """For candidate actions ``[B, C, 2]``, executed (limits applied) as the env's chords: ``[B, C]`` bool,
+        the arc could collide; ``[B, C]`` bool, it would leave the field (a standing robot is never blocked);
+        the arc's end positions ``[B, C, 2]`` and headings ``[B, C]``."""
         b, c = acts.shape[:2]
         flat = acts.reshape(b * c, 2)
         rep = lambda x: x.repeat_interleave(c, 0)  # noqa: E731
@@ -225,8 +231,9 @@ class SteeringExpert(TensorDictModuleBase):
         pts, _ = arc_points(rep(pos), rep(heading), vel[:, 0], turn, fr)  # [m + 1, B C, 2]
         starts = pts[:-1].permute(1, 0, 2).reshape(b, c * m, 2)
         moves = (pts[1:] - pts[:-1]).permute(1, 0, 2).reshape(b, c * m, 2)
-        hit = self._segments_blocked(starts, moves, obs).reshape(b, c, m).any(-1)
-        return hit & (vel[:, 0].abs() > 1e-9).reshape(b, c)
+        hit, out = (x.reshape(b, c, m).any(-1) for x in self._segments_blocked(starts, moves, obs))
+        moving = (vel[:, 0].abs() > 1e-9).reshape(b, c)
+        return hit & moving, out & moving, pts[-1].reshape(b, c, 2), (heading.repeat_interleave(c) + turn).reshape(b, c)
 
     def _fan(self, want: torch.Tensor, heading: torch.Tensor, pos: torch.Tensor, carrot: torch.Tensor) -> torch.Tensor:
         """Fallback candidates ``[B, C, 2]`` (commands ``(v, u)``) for the wanted commands ``want`` ``[B, 2]``."""
@@ -241,13 +248,22 @@ class SteeringExpert(TensorDictModuleBase):
         return torch.cat([want[:, None], grid.expand(want.shape[0], -1, -1)], 1)
 
     def _safe(self, want: torch.Tensor, pos: torch.Tensor, heading: torch.Tensor, prev: torch.Tensor,
-              carrot: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:  # fmt: skip
+              aim: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:  # fmt: skip
         """The action ``[B, 2]``: the wanted commands' if their arc is safe, else the safe fan candidate
-        closest to them (action space), else standing still (steering kept)."""
-        cand = self._fan(want, heading, pos, carrot)
+        closest to them (action space), else standing still (steering kept). A move that presses against the
+        field's boundary (the env holds the robot there, its heading still turning) is the last resort before
+        standing still (a car in a corner facing out with no reverse)."""
+        cand = self._fan(want, heading, pos, aim)
         acts = to_action(cand[..., 0].reshape(-1), cand[..., 1].reshape(-1), self.kin).reshape(cand.shape)
-        hit = self._blocked(pos, heading, prev, acts, obs)
-        dist = (acts - acts[:, :1]).norm(dim=-1) + 1e-3 * torch.arange(acts.shape[1])  # ties: the earlier
+        hit, out, end, end_h = self._blocked(pos, heading, prev, acts, obs)
+        if self.kin.kind == "unicycle":
+            dist = (acts - acts[:, :1]).norm(dim=-1)
+        else:  # the candidate that best turns the robot towards the point (a multi-point turn), nearer it
+            d = aim[:, None] - end
+            err = wrap_angle(torch.atan2(d[..., 1], d[..., 0]) - end_h).abs()
+            dist = err + 0.02 * d.norm(dim=-1) / self.step_length
+            dist[:, 0] -= 1.0  # the pursuit's own choice wherever it is safe
+        dist = dist + 1e-3 * torch.arange(acts.shape[1]) + 100.0 * out  # ties: the earlier
         best = dist.masked_fill(hit, math.inf).argmin(-1)
         chosen = acts[torch.arange(acts.shape[0]), best]
         stop = to_action(torch.zeros(1), torch.zeros(1), self.kin)[0]
@@ -272,13 +288,14 @@ class SteeringExpert(TensorDictModuleBase):
         if self.kin.kind == "unicycle":
             want = self._unicycle(pos, heading, carrot)
         else:
-            want = self._ackermann(pos, heading, carrot, wp)
-        clean = self._safe(want, pos, heading, prev, carrot, obs)
+            want, aim = self._ackermann(pos, heading, carrot, wp)
+        clean = self._safe(want, pos, heading, prev, carrot if self.kin.kind == "unicycle" else aim, obs)
         act = clean
         if self.noise > 0:
             noisy = clean.clone()
             noisy[:, 1] = (noisy[:, 1] + torch.randn(b, generator=self.rng) * self.noise).clamp(-1, 1)
-            bad = self._blocked(pos, heading, prev, noisy[:, None], obs)[:, 0]
+            hit, out, _, _ = self._blocked(pos, heading, prev, noisy[:, None], obs)
+            bad = (hit | out)[:, 0]
             act = torch.where(bad[:, None], clean, noisy)
         td.set("action", act.reshape(*lead, 2).to(dev))
         td.set("expert_action", clean.reshape(*lead, 2).to(dev))
