@@ -249,20 +249,33 @@ class SteeringExpert(TensorDictModuleBase):
 
     def _safe(self, want: torch.Tensor, pos: torch.Tensor, heading: torch.Tensor, prev: torch.Tensor,
               aim: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:  # fmt: skip
-        """The action ``[B, 2]``: the wanted commands' if their arc is safe, else the safe fan candidate
-        closest to them (action space), else standing still (steering kept). A move that presses against the
-        field's boundary (the env holds the robot there, its heading still turning) is the last resort before
-        standing still (a car in a corner facing out with no reverse)."""
+        """The action ``[B, 2]``: the wanted commands' where their arc is safe and stays in the field, else
+        :meth:`_fallback`'s (the fan is tested only for those rows)."""
+        act = to_action(want[:, 0], want[:, 1], self.kin)
+        hit, out, _, _ = self._blocked(pos, heading, prev, act[:, None], obs)
+        bad = (hit | out)[:, 0]
+        if bad.any():
+            i = bad.nonzero().squeeze(-1)
+            act = act.clone()
+            act[i] = self._fallback(want[i], pos[i], heading[i], prev[i], aim[i], obs[i])
+        return act
+
+    def _fallback(self, want: torch.Tensor, pos: torch.Tensor, heading: torch.Tensor, prev: torch.Tensor,
+                  aim: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:  # fmt: skip
+        """The safe candidate ``[B, 2]`` (action) best for rows whose wanted arc is unsafe: unicycle, the one
+        closest to it in action space (the turn in place is always safe); ackermann, the one that leaves the
+        smallest heading error to the point (a multi-point turn), then the nearest to it; else standing still
+        (steering kept). A move that presses against the field's boundary (the env holds the robot there, its
+        heading still turning) is the last resort before standing still (a car in a corner facing out)."""
         cand = self._fan(want, heading, pos, aim)
         acts = to_action(cand[..., 0].reshape(-1), cand[..., 1].reshape(-1), self.kin).reshape(cand.shape)
         hit, out, end, end_h = self._blocked(pos, heading, prev, acts, obs)
         if self.kin.kind == "unicycle":
             dist = (acts - acts[:, :1]).norm(dim=-1)
-        else:  # the candidate that best turns the robot towards the point (a multi-point turn), nearer it
+        else:
             d = aim[:, None] - end
             err = wrap_angle(torch.atan2(d[..., 1], d[..., 0]) - end_h).abs()
             dist = err + 0.02 * d.norm(dim=-1) / self.step_length
-            dist[:, 0] -= 1.0  # the pursuit's own choice wherever it is safe
         dist = dist + 1e-3 * torch.arange(acts.shape[1]) + 100.0 * out  # ties: the earlier
         best = dist.masked_fill(hit, math.inf).argmin(-1)
         chosen = acts[torch.arange(acts.shape[0]), best]

@@ -27,8 +27,9 @@ __all__ = ["STATELESS_EXPERTS", "OnlineExpertLabels"]
 
 class OnlineExpertLabels:
     """Labels a collector batch ``[N, T]`` (reads ``position`` ``[N, T, 2]``, ``target`` ``[N, T, 2]``,
-    ``obstacles`` ``[N, T, K, 4]``; writes ``expert_action`` shaped like ``action`` and ``bc_label``
-    ``[N, T]`` bool, True)."""
+    ``obstacles`` ``[N, T, K, 4]`` and, where present, ``layout_seed``, ``heading`` ``[N, T, 1]`` and
+    ``velocity`` ``[N, T, 2]`` (a steering robot's expert tracks its path from its pose); writes
+    ``expert_action`` shaped like ``action`` and ``bc_label`` ``[N, T]`` bool, True)."""
 
     def __init__(self, expert_cfg: DictConfig, env: FieldEnv, seed: int) -> None:
         from rsac_rl.planning.expert import make_expert
@@ -43,7 +44,8 @@ class OnlineExpertLabels:
 
     @torch.no_grad()
     def __call__(self, data: TensorDictBase) -> TensorDictBase:
-        keys = ("position", "target", "obstacles", *(("layout_seed",) if "layout_seed" in data.keys() else ()))
+        extra = [k for k in ("layout_seed", "heading", "velocity") if k in data.keys()]  # generated fields; steering
+        keys = ("position", "target", "obstacles", *extra)
         flat = data.reshape(-1).select(*keys).clone(False)
         label = self.expert(flat).get("expert_action").reshape(*data.shape, *data.get("action").shape[data.ndim :])
         data.set("expert_action", label.to(data.get("action").dtype))
