@@ -106,6 +106,12 @@ def validate(cfg: DictConfig) -> None:
     if over:
         check_section(EnvConfig, over, "eval.env")
         check_section(EnvConfig, eval_env_config(cfg), "eval.env")
+    robot = (cfg.get("env") or {}).get("robot") or {}
+    if "expert" in cfg and robot.get("kinematics", "holonomic") != "holonomic":
+        from rsac_rl.planning.expert import STEERING_KINDS  # a steering robot's expert tracks the planner's path
+
+        if cfg.expert.get("kind") not in STEERING_KINDS:
+            _fail("expert.kind", cfg.expert.get("kind"), f"a steering robot's expert is one of {STEERING_KINDS}")
     if "algo" in cfg:
         a = cfg.algo
         if a.get("name") not in ALGOS:

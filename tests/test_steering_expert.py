@@ -96,3 +96,13 @@ def test_dagger_labels_read_the_pose():
     labelled = OnlineExpertLabels(cfg, env, seed=0)(data.clone())
     direct = make_expert("exact", env)(data.reshape(-1).clone()).get("expert_action").reshape(4, 3, 2)
     torch.testing.assert_close(labelled["expert_action"], direct)
+
+
+def test_config_check_rejects_kinds_without_steering_version():
+    from rsac_rl.compose import compose_config
+    from rsac_rl.config_checks import validate
+    from rsac_rl.configs import ConfigError
+
+    validate(compose_config(["env.robot.kinematics=ackermann", "expert.kind=noisy"]))
+    with pytest.raises(ConfigError, match="steering"):
+        validate(compose_config(["env.robot.kinematics=unicycle", "expert.kind=headings"]))
