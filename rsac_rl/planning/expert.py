@@ -123,6 +123,9 @@ class ExpertPolicy(TensorDictModuleBase):
             step that would enter an obstacle or leave the field keeps the planned heading.
         snap_headings: ``expert.kind=headings`` (continuous only): the action is a full step along the
             collision-free one of ``snap_headings`` headings (``2*pi*k/n``) closest to the planned direction.
+        fallback_clearances: clearances tried between ``clearance`` and zero when the robot is already too
+            close for ``clearance`` (a steering robot that lands a float32 hair inside a grown corner keeps
+            most of its margin instead of heading for the zero-clearance corner).
 
     TensorDict contract: reads ``position`` ``[B, 2]``, ``target`` ``[B, 2]``, ``obstacles`` ``[B, K, 4]``;
     writes ``action`` (``[B, 2]`` float or ``[B]`` int64), ``expert_action`` (same, noise-free) and
@@ -144,6 +147,7 @@ class ExpertPolicy(TensorDictModuleBase):
         obstacle_speed: float = 0.0,
         label_noise: float = 0.0,
         snap_headings: int | None = None,
+        fallback_clearances: tuple[float, ...] = (),
     ) -> None:
         super().__init__()
         check_expert_args(action, clearance, noise, label_noise, snap_headings)
@@ -158,6 +162,7 @@ class ExpertPolicy(TensorDictModuleBase):
         self.label_noise = float(label_noise)
         self.headings = unit_headings(num_headings)
         self.snap = None if snap_headings is None else unit_headings(int(snap_headings))
+        self.fallback_clearances = tuple(float(c) for c in fallback_clearances)
         self.size = torch.tensor([self.width, self.height])
         self.rng = torch.Generator().manual_seed(int(seed))
         self.in_keys = ["position", "target", "obstacles"]
@@ -184,10 +189,12 @@ class ExpertPolicy(TensorDictModuleBase):
         """Next waypoint ``[B, 2]`` and cost-to-go ``[B]``.
 
         Plans with ``clearance + obstacle_speed`` first; robots for which that finds no path (they are
-        already closer to an obstacle) re-plan with less margin, down to zero.
+        already closer to an obstacle) re-plan with less margin (``fallback_clearances``, then
+        ``obstacle_speed``), down to zero.
         """
         kw = dict(width=self.width, height=self.height, radius=self.robot_radius, goal_radius=self.goal_radius)
-        margins = sorted({self.clearance + self.obstacle_speed, self.obstacle_speed, 0.0}, reverse=True)
+        ladder = {self.clearance, 0.0, *self.fallback_clearances}
+        margins = sorted({c + self.obstacle_speed for c in ladder} | {0.0}, reverse=True)
         B = pos.shape[0]
         wp, cost = tgt.clone(), torch.full((B,), float("inf"))
         todo = torch.arange(B)

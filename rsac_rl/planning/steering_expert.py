@@ -57,6 +57,10 @@ _HAIR = 1e-3
 #: Ackermann fallback fan: speed fractions (of v_max; of -v_min for reversing) and steering fractions.
 _FAN_SPEED = (1.0, 0.5, 0.25)
 _FAN_STEER = (-1.0, -0.5, 0.0, 0.5, 1.0)
+#: Rectangle worlds: the planner's clearances (fractions of the steering clearance) tried before zero.
+_LADDER = (0.75, 0.5, 0.25)
+#: Chords of each escape tail of the ackermann look-ahead (:meth:`SteeringExpert._trapped`).
+_TAIL = 8
 
 
 def steering_clearance(env: FieldEnv, sagitta: float | None = None) -> float:
@@ -235,6 +239,25 @@ class SteeringExpert(TensorDictModuleBase):
         moving = (vel[:, 0].abs() > 1e-9).reshape(b, c)
         return hit & moving, out & moving, pts[-1].reshape(b, c, 2), (heading.repeat_interleave(c) + turn).reshape(b, c)
 
+    def _trapped(self, end: torch.Tensor, end_h: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        """``[B, C]`` bool: from the poses ``end`` ``[B, C, 2]``, ``end_h`` ``[B, C]`` no quarter turn at full lock
+        (either side), straight run of that length or (reverse allowed) straight reverse is free: a car
+        there could only stand still (a heuristic look-ahead, 8 chords per tail)."""
+        b, c = end_h.shape
+        r = self.min_radius
+        dist = 0.5 * math.pi * r
+        tails = [(dist, dist / r), (dist, 0.0), (dist, -dist / r)] + ([(-dist, 0.0)] if self.kin.v_min < 0 else [])
+        fr = torch.arange(0, _TAIL + 1, dtype=torch.float32) / _TAIL
+        p0, h0 = end.reshape(b * c, 2), end_h.reshape(b * c)
+        free = torch.zeros(b, c, dtype=torch.bool)
+        for v, turn in tails:
+            pts, _ = arc_points(p0, h0, torch.full_like(h0, v), torch.full_like(h0, turn), fr)  # [T + 1, B C, 2]
+            starts = pts[:-1].permute(1, 0, 2).reshape(b, c * _TAIL, 2)
+            moves = (pts[1:] - pts[:-1]).permute(1, 0, 2).reshape(b, c * _TAIL, 2)
+            hit, out = self._segments_blocked(starts, moves, obs)
+            free |= ~(hit | out).reshape(b, c, _TAIL).any(-1)
+        return ~free
+
     def _fan(self, want: torch.Tensor, heading: torch.Tensor, pos: torch.Tensor, carrot: torch.Tensor) -> torch.Tensor:
         """Fallback candidates ``[B, C, 2]`` (commands ``(v, u)``) for the wanted commands ``want`` ``[B, 2]``."""
         kin = self.kin
@@ -252,8 +275,10 @@ class SteeringExpert(TensorDictModuleBase):
         """The action ``[B, 2]``: the wanted commands' where their arc is safe and stays in the field, else
         :meth:`_fallback`'s (the fan is tested only for those rows)."""
         act = to_action(want[:, 0], want[:, 1], self.kin)
-        hit, out, _, _ = self._blocked(pos, heading, prev, act[:, None], obs)
+        hit, out, end, end_h = self._blocked(pos, heading, prev, act[:, None], obs)
         bad = (hit | out)[:, 0]
+        if self.kin.kind == "ackermann":  # nor into a pocket with no way on
+            bad |= self._trapped(end, end_h, obs)[:, 0]
         if bad.any():
             i = bad.nonzero().squeeze(-1)
             act = act.clone()
@@ -275,7 +300,7 @@ class SteeringExpert(TensorDictModuleBase):
         else:
             d = aim[:, None] - end
             err = wrap_angle(torch.atan2(d[..., 1], d[..., 0]) - end_h).abs()
-            dist = err + 0.02 * d.norm(dim=-1) / self.step_length
+            dist = err + 0.02 * d.norm(dim=-1) / self.step_length + 50.0 * self._trapped(end, end_h, obs)
         dist = dist + 1e-3 * torch.arange(acts.shape[1]) + 100.0 * out  # ties: the earlier
         best = dist.masked_fill(hit, math.inf).argmin(-1)
         chosen = acts[torch.arange(acts.shape[0]), best]
@@ -321,7 +346,10 @@ class SteeringExpert(TensorDictModuleBase):
         """The steering expert of ``env``: its holonomic expert (``holo_kwargs``: label_noise) planned with
         ``clearance`` plus :func:`steering_clearance`, no DART noise (this expert adds its own)."""
         from rsac_rl.planning.expert import ExpertPolicy
+        from rsac_rl.safety.polygon_moves import poly_parts
 
-        extra = steering_clearance(env)
-        holo = ExpertPolicy.for_env(env, clearance=clearance + extra, noise=0.0, seed=seed, **holo_kwargs)
+        c = clearance + steering_clearance(env)
+        if poly_parts(env) is None and not getattr(env, "generated_fields", False):  # rectangles: a margin ladder
+            holo_kwargs = {"fallback_clearances": tuple(f * c for f in _LADDER), **holo_kwargs}
+        holo = ExpertPolicy.for_env(env, clearance=c, noise=0.0, seed=seed, **holo_kwargs)
         return cls(holo, env, noise=noise, seed=seed)
