@@ -1,10 +1,11 @@
 """The steering robots' expert (:mod:`rsac_rl.planning.steering_expert`): pure pursuit of the holonomic path.
 
-Measured (seed 0, benchmarks/steering_expert.py has the full figures): the unicycle reaches all seven paper
-targets from (0, 0) with no collision (path within 0.2 % of the holonomic optimum); the ackermann car
-(v_min = 0, min turning radius 20) reaches all seven too (within 2 %), pressing against the field's boundary
-at the start where its random heading faces out of the corner; moving obstacles: both reach every target
-in the episodes below with no collision.
+Measured (seed 0, benchmarks/results/steering_expert_551c1f3.json): the unicycle reaches all seven paper
+targets from (0, 0) with no collision (path within 0.2 % of the holonomic optimum), and 200/200 random pairs;
+the ackermann car (v_min = 0, min turning radius 20) reaches all seven too (within 5 %; where its random start
+heading faces out of the corner it presses against the boundary while it turns), 94 % of the random pairs
+(the rest stand still in a pocket a car without reverse cannot leave); moving obstacles: every target in
+every episode below, no collision.
 """
 
 from __future__ import annotations
