@@ -85,8 +85,8 @@ class SteeringExpert(TensorDictModuleBase):
         noise: DART noise: N(0, ``noise``) added to the executed turn command (``action[:, 1]``); the label
             stays clean, and a noisy arc that could collide executes the clean one.
         seed: seed of the noise generator.
-        turn_in_place: unicycle: the heading error (radians) above which it turns in place (default: the
-            error whose pure-pursuit arc leaves the chord by ``sagitta``... at a full step: ~0.2 rad).
+        turn_in_place: unicycle: the heading error (radians) above which it turns in place (default 0.2: a
+            full step's arc then stays within ``step * tan(0.1) / 2`` = 5 % of a step of its chord).
         lookahead: ackermann: the pursuit distance along the segment to the waypoint (default: 2 turning radii).
 
     TensorDict contract: reads ``position`` ``[B, 2]``, ``target`` ``[B, 2]``, ``obstacles`` ``[B, K, 4]``,
