@@ -27,6 +27,8 @@ if TYPE_CHECKING:
 
 #: Every ``expert.kind`` (:func:`make_expert`).
 EXPERT_KINDS = ("exact", "noisy", "headings", "bug")
+#: The kinds with a steering-robot version (:class:`~rsac_rl.planning.steering_expert.SteeringExpert`).
+STEERING_KINDS = ("exact", "noisy")
 
 
 def unit_headings(n: int) -> torch.Tensor:
@@ -121,6 +123,9 @@ class ExpertPolicy(TensorDictModuleBase):
             step that would enter an obstacle or leave the field keeps the planned heading.
         snap_headings: ``expert.kind=headings`` (continuous only): the action is a full step along the
             collision-free one of ``snap_headings`` headings (``2*pi*k/n``) closest to the planned direction.
+        fallback_clearances: clearances tried between ``clearance`` and zero when the robot is already too
+            close for ``clearance`` (a steering robot that lands a float32 hair inside a grown corner keeps
+            most of its margin instead of heading for the zero-clearance corner).
 
     TensorDict contract: reads ``position`` ``[B, 2]``, ``target`` ``[B, 2]``, ``obstacles`` ``[B, K, 4]``;
     writes ``action`` (``[B, 2]`` float or ``[B]`` int64), ``expert_action`` (same, noise-free) and
@@ -142,6 +147,7 @@ class ExpertPolicy(TensorDictModuleBase):
         obstacle_speed: float = 0.0,
         label_noise: float = 0.0,
         snap_headings: int | None = None,
+        fallback_clearances: tuple[float, ...] = (),
     ) -> None:
         super().__init__()
         check_expert_args(action, clearance, noise, label_noise, snap_headings)
@@ -156,6 +162,7 @@ class ExpertPolicy(TensorDictModuleBase):
         self.label_noise = float(label_noise)
         self.headings = unit_headings(num_headings)
         self.snap = None if snap_headings is None else unit_headings(int(snap_headings))
+        self.fallback_clearances = tuple(float(c) for c in fallback_clearances)
         self.size = torch.tensor([self.width, self.height])
         self.rng = torch.Generator().manual_seed(int(seed))
         self.in_keys = ["position", "target", "obstacles"]
@@ -182,10 +189,12 @@ class ExpertPolicy(TensorDictModuleBase):
         """Next waypoint ``[B, 2]`` and cost-to-go ``[B]``.
 
         Plans with ``clearance + obstacle_speed`` first; robots for which that finds no path (they are
-        already closer to an obstacle) re-plan with less margin, down to zero.
+        already closer to an obstacle) re-plan with less margin (``fallback_clearances``, then
+        ``obstacle_speed``), down to zero.
         """
         kw = dict(width=self.width, height=self.height, radius=self.robot_radius, goal_radius=self.goal_radius)
-        margins = sorted({self.clearance + self.obstacle_speed, self.obstacle_speed, 0.0}, reverse=True)
+        ladder = {self.clearance, 0.0, *self.fallback_clearances}
+        margins = sorted({c + self.obstacle_speed for c in ladder} | {0.0}, reverse=True)
         B = pos.shape[0]
         wp, cost = tgt.clone(), torch.full((B,), float("inf"))
         todo = torch.arange(B)
@@ -209,6 +218,7 @@ class ExpertPolicy(TensorDictModuleBase):
         pos, tgt = pos.reshape(-1, 2), tgt.reshape(-1, 2)
         obs = obs.reshape(pos.shape[0], -1, 4)
         wp, cost = self.plan(pos, tgt, obs)
+        self.last_waypoint = wp  # [B, 2]: the next path vertex (read by the steering expert)
         offset = wp - pos
         if self.label_noise > 0:
             offset = self._perturb(pos, offset, obs)
@@ -299,10 +309,25 @@ def make_expert(
         noise: DART noise on the executed action (labels stay the kind's own clean action).
         seed: seed of the expert's noise generator.
 
+    A steering env (``env.robot.kinematics`` unicycle or ackermann) gets the
+    :class:`~rsac_rl.planning.steering_expert.SteeringExpert` tracking the kind's holonomic path (``exact``
+    and ``noisy`` only; DART ``noise`` then perturbs its turn command).
+
     Raises:
-        ValueError: an unknown ``kind``, or ``headings`` on a discrete env (whose expert already acts on
+        ValueError: an unknown ``kind``, a kind with no steering version on a steering env, or ``headings``
+            on a discrete env (whose expert already acts on
             ``env.num_headings`` headings).
     """
+    if getattr(getattr(env, "robot", None), "kin", None) is not None:  # a steering robot: pure pursuit
+        from rsac_rl.planning.steering_expert import SteeringExpert
+
+        if kind not in STEERING_KINDS:
+            raise ValueError(
+                f"expert.kind={kind!r} has no steering version (env.robot.kinematics={env.robot.kind}): "
+                f"one of {', '.join(STEERING_KINDS)}"
+            )
+        extra = {"label_noise": kind_noise} if kind == "noisy" else {}
+        return SteeringExpert.for_env(env, clearance=clearance, noise=noise, seed=seed, **extra)
     if kind == "exact":
         return ExpertPolicy.for_env(env, clearance=clearance, noise=noise, seed=seed)
     if kind == "noisy":
