@@ -1,9 +1,11 @@
 """The steering robots' expert (:class:`~rsac_rl.planning.steering_expert.SteeringExpert`) on the paper map.
 Prints one JSON object (and writes it with ``--out``).
 
-For each robot (``unicycle``; ``ackermann``, v_min = 0: no reverse; ``ackermann_reverse``, v_min = -v_max),
-static and moving obstacles: the 7 paper targets from (0, 0) (``--episodes`` seeded episodes each where
-obstacles move, 1 where static: the start heading is random per episode) and ``--pairs`` random start/target
+For each robot (``unicycle``, start heading random; ``ackermann``, v_min = 0: no reverse, and
+``ackermann_reverse``, ``+experiment=ackermann``'s car: reverse at half speed, turning radius 20, both starting
+facing the target: in the (0, 0) corner a car facing out cannot move), static and moving obstacles: the 7
+paper targets from (0, 0) (``--episodes`` seeded episodes each where obstacles move, 1 where static) and
+``--pairs`` random start/target
 pairs, with success, collision, timeout and out-of-field rates, and the path length over the holonomic
 optimum (``optimality_ratio``: the exact planner's shortest path to the goal disk, as ``rsac-eval`` scores
 it; ``paper_ratio``: over the paper's visibility-graph optimum to the target, ``rsac_rl.paper.OPTIMAL_LENGTH``).
@@ -31,8 +33,8 @@ from rsac_rl.planning.expert import EnvBoundExpert
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS: dict[str, dict[str, Any]] = {
     "unicycle": {"kinematics": "unicycle"},
-    "ackermann": {"kinematics": "ackermann"},
-    "ackermann_reverse": {"kinematics": "ackermann", "v_min": -5.0},
+    "ackermann": {"kinematics": "ackermann", "min_turn_radius": 20.0, "start_heading": "target"},
+    "ackermann_reverse": {"kinematics": "ackermann", "v_min": -2.5, "min_turn_radius": 20.0, "start_heading": "target"},
 }
 FIELDS = (
     "episodes",

@@ -34,16 +34,22 @@ def test_unicycle_reaches_all_paper_targets_without_collision():
     assert all(r["optimality_ratio"] < 1.01 for r in rows.values()), rows
 
 
-def test_ackermann_reaches_most_paper_targets_without_collision():
-    rows = _rows({"kinematics": "ackermann"}, paper.TARGETS)
-    assert sum(r["success_rate"] == 1.0 for r in rows.values()) >= 6, rows  # measured: all 7
+def test_ackermann_reaches_the_paper_targets_without_collision():
+    """With reverse (``+experiment=ackermann``'s car) all seven; without, the two that need a reverse turn
+    ((600, 100), (600, 300)) are not reached. Starting in the (0, 0) corner facing the target: a car facing out
+    of the corner cannot move at all (every arc leaves the field; the env cancels such steps)."""
+    car = {"kinematics": "ackermann", "start_heading": "target", "min_turn_radius": 20.0}
+    rows = _rows({**car, "v_min": -2.5}, paper.TARGETS)
+    assert all(r["success_rate"] == 1.0 and r["collision_rate"] == 0.0 for r in rows.values()), rows
+    assert all(r["optimality_ratio"] < 1.01 for r in rows.values()), rows  # measured: <= 1.004
+    rows = _rows(car, paper.TARGETS)
+    assert sum(r["success_rate"] == 1.0 for r in rows.values()) >= 5, rows  # measured: 5
     assert all(r["collision_rate"] == 0.0 for r in rows.values()), rows
-    assert all(r["optimality_ratio"] is None or r["optimality_ratio"] < 1.05 for r in rows.values()), rows
 
 
 @pytest.mark.parametrize(
     ("robot", "min_success"),
-    [({"kinematics": "unicycle"}, 0.9), ({"kinematics": "ackermann", "v_min": -5.0}, 0.75)],
+    [({"kinematics": "unicycle"}, 0.9), ({"kinematics": "ackermann", "v_min": -2.5, "start_heading": "target"}, 0.9)],
 )
 def test_moving_obstacles_success_and_no_collisions(robot, min_success):
     rows = _rows(robot, [(200, 400)], episodes=8, dynamic=True)  # measured: 1.0, 0 collisions

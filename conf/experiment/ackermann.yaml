@@ -14,9 +14,9 @@ env:
     kinematics: ackermann
     v_min: -2.5
     min_turn_radius: 20.0
-    start_heading: random   # each episode starts facing a random way (the evaluation's too)
+    start_heading: target   # facing the target: in the (0, 0) corner a car facing out cannot move at all
 eval:
-  episodes: 20            # random start headings: 20 episodes per target
+  episodes: 1             # one start pose per target (the paper's)
 hydra:
   sweep:
     dir: multirun/ackermann/${now:%Y-%m-%d_%H-%M-%S}

@@ -290,8 +290,8 @@ class SteeringExpert(TensorDictModuleBase):
         """The safe candidate ``[B, 2]`` (action) best for rows whose wanted arc is unsafe: unicycle, the one
         closest to it in action space (the turn in place is always safe); ackermann, the one that leaves the
         smallest heading error to the point (a multi-point turn), then the nearest to it; else standing still
-        (steering kept). A move that presses against the field's boundary (the env holds the robot there, its
-        heading still turning) is the last resort before standing still (a car in a corner facing out)."""
+        (steering kept). A move whose arc leaves the field is no candidate (the env cancels it: the robot
+        would stand), so a car without reverse facing out of a corner stands still."""
         cand = self._fan(want, heading, pos, aim)
         acts = to_action(cand[..., 0].reshape(-1), cand[..., 1].reshape(-1), self.kin).reshape(cand.shape)
         hit, out, end, end_h = self._blocked(pos, heading, prev, acts, obs)
@@ -301,13 +301,14 @@ class SteeringExpert(TensorDictModuleBase):
             d = aim[:, None] - end
             err = wrap_angle(torch.atan2(d[..., 1], d[..., 0]) - end_h).abs()
             dist = err + 0.02 * d.norm(dim=-1) / self.step_length + 50.0 * self._trapped(end, end_h, obs)
-        dist = dist + 1e-3 * torch.arange(acts.shape[1]) + 100.0 * out  # ties: the earlier
-        best = dist.masked_fill(hit, math.inf).argmin(-1)
+        dist = dist + 1e-3 * torch.arange(acts.shape[1])  # ties: the earlier
+        bad = hit | out
+        best = dist.masked_fill(bad, math.inf).argmin(-1)
         chosen = acts[torch.arange(acts.shape[0]), best]
         stop = to_action(torch.zeros(1), torch.zeros(1), self.kin)[0]
         stop = stop.expand_as(chosen).clone()
         stop[:, 1] = acts[:, 0, 1] if self.kin.kind == "ackermann" else 0.0
-        return torch.where(hit.all(-1, keepdim=True), stop, chosen)
+        return torch.where(bad.all(-1, keepdim=True), stop, chosen)
 
     # ------------------------------------------------------------------ acting
     def forward(self, td: TensorDictBase) -> TensorDictBase:

@@ -3,7 +3,7 @@
 A candidate is an action; the env turns it into the executed speed and turn with its limits
 (:func:`rsac_rl.envs.kinematics.commands`, from the robot's ``velocity``) and drives the exact arc as ``m``
 chords (:func:`rsac_rl.envs.kinematics.arc_points`); a step whose arc leaves the field is cancelled
-(:func:`rsac_rl.envs.arc_physics.arc_physics`). :class:`ArcFan` replays exactly that, chord by chord, and tests every chord in
+(:func:`rsac_rl.envs.arc_physics.arc_physics`). :class:`ArcFan` replays that, chord by chord, and tests every chord in
 the obstacles' frame: rectangles grown by ``robot_radius`` (which holds the chord tolerance) + the distance
 the obstacle can have moved by the chord's end; on a polygon field the env's pieces and disks whose planes
 move out at the obstacles' speed (:func:`rsac_rl.safety.polygon_moves.chords_blocked`).
@@ -45,7 +45,6 @@ import torch
 
 from rsac_rl.envs.geometry import entry_time
 from rsac_rl.envs.kinematics import Kinematics, arc_points, commands, stop_action
-from rsac_rl.envs.polygon_physics import convex_entry
 from rsac_rl.safety.polygon_moves import PolyParts, chords_blocked, obstacle_offsets, poly_parts
 
 __all__ = ["ArcFan", "Chords"]
