@@ -1,6 +1,7 @@
 """Robustness to sensor and actuation noise (issue #29), as JSON: each noise axis of ``env.noise`` swept over
 levels (the first, 0, is shared: the noiseless row), for groups of checkpoints (one per seed), plain and
-shielded, on ``--pairs`` random start/target pairs of the checkpoint's training field.
+shielded, ``--episodes`` episodes from the checkpoint's own start to its own target (``--random-pairs``:
+random start/target pairs of its field instead, for policies trained on them).
 
 Per (group, mode, axis, level): success, collision rate, the optimality ratio (path / exact optimum over the
 successes) and a BARN-style score (Perille et al. 2020: ``success * OT / clip(AT, 2 OT, 8 OT)`` per episode,
@@ -9,7 +10,7 @@ drives the optimum at half its top speed), each as rliable's IQM over the seeds 
 bootstrap CI (:func:`rsac_rl.analysis.stats.aggregate_ci`).
 
     python benchmarks/robustness.py --group unicycle='outputs/robust/unicycle/seed*/checkpoints/last.pt' \\
-        --group unicycle_dr='outputs/robust/unicycle_dr/seed*/checkpoints/last.pt' [--pairs 200] [--dynamic]
+        --group unicycle_dr='outputs/robust/unicycle_dr/seed*/checkpoints/last.pt' [--episodes 100] [--dynamic]
     python benchmarks/robustness.py --markdown benchmarks/results/robustness_<commit>.json
 """
 
@@ -29,7 +30,8 @@ import numpy as np
 import torch
 
 from rsac_rl.analysis.stats import aggregate_ci
-from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint
+from rsac_rl.configs import to_plain
+from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint, trained_env
 from rsac_rl.evaluation.evaluate import evaluate
 from rsac_rl.safety import wear
 
@@ -67,10 +69,10 @@ def episode_scores(res: dict[str, Any], top_speed: float) -> dict[str, np.ndarra
     }
 
 
-def cell(policy: Any, kw: dict[str, Any], pairs: int, seed: int, top_speed: float) -> dict[str, float]:
-    """Mean success, collisions, ratio and BARN score of ``policy`` on ``pairs`` random pairs of ``kw``'s env."""
-    out = evaluate(policy, kw, targets=["random"], episodes=pairs, seed=seed, keep_rollouts=True)
-    e = episode_scores(out["rollouts"]["random"], top_speed)
+def cell(policy: Any, kw: dict[str, Any], episodes: int, seed: int, top_speed: float) -> dict[str, float]:
+    """Mean success, collisions, ratio and BARN score of ``policy`` over ``episodes`` episodes of ``kw``'s env."""
+    out = evaluate(policy, kw, episodes=episodes, seed=seed, keep_rollouts=True)
+    e = episode_scores(next(iter(out["rollouts"].values())), top_speed)
     return {k: float(np.nanmean(v)) if np.isfinite(v).any() else float("nan") for k, v in e.items()}
 
 
@@ -90,6 +92,12 @@ def sweep(paths: list[Path], args: argparse.Namespace) -> dict[str, Any]:
         ckpt = read_checkpoint(p)
         actor, _ = load_policy(ckpt)
         kw, _ = base_env(ckpt)
+        train = trained_env(ckpt) or {}
+        kw["layout"] = train.get("layout", "paper")
+        if args.random_pairs:
+            kw |= {"start": "random", "target": "random"}
+        else:
+            kw |= {"start": to_plain(train.get("start")), "target": to_plain(train.get("target"))}
         policies.append((actor, kw))
     kind = (policies[0][1].get("robot") or {}).get("kinematics", "holonomic")
     base_kw = policies[0][1]
@@ -104,8 +112,8 @@ def sweep(paths: list[Path], args: argparse.Namespace) -> dict[str, Any]:
             per_seed = []
             for actor, kw in policies:
                 noise = {} if axis == "none" else {axis: level}
-                env = {**kw, "noise": noise, "dynamic": args.dynamic, "start": "random", "target": "random"}
-                per_seed.append(cell(wear(actor, shield, False), env, args.pairs, args.seed, top))
+                env = {**kw, "noise": noise, "dynamic": args.dynamic}
+                per_seed.append(cell(wear(actor, shield, False), env, args.episodes, args.seed, top))
             key = f"{mode}/{axis}={level:g}"
             rows[key] = aggregate(per_seed) | {"wall_s": round(time.perf_counter() - t0, 1)}
             logging.getLogger("rsac_rl").warning("%s %s", key, json.dumps(rows[key]))
@@ -138,7 +146,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--markdown", type=Path, help="print the tables of this result JSON and stop")
     parser.add_argument("--group", action="append", default=[], help="NAME=GLOB of checkpoints (one per seed)")
-    parser.add_argument("--pairs", type=int, default=200, help="random start/target pairs per cell and seed")
+    parser.add_argument("--episodes", type=int, default=100, help="episodes per cell and seed")
+    parser.add_argument("--random-pairs", action="store_true", help="random start/target pairs, not the trained ones")
     parser.add_argument("--axes", default=",".join(LEVELS), help="comma-separated env.noise keys to sweep")
     parser.add_argument("--dynamic", action="store_true", help="moving obstacles")
     parser.add_argument("--seed", type=int, default=12, help="env seed: the same pairs in every cell")
@@ -152,7 +161,7 @@ def main() -> None:
     logging.getLogger("rsac_rl").setLevel(logging.WARNING)
     torch.set_num_threads(1)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT)
-    out: dict[str, Any] = {"benchmark": "robustness", "commit": commit.stdout.strip(), "pairs": args.pairs,
+    out: dict[str, Any] = {"benchmark": "robustness", "commit": commit.stdout.strip(), "episodes": args.episodes,
                            "dynamic": args.dynamic, "seed": args.seed, "levels": LEVELS, "groups": {}}  # fmt: skip
     t_all = time.perf_counter()
     with torch.no_grad():

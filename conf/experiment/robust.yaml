@@ -11,7 +11,7 @@ defaults:
 env:
   target: [500, 500]
   robot:
-    start_heading: random
+    start_heading: target   # each episode starts facing the target (a mission starts oriented)
 eval:
   episodes: 20
 hydra:

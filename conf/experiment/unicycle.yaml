@@ -12,9 +12,9 @@ defaults:
 env:
   robot:
     kinematics: unicycle
-    start_heading: random   # each episode starts facing a random way (the evaluation's too)
+    start_heading: target   # each episode starts facing the target (as the car: a mission starts oriented)
 eval:
-  episodes: 20            # random start headings: 20 episodes per target
+  episodes: 1             # one start pose per target (the paper's)
 hydra:
   sweep:
     dir: multirun/unicycle/${now:%Y-%m-%d_%H-%M-%S}
