@@ -22,7 +22,7 @@ import math
 
 import torch
 
-from rsac_rl.envs.geometry import entry_time_xy, entry_xy, inflate, segment_goal_time
+from rsac_rl.envs.geometry import entry_time_xy, entry_xy, segment_goal_time
 from rsac_rl.envs.physics import _Geometry
 from rsac_rl.envs.polygon_dense import DenseTables, dense_out_entry
 from rsac_rl.envs.polygon_geometry import PolyGeometry, PolyTables
@@ -34,11 +34,13 @@ __all__ = ["arc_physics"]
 _BLOCK = 1e-3  # the holonomic step's margin: an obstacle may not sweep the robot's start or the target
 
 
-def _rect_moves(p0: torch.Tensor, target: torch.Tensor, xywh: torch.Tensor, theta: torch.Tensor, field: torch.Tensor,
-                g: _Geometry) -> torch.Tensor:  # fmt: skip
-    """The rectangles' moves ``[N, K, 2]`` (rule 1: clipped to the field, cancelled over the start or target)."""
+def _rect_moves(
+    p0: torch.Tensor, target: torch.Tensor, planes: torch.Tensor, theta: torch.Tensor, field: torch.Tensor, g: _Geometry
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The rectangles' moves ``(vx, vy)`` ``[N, K]`` (rule 1: clipped to the field, cancelled over the start or
+    target), from their ``x, y, w, h`` planes ``[4, N, K]`` (contiguous: a compiled loop vectorises them)."""
     ang = theta * (2 * math.pi)
-    x, y, w, h = xywh.unbind(-1)
+    x, y, w, h = planes
     vx = torch.minimum((x + ang.cos() * g.obstacle_speed).clamp(min=0.0), field[0] - w) - x
     vy = torch.minimum((y + ang.sin() * g.obstacle_speed).clamp(min=0.0), field[1] - h) - y
     r = g.robot_radius + _BLOCK
@@ -46,7 +48,30 @@ def _rect_moves(p0: torch.Tensor, target: torch.Tensor, xywh: torch.Tensor, thet
     blocked = torch.zeros_like(vx, dtype=torch.bool)
     for q in (p0, target):
         blocked |= entry_xy(q[:, :1], q[:, 1:], -vx, -vy, *grown)[1]
-    return torch.stack([torch.where(blocked, 0.0, vx), torch.where(blocked, 0.0, vy)], -1)
+    return torch.where(blocked, 0.0, vx), torch.where(blocked, 0.0, vy)
+
+
+def _rect_hits(
+    starts: torch.Tensor,
+    d: torch.Tensor,
+    planes: torch.Tensor,
+    v: tuple[torch.Tensor, torch.Tensor] | None,
+    g: _Geometry,
+) -> torch.Tensor:
+    """First entry times ``[m, N]`` of the chords (``starts``, ``d`` ``[m, N, 2]``) into the grown rectangles
+    (planes ``[4, N, K]``) moving by ``v`` over the step (None: static), on contiguous ``[m, N, K]`` planes."""
+    m = starts.shape[0]
+    frac = torch.arange(m, dtype=starts.dtype, device=starts.device)[:, None, None] / m  # [m, 1, 1]
+    x, y, w, h = planes
+    r = g.robot_radius
+    bx, by, bw, bh = x - r, y - r, w + 2 * r, h + 2 * r
+    sx, sy = starts[..., 0, None], starts[..., 1, None]  # [m, N, 1]
+    dx, dy = d[..., 0, None], d[..., 1, None]
+    if v is not None:
+        vx, vy = v
+        sx, sy = sx - vx * frac, sy - vy * frac  # [m, N, K]
+        dx, dy = dx - vx / m, dy - vy / m
+    return entry_time_xy(sx, sy, dx, dy, bx, by, bw, bh).amin(-1)
 
 
 def _rect_out(s: torch.Tensor, d: torch.Tensor, field: torch.Tensor) -> torch.Tensor:
@@ -92,26 +117,23 @@ def arc_physics(
     p0, starts, d = pts[0], pts[:-1], pts[1:] - pts[:-1]  # [m, N, 2]
     frac = torch.arange(m, dtype=pts.dtype, device=pts.device)[:, None, None, None] / m  # [m, 1, 1, 1]
     v = None
-    if theta is not None and k:
-        if poly is not None:
-            v = _move(p0, target, xywh, theta, poly[0], g)
-        else:
-            v = _rect_moves(p0, target, xywh, theta, field, g)
-    rel_s = starts[:, :, None] - (0.0 if v is None else v * frac)  # [m, N, K, 2] (K = 1 broadcast when static)
-    rel_d = d[:, :, None] - (0.0 if v is None else v / m)
     if not k:
         t_obs = torch.full((m, n), math.inf, dtype=pts.dtype, device=pts.device)
     elif poly is None:
-        boxes = inflate(xywh, g.robot_radius)  # [N, K, 4]
-        sx, sy = rel_s.expand(m, n, k, 2).unbind(-1)
-        dx, dy = rel_d.expand(m, n, k, 2).unbind(-1)
-        t_obs = entry_time_xy(sx, sy, dx, dy, *boxes.unbind(-1)).amin(-1)  # [m, N]
+        planes = xywh.permute(2, 0, 1).contiguous()  # [4, N, K]
+        v = _rect_moves(p0, target, planes, theta, field, g) if theta is not None else None
+        t_obs = _rect_hits(starts, d, planes, v, g)
     else:
         t, pg, dense = poly
+        frac = torch.arange(m, dtype=pts.dtype, device=pts.device)[:, None, None, None] / m  # [m, 1, 1, 1]
+        pv = _move(p0, target, xywh, theta, t, g) if theta is not None else None
+        rel_s = starts[:, :, None] - (0.0 if pv is None else pv * frac)  # [m, N, K, 2]
+        rel_d = d[:, :, None] - (0.0 if pv is None else pv / m)
         off = xywh[..., :2] - t.base[:, :2]  # [N, K, 2]: where each obstacle is, relative to its laid-out place
         sx, sy = (rel_s - off).expand(m, n, k, 2).reshape(m * n, k, 2).unbind(-1)
         dx, dy = rel_d.expand(m, n, k, 2).reshape(m * n, k, 2).unbind(-1)
         t_obs = _first_hit(sx, sy, dx, dy, t, pg, g.robot_radius, dense).reshape(m, n)
+        v = None if pv is None else pv.unbind(-1)
     if poly is None:
         t_out = _rect_out(starts, d, field)
     else:
@@ -129,6 +151,6 @@ def arc_physics(
     at_goal = (torch.where(pick[..., None], starts + d * tg[None, :, None].clamp(max=1.0), 0.0)).sum(0)
     new_pos = torch.where(success[:, None], at_goal, torch.where((hit | left)[:, None], p0, pts[-1]))
     travelled = torch.where(success, (first.to(pts.dtype) + tg) / m, torch.where(hit | left, 0.0, 1.0))
-    new_xywh = xywh if v is None else torch.cat([xywh[..., :2] + v, xywh[..., 2:]], -1)
+    new_xywh = xywh if v is None else torch.cat([xywh[..., :2] + torch.stack(v, -1), xywh[..., 2:]], -1)
     dist = (target - new_pos).norm(dim=-1)
     return new_pos, new_xywh, travelled, success, hit, left, dist
