@@ -1,11 +1,10 @@
 """The steering robots' expert (:mod:`rsac_rl.planning.steering_expert`): pure pursuit of the holonomic path.
 
-Measured (seed 0, benchmarks/results/steering_expert_551c1f3.json): the unicycle reaches all seven paper
-targets from (0, 0) with no collision (path within 0.2 % of the holonomic optimum), and 200/200 random pairs;
-the ackermann car (v_min = 0, min turning radius 20) reaches all seven too (within 5 %; where its random start
-heading faces out of the corner it presses against the boundary while it turns), 94 % of the random pairs
-(the rest stand still in a pocket a car without reverse cannot leave); moving obstacles: every target in
-every episode below, no collision.
+Measured (seed 0, benchmarks/results/steering_expert_a88214e.json, paper map): the unicycle (random start
+heading) reaches all seven paper targets from (0, 0) with no collision (path within 0.2 % of the holonomic
+optimum static, 1.3 % moving) and 200/200 random pairs; the ackermann car facing the target, with reverse at
+half speed (``+experiment=ackermann``), all seven static and moving (within 0.4 % / 10 %), 96-100 % of the random
+pairs; without reverse five of seven (the other two need a reverse turn); no collision anywhere.
 """
 
 from __future__ import annotations
