@@ -52,6 +52,7 @@ nav:
       - Exploring trajectories: tutorials/exploring-trajectories.md
       - Bring your own field: tutorials/bring-your-own-field.md
       - Deploy on a robot: tutorials/deploy.md
+      - Robots that steer: tutorials/steering-robots.md
   - How-to:
       - Cluster launchers: how-to/cluster-launchers.md
       - Resume and reuse: how-to/resume-and-reuse.md

@@ -120,6 +120,12 @@ def sweep(paths: list[Path], args: argparse.Namespace) -> dict[str, Any]:
     return {"kinematics": kind, "checkpoints": [str(p) for p in paths], "rows": rows}
 
 
+def _level_order(key: str) -> tuple[int, str, float]:
+    """``axis=level`` keys in table order: the noiseless row, then each axis of :data:`LEVELS` by level."""
+    axis, level = key.split("=")
+    return (0, "", 0.0) if axis == "none" else (1 + list(LEVELS).index(axis), axis, float(level))
+
+
 def markdown(data: dict[str, Any]) -> str:
     """One table per group: rows axis=level, columns plain / shielded success, collisions, ratio, BARN."""
     lines = []
@@ -127,7 +133,7 @@ def markdown(data: dict[str, Any]) -> str:
         lines += [f"**{name}** ({g['kinematics']}, {len(g['checkpoints'])} seeds)", ""]
         lines += ["| noise | plain: success, collisions, ratio, BARN | shielded: success, collisions, ratio, BARN |",
                   "|---|---|---|"]  # fmt: skip
-        levels = sorted({k.split("/", 1)[1] for k in g["rows"]}, key=lambda s: (s != "none=0", s))
+        levels = sorted({k.split("/", 1)[1] for k in g["rows"]}, key=_level_order)
         for lv in levels:
             cells = []
             for mode, _ in MODES:

@@ -118,7 +118,8 @@ def test_numpy_command_equals_what_the_env_executes(kind):
     vel, turn = commands(torch.from_numpy(s["action"]), torch.from_numpy(s["velocity"]), env.robot.kin)
     np.testing.assert_allclose(heading_change(got, kin), turn.numpy(), rtol=1e-6, atol=1e-9)  # tan: 1 ulp
     nxt_vel = s["velocity"][ENV_KW["num_envs"] :]  # the env's velocity after each step: the command run
-    ran = ~s["collided"][: len(nxt_vel)]
+    stopped = (nxt_vel == 0).all(-1) & (got[: len(nxt_vel)] != 0).any(-1)  # a step the env cancelled at the wall
+    ran = ~s["collided"][: len(nxt_vel)] & ~stopped
     assert np.array_equal(got[: len(nxt_vel)][ran], nxt_vel[ran])
     free = command(s["action"], None, {**kin, "accel": 0.0, "turn_rate": 0.0})
     assert (free != got).any(), "the limits were exercised"
