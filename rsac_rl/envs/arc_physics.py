@@ -141,16 +141,19 @@ def arc_physics(
     t_goal = segment_goal_time(starts, d, target, g.goal_radius)  # [m, N]
     goal = t_goal.isfinite() & (t_goal <= t_obs) & (t_goal <= t_out)
     event = goal | t_obs.isfinite() | t_out.isfinite()
-    any_event = event.any(0)
-    first = torch.where(any_event, event.to(torch.int8).argmax(0), m)  # [N]: the first chord with an event
-    pick = torch.nn.functional.one_hot(first.clamp(max=m - 1), m).t().to(torch.bool) & any_event  # [m, N]
+    seen, picks = torch.zeros_like(event[0]), []
+    for j in range(m):  # the first chord with an event (an unrolled running "or": no argmax, no gather)
+        picks.append(event[j] & ~seen)
+        seen = seen | event[j]
+    pick, any_event = torch.stack(picks), seen  # [m, N], [N]
+    first = (pick * torch.arange(m, dtype=pts.dtype, device=pts.device)[:, None]).sum(0)  # [N] (0: none)
     success = (pick & goal).any(0)
     hit = (pick & t_obs.isfinite() & (t_obs <= t_out)).any(0) & ~success
     left = any_event & ~success & ~hit
     tg = torch.where(pick, t_goal, 0.0).sum(0)  # the goal's time on the first event's chord
     at_goal = (torch.where(pick[..., None], starts + d * tg[None, :, None].clamp(max=1.0), 0.0)).sum(0)
     new_pos = torch.where(success[:, None], at_goal, torch.where((hit | left)[:, None], p0, pts[-1]))
-    travelled = torch.where(success, (first.to(pts.dtype) + tg) / m, torch.where(hit | left, 0.0, 1.0))
+    travelled = torch.where(success, (first + tg) / m, torch.where(hit | left, 0.0, 1.0))
     new_xywh = xywh if v is None else torch.cat([xywh[..., :2] + torch.stack(v, -1), xywh[..., 2:]], -1)
     dist = (target - new_pos).norm(dim=-1)
     return new_pos, new_xywh, travelled, success, hit, left, dist
