@@ -11,6 +11,7 @@ bootstrap CI (:func:`rsac_rl.analysis.stats.aggregate_ci`).
 
     python benchmarks/robustness.py --group unicycle='outputs/robust/unicycle/seed*/checkpoints/last.pt' \\
         --group unicycle_dr='outputs/robust/unicycle_dr/seed*/checkpoints/last.pt' [--episodes 100] [--dynamic]
+    python benchmarks/robustness.py --merge A.json B.json > robustness_<commit>.json   # groups run apart
     python benchmarks/robustness.py --markdown benchmarks/results/robustness_<commit>.json
 """
 
@@ -151,6 +152,7 @@ def markdown(data: dict[str, Any]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--markdown", type=Path, help="print the tables of this result JSON and stop")
+    parser.add_argument("--merge", type=Path, nargs="+", help="print these result JSONs as one (their groups) and stop")
     parser.add_argument("--group", action="append", default=[], help="NAME=GLOB of checkpoints (one per seed)")
     parser.add_argument("--episodes", type=int, default=100, help="episodes per cell and seed")
     parser.add_argument("--random-pairs", action="store_true", help="random start/target pairs, not the trained ones")
@@ -160,6 +162,13 @@ def main() -> None:
     args = parser.parse_args()
     if args.markdown:
         print(markdown(json.loads(args.markdown.read_text())))
+        return
+    if args.merge:
+        parts = [json.loads(p.read_text()) for p in args.merge]
+        merged = {**parts[0], "groups": {k: v for p in parts for k, v in p["groups"].items()}}
+        merged["commits"] = sorted({p["commit"] for p in parts})
+        merged["wall_s"] = round(sum(p["wall_s"] for p in parts), 1)
+        print(json.dumps(merged, indent=1))
         return
     if not args.group:
         parser.error("give at least one --group NAME=GLOB")
