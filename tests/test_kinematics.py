@@ -334,6 +334,7 @@ def test_no_steering_robot_inside_a_moving_polygon_obstacle(kind: str):
         assert all(_free_of_moving_field(env, i, 0.5) for i in range(24))
 
 
+@pytest.mark.slow  # an AOT compile / seven car episodes: ~25-50 s; make test-slow
 def test_compiled_steering_step_equals_eager():
     kw = dict(num_envs=64, start="random", target="random", dynamic=True, robot={"kinematics": "unicycle"},
               noise={"lidar_std": 1.0, "latency_steps": 1})  # fmt: skip

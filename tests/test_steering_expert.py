@@ -33,6 +33,7 @@ def test_unicycle_reaches_all_paper_targets_without_collision():
     assert all(r["optimality_ratio"] < 1.01 for r in rows.values()), rows
 
 
+@pytest.mark.slow  # an AOT compile / seven car episodes: ~25-50 s; make test-slow
 def test_ackermann_reaches_the_paper_targets_without_collision():
     """With reverse (``+experiment=ackermann``'s car) all seven; without, the two that need a reverse turn
     ((600, 100), (600, 300)) are not reached. Starting in the (0, 0) corner facing the target: a car facing out
