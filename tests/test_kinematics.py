@@ -12,6 +12,7 @@ import shapely
 import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_polygon_env import _shapes  # the sibling test module (tests/ is on sys.path)
 
 from rsac_rl.envs import FieldEnv
 from rsac_rl.envs.ego_lidar import ego_directions, ego_poly_lidar, ego_rect_lidar
@@ -304,17 +305,13 @@ def test_egocentric_observation_is_rotation_invariant():
 
 
 def _free_of_moving_field(env: FieldEnv, row: int, radius: float) -> bool:
-    """Robot ``row`` keeps ``radius`` from every obstacle where it is now (polygons translated, circles)."""
-    field = env.layout.field
-    off = (env._s["obstacles"][row, :, :2] - env._tables.poly.base[:, :2]).double().numpy()
-    shapes = [shapely.Polygon(p) for p in field.polygons]
-    shapes += [shapely.box(x, y, x + w, y + h) for x, y, w, h in field.rectangles]
-    shapes = [shapely.affinity.translate(s, *off[i]) for i, s in enumerate(shapes)]
-    k = len(shapes)
-    shapes += [shapely.Point(cx + off[k + i, 0], cy + off[k + i, 1]).buffer(r, 64) for i, (cx, cy, r) in
-               enumerate(field.discs)]  # fmt: skip
-    p = shapely.Point(*env._s["position"][row].double().tolist())
-    return all(s.distance(p) >= radius - 1e-3 for s in shapes) and field.shape.buffer(1e-3).contains(p)
+    """Robot ``row`` keeps ``radius`` from every obstacle where it is now, and is in the field."""
+    polys, circles = _shapes(env, row)
+    x, y = env._s["position"][row].double().tolist()
+    p = shapely.Point(x, y)
+    clear = all(s.distance(p) >= radius - 1e-3 for s in polys)
+    clear &= all(math.hypot(x - cx, y - cy) - r >= radius - 1e-3 for cx, cy, r in circles)
+    return clear and env.layout.field.shape.buffer(1e-3).contains(p)
 
 
 @pytest.mark.parametrize("kind", ["unicycle", "ackermann"])

@@ -28,7 +28,7 @@ from rsac_rl.envs.ego_lidar import ego_directions, ego_poly_lidar, ego_rect_lida
 from rsac_rl.envs.geometry import inflate
 from rsac_rl.envs.kinematics import Kinematics, arc_points, commands
 from rsac_rl.envs.noise import actuate, sense
-from rsac_rl.envs.physics import _Geometry, displacement, observation
+from rsac_rl.envs.physics import _Geometry, observation
 
 if TYPE_CHECKING:
     from rsac_rl.envs.step import StepConfig, StepTables
@@ -149,8 +149,3 @@ def robot_actuation(
         return action.to(torch.float32), None
     r = state["lidar"].shape[1]
     return actuate(action, state["action_queue"], noise_z[:, 2 * r + 3 : 2 * r + 5], state["noise_scale"], cfg.noise)
-
-
-def holonomic_disp(action: torch.Tensor, g: _Geometry) -> torch.Tensor:
-    """The holonomic displacement of an executed continuous action."""
-    return displacement(action, action.shape[0], g.step_length, None)

@@ -152,21 +152,24 @@ def env_step(
     headings = tables.headings if cfg.discrete else None
     disp = displacement(action, p0.shape[0], g.step_length, headings)
     theta = theta if cfg.moving else None
-    if cfg.poly is not None and tables.poly is not None:
-        xywh, target = state["obstacles"], state["target"]
-        phys = poly_physics_step(p0, disp, xywh, target, theta, tables.poly, g, cfg.poly, tables.dense)
-    else:
-        phys = physics_step(p0, disp, state["obstacles"], state["target"], theta, tables.rays, tables.field, g)
+    phys = physics(p0, disp, state["obstacles"], state["target"], theta, tables, cfg, g)
+    new, flags = _episode(state, phys, cfg)
+    obs = observation(new["position"], state["target"], new["lidar"], state["lidar"], tables.field, g)
+    return new, {"observation": obs, **flags}
+
+
+def _episode(
+    state: dict[str, torch.Tensor], phys: tuple[torch.Tensor, ...], cfg: StepConfig
+) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+    """The state after a step's physics ``phys`` (:func:`physics`'s returns) and its reward and done flags."""
     new_pos, new_xywh, step_len, success, collision, left, dist, lidar = phys
-    reward, out_now = step_reward(cfg.reward, state["dist"], dist, success, collision, left, g.step_length)
+    reward, out_now = step_reward(cfg.reward, state["dist"], dist, success, collision, left, cfg.geometry.step_length)
     terminated = (success | collision).unsqueeze(-1)
     steps = state["steps"] + 1
     truncated = (steps >= cfg.max_steps) & ~terminated
-    new = {
+    new = dict(state) | {
         "position": new_pos,
-        "target": state["target"],
         "obstacles": new_xywh,
-        "layout_seed": state["layout_seed"],
         "path_length": state["path_length"] + step_len.unsqueeze(-1),
         "steps": steps,
         "success": state["success"] | success.unsqueeze(-1),
@@ -175,14 +178,8 @@ def env_step(
         "dist": dist,
         "lidar": lidar,
     }
-    out = {
-        "observation": observation(new_pos, state["target"], lidar, state["lidar"], tables.field, g),
-        "reward": reward.unsqueeze(-1),
-        "done": terminated | truncated,
-        "terminated": terminated,
-        "truncated": truncated,
-    }
-    return new, out
+    flags = {"reward": reward.unsqueeze(-1), "done": terminated | truncated}
+    return new, flags | {"terminated": terminated, "truncated": truncated}
 
 
 def _robot_step(
@@ -194,47 +191,24 @@ def _robot_step(
     noise: torch.Tensor | None,
 ) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
     """:func:`env_step` of a steering or noisy robot (:mod:`rsac_rl.envs.robot_step`)."""
-    from rsac_rl.envs.robot_step import holonomic_disp, robot_actuation, robot_lidar, robot_motion, robot_observation
+    from rsac_rl.envs.robot_step import robot_actuation, robot_lidar, robot_motion, robot_observation
 
     g = cfg.geometry
     theta = theta if cfg.moving else None
     executed, queue = robot_actuation(state, action, noise, cfg)
-    new = dict(state)
     if cfg.kin is None:
-        disp = holonomic_disp(executed, g)
-        new_pos, new_xywh, step_len, success, collision, left, dist, lidar = physics(
-            state["position"], disp, state["obstacles"], state["target"], theta, tables, cfg, g
-        )
+        disp = displacement(executed, executed.shape[0], g.step_length, None)
+        phys = physics(state["position"], disp, state["obstacles"], state["target"], theta, tables, cfg, g)
+        new, flags = _episode(state, phys, cfg)
     else:
-        new_pos, new_xywh, step_len, success, collision, left, dist, heading, vel = robot_motion(
+        pos, xywh, length, success, collision, left, dist, heading, vel = robot_motion(
             state, executed, theta, tables, cfg
         )
-        lidar = robot_lidar(new_pos, heading, new_xywh, tables, cfg)
+        lidar = robot_lidar(pos, heading, xywh, tables, cfg)
+        new, flags = _episode(state, (pos, xywh, length, success, collision, left, dist, lidar), cfg)
         new["heading"], new["velocity"] = heading[:, None], vel
-    reward, out_now = step_reward(cfg.reward, state["dist"], dist, success, collision, left, g.step_length)
-    terminated = (success | collision).unsqueeze(-1)
-    steps = state["steps"] + 1
-    truncated = (steps >= cfg.max_steps) & ~terminated
-    new |= {
-        "position": new_pos,
-        "obstacles": new_xywh,
-        "path_length": state["path_length"] + step_len.unsqueeze(-1),
-        "steps": steps,
-        "success": state["success"] | success.unsqueeze(-1),
-        "collision": state["collision"] | collision.unsqueeze(-1),
-        "out_of_field": state["out_of_field"] | out_now.unsqueeze(-1),
-        "dist": dist,
-        "lidar": lidar,
-    }
     prev_seen = state["seen_lidar"] if cfg.noise is not None else state["lidar"]
     obs, seen = robot_observation(new, prev_seen, noise, tables, cfg)
     if cfg.noise is not None:
         new["seen_lidar"], new["action_queue"] = seen, queue
-    out = {
-        "observation": obs,
-        "reward": reward.unsqueeze(-1),
-        "done": terminated | truncated,
-        "terminated": terminated,
-        "truncated": truncated,
-    }
-    return new, out
+    return new, {"observation": obs, **flags}
