@@ -30,6 +30,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_KW = dict(dynamic=True, start="random", target="random", lidar_rays=16)
@@ -94,6 +95,29 @@ def bench_field():  # noqa: ANN201 (a rsac_rl.fields.Field)
     return Field(tuple(map(tuple, ring)), polygons=tuple(polys), name="benchmark field")
 
 
+def window_rate(env: Any, tds: dict, name: str, acts: list, windows: int, steps: int) -> float:
+    """The median rate (robot-steps/s) of ``env`` over ``windows`` windows of ``steps`` steps after one warm-up
+    window, from its TensorDict ``tds[name]`` (left there for the next call)."""
+    td, rates = tds[name], []
+    for w in range(windows + 1):
+        t1 = time.perf_counter()
+        for i in range(steps):
+            _, td = env.step_and_maybe_reset(td.set("action", acts[i % len(acts)]))
+        if w:  # the first window warms up
+            rates.append(env.num_envs * steps / (time.perf_counter() - t1))
+    tds[name] = td
+    return statistics.median(rates)
+
+
+def alternate(envs: dict, tds: dict, acts: list, rounds: int, windows: int, steps: int) -> dict[str, list[float]]:
+    """:func:`window_rate` of every env per round, in turn (reversed every other round)."""
+    runs: dict[str, list[float]] = {k: [] for k in envs}
+    for r in range(rounds):
+        for name in list(envs) if r % 2 == 0 else list(envs)[::-1]:
+            runs[name].append(window_rate(envs[name], tds, name, acts, windows, steps))
+    return runs
+
+
 def polygon(rounds: int, windows: int, steps: int) -> dict:
     """Eager and compiled rates on :func:`bench_field`, alternated in this process."""
     import torch
@@ -112,18 +136,7 @@ def polygon(rounds: int, windows: int, steps: int) -> dict:
     acts = [torch.rand(N, 2, generator=g) * 2 - 1 for _ in range(8)]
     tds = {k: e.reset() for k, e in envs.items()} | {"compiled_no_lidar": no_lidar.reset()}
     envs["compiled_no_lidar"] = no_lidar
-    runs: dict[str, list[float]] = {k: [] for k in envs}
-    for r in range(rounds):
-        for name in list(envs) if r % 2 == 0 else list(envs)[::-1]:
-            env, td, rates = envs[name], tds[name], []
-            for w in range(windows + 1):
-                t1 = time.perf_counter()
-                for i in range(steps):
-                    _, td = env.step_and_maybe_reset(td.set("action", acts[i % 8]))
-                if w:  # the first window warms up
-                    rates.append(N * steps / (time.perf_counter() - t1))
-            tds[name] = td
-            runs[name].append(statistics.median(rates))
+    runs = alternate(envs, tds, acts, rounds, windows, steps)
     # both cores of the machine (the compiled package's loops are OpenMP-parallel over robots; the eager step
     # is many small ops): measured after the one-thread rounds, on the same envs
     torch.set_num_threads(2)
@@ -131,15 +144,7 @@ def polygon(rounds: int, windows: int, steps: int) -> dict:
     tds["compiled"] = envs["compiled"].reset()
     two: dict[str, list[float]] = {"eager": [], "compiled": []}
     for name in (*two, *reversed(two)):
-        env, td, rates = envs[name], tds[name], []
-        for w in range(windows + 1):
-            t1 = time.perf_counter()
-            for i in range(steps):
-                _, td = env.step_and_maybe_reset(td.set("action", acts[i % 8]))
-            if w:
-                rates.append(N * steps / (time.perf_counter() - t1))
-        tds[name] = td
-        two[name].append(statistics.median(rates))
+        two[name].append(window_rate(envs[name], tds, name, acts, windows, steps))
     torch.set_num_threads(1)
     p = envs["eager"]._tables.poly
     shape = {"edges": int(p.edges.shape[0]), "obstacles": envs["eager"].num_obstacles}

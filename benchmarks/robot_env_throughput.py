@@ -23,7 +23,6 @@ import platform
 import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,6 +41,7 @@ CASES = {
 def robots(rounds: int, windows: int, steps: int) -> dict:
     """Every case of :data:`CASES`, alternated in this process."""
     import torch
+    from polygon_env_throughput import alternate
 
     from rsac_rl.envs import FieldEnv
 
@@ -51,18 +51,7 @@ def robots(rounds: int, windows: int, steps: int) -> dict:
     g = torch.Generator().manual_seed(0)
     acts = [torch.rand(N, 2, generator=g) * 2 - 1 for _ in range(8)]
     tds = {k: e.reset() for k, e in envs.items()}
-    runs: dict[str, list[float]] = {k: [] for k in envs}
-    for r in range(rounds):
-        for name in list(envs) if r % 2 == 0 else list(envs)[::-1]:
-            env, td, rates = envs[name], tds[name], []
-            for w in range(windows + 1):
-                t1 = time.perf_counter()
-                for i in range(steps):
-                    _, td = env.step_and_maybe_reset(td.set("action", acts[i % 8]))
-                if w:  # the first window warms up
-                    rates.append(N * steps / (time.perf_counter() - t1))
-            tds[name] = td
-            runs[name].append(statistics.median(rates))
+    runs = alternate(envs, tds, acts, rounds, windows, steps)
     out = {k: statistics.median(v) for k, v in runs.items()}
     substeps = {k: (e.robot.kin.substeps if e.robot.kin is not None else 1) for k, e in envs.items()}
     return {**out, "target": {"unicycle_compiled": 1e6}, "substeps": substeps, "spread": runs}
