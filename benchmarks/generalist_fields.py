@@ -10,6 +10,8 @@ checkpoint's training env (metres, lidar, step length) on the row's field.
 
     python benchmarks/generalist_fields.py --checkpoint outputs/generalist_fields/seed0/checkpoints/last.pt
         [--pairs 1000] [--fields 20] [--rows all|shipped|generated] [--dynamic both|static|moving]
+        [--modes alone,shielded,takeover] [--label NAME]
+    python benchmarks/generalist_fields.py --checkpoint RUNS/seed*/checkpoints/last.pt ...   # seeds: IQM, 95 % CI
     python benchmarks/generalist_fields.py --markdown benchmarks/results/generalist_fields_<commit>.json
 """
 
@@ -26,6 +28,7 @@ from typing import Any
 
 import torch
 
+from rsac_rl.analysis.stats import bootstrap_ci
 from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint, trained_env
 from rsac_rl.evaluation.evaluate import evaluate
 from rsac_rl.fields.generators import KINDS
@@ -94,67 +97,116 @@ def rows(args: argparse.Namespace) -> list[tuple[str, list[str], list[int]]]:
     return out
 
 
+def summary(per_seed: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per row and mode, over the checkpoints (seeds): rliable's IQM with its 95 % stratified-bootstrap CI of
+    each rate and the SPL (``[point, lo, hi]``), and the per-seed values."""
+    out: dict[str, Any] = {}
+    for name in per_seed[0]:
+        out[name] = {}
+        for mode in per_seed[0][name]:
+            if mode == "wall_s":
+                continue
+            cell = {}
+            for key in ("success_rate", "collision_rate", "stuck_rate", "spl"):
+                vals = [s[name][mode][key] for s in per_seed]
+                cell[key] = [round(v, 4) for v in bootstrap_ci(vals, statistic="iqm")]
+                cell[f"{key}_seeds"] = vals
+            out[name][mode] = cell
+    return out
+
+
+def _cell(c: dict[str, Any], key: str, pct: bool) -> str:
+    """``value`` or, for a seeds summary, ``IQM [lo, hi]``."""
+    v = c[key]
+    f = (lambda x: f"{100 * x:.1f}") if pct else (lambda x: f"{x:.3f}")  # noqa: E731
+    if isinstance(v, list):
+        return f"{f(v[0])} [{f(v[1])}, {f(v[2])}]" + (" %" if pct else "")
+    return f(v) + (" %" if pct else "")
+
+
 def markdown(data: dict[str, Any]) -> str:
-    """The table of a result JSON: one line per row, success / collisions / SPL per mode."""
-    head = "| field | obstacles | alone: success, collisions, stuck, SPL | shielded: success, collisions, SPL |"
-    head += " takeover: success, collisions, SPL |"
-    lines = [head, "|---|---|---|---|---|"]
-    pct = lambda v: f"{100 * v:.1f} %"  # noqa: E731
-    for name, row in data["rows"].items():
-        a, s, t = row["alone"], row["shielded"], row["takeover"]
+    """The table of a result JSON: one line per row, success / collisions / stuck / SPL per mode (with several
+    checkpoints: the IQM over them and its 95 % CI)."""
+    table = data.get("summary") or data["rows"]
+    modes = [m for m, _, _ in MODES if m in next(iter(table.values()))]
+    head = "| field | obstacles | " + " | ".join(
+        f"{m}: success, collisions{', stuck' if m == 'alone' else ''}, SPL" for m in modes
+    )
+    lines = [head + " |", "|---|---|" + "---|" * len(modes)]
+    for name, row in table.items():
         field, motion = name.rsplit("/", 1)
-        cells = [field, motion, f"{pct(a['success_rate'])}, {pct(a['collision_rate'])}, {pct(a['stuck_rate'])}, "
-                 f"{a['spl']:.3f}", f"{pct(s['success_rate'])}, {pct(s['collision_rate'])}, {s['spl']:.3f}",
-                 f"{pct(t['success_rate'])}, {pct(t['collision_rate'])}, {t['spl']:.3f}"]  # fmt: skip
+        cells = [field, motion]
+        for m in modes:
+            keys = ["success_rate", "collision_rate"] + (["stuck_rate"] if m == "alone" else [])
+            cells.append(", ".join([_cell(row[m], k, True) for k in keys] + [_cell(row[m], "spl", False)]))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--markdown", type=Path, help="print the table of this result JSON and stop")
-    parser.add_argument("--checkpoint", type=Path)
-    parser.add_argument("--pairs", type=int, default=1000, help="random start/target pairs per row")
-    parser.add_argument("--fields", type=int, default=20, help="held-out generated fields per kind")
-    parser.add_argument("--rows", choices=("all", "shipped", "generated"), default="all")
-    parser.add_argument("--dynamic", choices=("both", "static", "moving"), default="both")
-    parser.add_argument("--seed", type=int, default=12, help="env seed: the same pairs for every mode")
-    args = parser.parse_args()
-    if args.markdown:
-        print(markdown(json.loads(args.markdown.read_text())))
-        return
-    if args.checkpoint is None:
-        parser.error("--checkpoint is required")
-    logging.basicConfig(level=logging.WARNING)
-    logging.getLogger("rsac_rl").setLevel(logging.WARNING)
-    torch.set_num_threads(1)
-    ckpt = read_checkpoint(args.checkpoint)
-    actor, meta = load_policy(ckpt)
-    train = trained_env(ckpt) or {}
-    kw, _ = base_env(ckpt)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT)
-    out: dict[str, Any] = {
-        "benchmark": "generalist_fields",
-        "commit": commit.stdout.strip(),
-        "checkpoint": str(args.checkpoint),
-        "algo": meta.get("algo", "rsac"),
-        "trained_on": {k: train.get(k) for k in ("layout", "layout_seeds", "random_layout", "dynamic")},
-        "pairs": args.pairs,
-        "seed": args.seed,
-        "env": {k: v for k, v in kw.items() if k != "reward"},
-        "rows": {},
-    }
-    t_all = time.perf_counter()
+def score_checkpoint(path: Path, args: argparse.Namespace, modes: list[tuple[str, bool, bool]]) -> dict[str, Any]:
+    """Every row of one checkpoint: ``{row: {mode: rates, "wall_s": s}}``."""
+    actor, _ = load_policy(read_checkpoint(path))
+    kw, _ = base_env(read_checkpoint(path))
+    out: dict[str, Any] = {}
     dyns = {"both": (False, True), "static": (False,), "moving": (True,)}[args.dynamic]
     with torch.no_grad():
         for name, layouts, pairs in rows(args):
             for dyn in dyns:
                 t0 = time.perf_counter()
                 env = {**kw, "dynamic": dyn, "start": "random", "target": "random"}
-                row = {m: score(wear(actor, sh, rec, "expert"), env, layouts, pairs, args.seed) for m, sh, rec in MODES}
+                row = {m: score(wear(actor, sh, rec, "expert"), env, layouts, pairs, args.seed) for m, sh, rec in modes}
                 row["wall_s"] = round(time.perf_counter() - t0, 1)
-                out["rows"][f"{name}/{'moving' if dyn else 'static'}"] = row
-                logging.getLogger("rsac_rl").warning("%s %s: %s", name, dyn, json.dumps(row))
+                out[f"{name}/{'moving' if dyn else 'static'}"] = row
+                logging.getLogger("rsac_rl").warning("%s %s %s: %s", path, name, dyn, json.dumps(row))
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--markdown", type=Path, help="print the table of this result JSON and stop")
+    parser.add_argument("--checkpoint", type=Path, nargs="+", help="one or more (seeds: the table's IQM over them)")
+    parser.add_argument("--pairs", type=int, default=1000, help="random start/target pairs per row")
+    parser.add_argument("--fields", type=int, default=20, help="held-out generated fields per kind")
+    parser.add_argument("--rows", choices=("all", "shipped", "generated"), default="all")
+    parser.add_argument("--dynamic", choices=("both", "static", "moving"), default="both")
+    parser.add_argument("--modes", default="alone,shielded,takeover", help="comma-separated: alone,shielded,takeover")
+    parser.add_argument("--seed", type=int, default=12, help="env seed: the same pairs for every mode")
+    parser.add_argument("--label", default=None, help="the policy's name in the table (e.g. the arm)")
+    args = parser.parse_args()
+    if args.markdown:
+        print(markdown(json.loads(args.markdown.read_text())))
+        return
+    if not args.checkpoint:
+        parser.error("--checkpoint is required")
+    modes = [m for m in MODES if m[0] in args.modes.split(",")]
+    logging.basicConfig(level=logging.WARNING)
+    logging.getLogger("rsac_rl").setLevel(logging.WARNING)
+    torch.set_num_threads(1)
+    ckpt = read_checkpoint(args.checkpoint[0])
+    _, meta = load_policy(ckpt)
+    train = trained_env(ckpt) or {}
+    kw, _ = base_env(ckpt)
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT)
+    out: dict[str, Any] = {
+        "benchmark": "generalist_fields",
+        "label": args.label,
+        "commit": commit.stdout.strip(),
+        "checkpoints": [str(c) for c in args.checkpoint],
+        "algo": meta.get("algo", "rsac"),
+        "trained_on": {
+            k: train.get(k) for k in ("layout", "layout_seeds", "random_layout", "dynamic", "map_observation")
+        },
+        "pairs": args.pairs,
+        "seed": args.seed,
+        "env": {k: v for k, v in kw.items() if k != "reward"},
+    }
+    t_all = time.perf_counter()
+    per_seed = [score_checkpoint(c, args, modes) for c in args.checkpoint]
+    if len(per_seed) == 1:
+        out["rows"] = per_seed[0]
+    else:
+        out["seeds"] = per_seed
+        out["summary"] = summary(per_seed)
     out["wall_s"] = round(time.perf_counter() - t_all, 1)
     print(json.dumps(out, indent=1))
 

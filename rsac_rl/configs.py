@@ -123,6 +123,16 @@ class NoiseConfig:
 
 
 @dataclass
+class MapObservationConfig:
+    """``env.map_observation``: the field's static map in the observation (:mod:`rsac_rl.envs.map_view`)."""
+
+    kind: str = choice("none", "none", "raster")  # none | raster (a C x C occupancy view around the robot)
+    cells: int = num(16, lo=1)  # C: the view is C x C points (C * C more observation values)
+    cell_size: float | None = None  # spacing of the view's points and the raster's cells (None: 2 step lengths)
+    samples: int = num(3, lo=1)  # raster sub-points per cell side (occupancy = the fraction not free)
+
+
+@dataclass
 class EnvConfig:
     """``env``: the keyword arguments of :class:`~rsac_rl.envs.FieldEnv` (less num_envs, seed, device)."""
 
@@ -147,6 +157,7 @@ class EnvConfig:
     compile: bool = MISSING
     robot: RobotConfig = field(default_factory=RobotConfig)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
+    map_observation: MapObservationConfig = field(default_factory=MapObservationConfig)
 
 
 @dataclass

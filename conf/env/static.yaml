@@ -47,6 +47,11 @@ noise:                   # sensor and actuation noise (rsac_rl/envs/noise.py); G
   action_std: 0.0        # executed action error (action units, per component)
   latency_steps: 0       # the action executes this many steps late (continuous actions)
   randomize: false       # domain randomisation: each episode draws each level uniformly in [0, level]
+map_observation:         # the field's static map in the observation (rsac_rl/envs/map_view.py)
+  kind: none             # none | raster: a cells x cells occupancy view around the robot (read from the known map)
+  cells: 16              # the view is cells x cells points (cells^2 more observation values)
+  cell_size: null        # spacing of the view's points and of the raster (field units; null: 2 step lengths)
+  samples: 3             # raster sub-points per cell side (a cell's occupancy: the fraction not free)
 reward:                  # Section 3.3 magnitudes (see rsac_rl/envs/field_env.py)
   progress: 1.0          # x (previous distance - distance) / step_length
   closer: 0.0            # added when the robot got closer than at the previous step

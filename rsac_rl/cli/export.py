@@ -22,7 +22,7 @@ __all__ = ["USAGE", "main"]
 
 FORMATS = ("onnx", "pt2")
 
-USAGE = """usage: rsac-export checkpoint=PATH [format=onnx|pt2] [out=FILE]
+USAGE = """usage: rsac-export checkpoint=PATH [format=onnx|pt2] [out=FILE] [map=FIELD]
 
 Export a trained policy (the deterministic actor of an rsac-train checkpoint) for a robot: holonomic, or
 steering (env.robot.kinematics=unicycle|ackermann: the file records the kinematics, and the runtime returns
@@ -32,6 +32,8 @@ arguments:
   checkpoint=PATH  a checkpoint of a run: RUN/checkpoints/last.pt, best.pt or pretrained.pt (required)
   format=FORMAT    onnx (default; runs with numpy + onnxruntime: rsac_rl.deploy.runtime) or pt2 (torch.export)
   out=FILE         the file to write (default: the checkpoint's path with the format's suffix)
+  map=FIELD        a map-conditioned policy (env.map_observation.kind=raster): also write FIELD's raster
+                   (a field file, paper or KIND:SEED) to OUT.map.npz, for OnnxPolicy(..., map=OUT.map.npz)
   -h, --help       show this help and exit
 
 Exit status: 0 written; 2 bad arguments or an unreadable checkpoint (one line on stderr).
@@ -42,7 +44,7 @@ def _args(argv: Sequence[str]) -> dict[str, str]:
     """The arguments as a dict with ``format`` and ``out`` filled in; raises ``ValueError`` naming what is wrong
     (an unknown argument, no checkpoint, a missing checkpoint file, an unknown format)."""
     args = dict(a.split("=", 1) for a in argv if "=" in a)
-    bad = [a for a in argv if "=" not in a] + sorted(set(args) - {"checkpoint", "format", "out"})
+    bad = [a for a in argv if "=" not in a] + sorted(set(args) - {"checkpoint", "format", "out", "map"})
     if bad:
         raise ValueError(f"unknown argument {bad[0]!r}: use checkpoint=PATH format=onnx|pt2 out=FILE (see --help)")
     if "checkpoint" not in args:
@@ -84,6 +86,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         write = export_onnx if args["format"] == "onnx" else export_pt2
         out = write(args["checkpoint"], args["out"])
+        if "map" in args:
+            from rsac_rl.deploy.export import export_map
+
+            log.info("wrote %s (the field's raster)", export_map(args["checkpoint"], args["map"], f"{out}.map.npz"))
     except (ValueError, ImportError) as e:
         sys.stderr.write(error_line(str(e)))
         return 2

@@ -8,7 +8,9 @@ The file carries the env constants a robot needs to build observations and turn 
 (``rsac_rl.deploy.runtime``): field size, lidar rays and range, step length, number of headings; for a
 steering robot (``env.robot.kinematics=unicycle|ackermann``) also ``kinematics``, the constants that turn
 the action into its command (:data:`rsac_rl.deploy.steering.KINEMATICS_KEYS`). A holonomic policy's file has
-no ``kinematics`` key (as before steering robots existed), which the runtime reads as holonomic.
+no ``kinematics`` key (as before steering robots existed), which the runtime reads as holonomic. A
+map-conditioned policy (``env.map_observation.kind=raster``) records ``map_observation`` (its view's ``cells``
+and ``cell_size``); its field's raster is a file of its own (:func:`export_map`, ``rsac-export ... map=FIELD``).
 """
 
 from __future__ import annotations
@@ -23,7 +25,15 @@ import torch
 from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint, trained_env
 from rsac_rl.models.policy import GreedyNet
 
-__all__ = ["DeterministicPolicy", "export_onnx", "export_pt2", "policy_constants", "steering_constants"]
+__all__ = [
+    "DeterministicPolicy",
+    "export_map",
+    "export_onnx",
+    "export_pt2",
+    "map_constants",
+    "policy_constants",
+    "steering_constants",
+]
 
 #: The env keys the runtime needs, recorded in every exported file.
 CONSTANT_KEYS = ("step_length", "lidar_range", "num_headings", "lidar_rays")
@@ -53,14 +63,50 @@ def policy_constants(ckpt: dict[str, Any]) -> dict[str, Any]:
     meta = ckpt["policy_meta"]
     out |= {"action": meta["action"], "algo": meta.get("algo", "rsac"), "obs_dim": int(meta["obs_dim"])}
     kin = steering_constants(env)
+    view = map_constants(env)
+    extra = 0 if view is None else view["cells"] ** 2
+    if view is not None:
+        out["map_observation"] = view
     if kin is not None:
-        if out["obs_dim"] != 9 + 2 * out["lidar_rays"]:
+        if out["obs_dim"] != 9 + 2 * out["lidar_rays"] + extra:
             raise ValueError(
-                f"a {kin['kind']} policy observes 9 + 2 * lidar_rays = {9 + 2 * out['lidar_rays']} values, "
-                f"the checkpoint's observes {out['obs_dim']}"
+                f"a {kin['kind']} policy observes 9 + 2 * lidar_rays (+ the map view) = "
+                f"{9 + 2 * out['lidar_rays'] + extra} values, the checkpoint's observes {out['obs_dim']}"
             )
         out["kinematics"] = kin
     return out
+
+
+def map_constants(env: dict[str, Any]) -> dict[str, Any] | None:
+    """A map-conditioned policy's view (``env.map_observation``: ``cells``, ``cell_size`` resolved); None
+    without one."""
+    from rsac_rl.envs.map_view import MapSpec
+
+    spec = MapSpec.from_any(env.get("map_observation"))
+    if not spec.active:
+        return None
+    size = spec.cell_size if spec.cell_size is not None else 2.0 * float(env["step_length"])
+    return {"kind": spec.kind, "cells": int(spec.cells), "cell_size": float(size)}
+
+
+def export_map(checkpoint: str | Path, layout: str, out: str | Path) -> Path:
+    """Write the raster of the field ``layout`` (a field file, ``paper`` or ``KIND:SEED``) that the checkpoint's
+    map-conditioned policy reads at run time (``.npz``: :func:`rsac_rl.deploy.map_raster.load_map`).
+
+    Raises:
+        ValueError: the checkpoint's policy does not observe a map.
+    """
+    from rsac_rl.configs import env_kwargs
+    from rsac_rl.envs import FieldEnv
+
+    ckpt = read_checkpoint(checkpoint)
+    env_cfg = trained_env(ckpt) or {}
+    if map_constants(env_cfg) is None:
+        raise ValueError("map=FIELD: the checkpoint's policy does not observe a map (env.map_observation.kind=none)")
+    kw = env_kwargs({**env_cfg, "layout": layout}, num_envs=1, start="random", target="random", dynamic=False)
+    env = FieldEnv(**kw)
+    assert env.map_view is not None
+    return env.map_view.save(out)
 
 
 def steering_constants(env: dict[str, Any]) -> dict[str, Any] | None:

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from rsac_rl.deploy.map_raster import FieldMap, load_map, map_view
 from rsac_rl.deploy.steering import command, ego_observation, heading_change
 
 __all__ = ["OnnxPolicy", "command", "displacement", "ego_observation", "heading_change", "headings", "observation"]
@@ -120,6 +121,8 @@ class OnnxPolicy:
             (``RSAC_THREADS``, else ``OMP_NUM_THREADS``, else 1: onnxruntime's default of one spinning thread
             per core falls off a cliff when another process keeps a core busy; a policy of a few small
             layers gains nothing from more).
+        map: a map-conditioned policy's field raster (``rsac-export ... map=FIELD`` writes ``<out>.map.npz``):
+            :meth:`act` appends the view at the robot's pose and takes the field's size from it.
     """
 
     def __init__(
@@ -127,6 +130,7 @@ class OnnxPolicy:
         path: str | Path,
         providers: tuple[str, ...] = ("CPUExecutionProvider",),
         threads: int | None = None,
+        map: str | Path | None = None,  # noqa: A002 (the field's map: the name users read)
     ) -> None:
         import onnxruntime as ort
 
@@ -143,6 +147,25 @@ class OnnxPolicy:
             raise ValueError(f"{path}: not an rsac-export file (no rsac_rl metadata)")
         self.constants: dict[str, Any] = json.loads(meta["rsac_rl"])
         self.kinematics: dict[str, Any] | None = self.constants.get("kinematics")  # absent: holonomic
+        self.map_spec: dict[str, Any] | None = self.constants.get("map_observation")
+        self.field_map: FieldMap | None = None
+        if self.map_spec is not None:
+            if map is None:
+                raise ValueError(
+                    f"{path}: this policy observes its field's map: pass map=<the .map.npz that "
+                    "rsac-export checkpoint=... map=FIELD writes>"
+                )
+            self.field_map = load_map(map)
+            if not math.isclose(self.field_map.cell_size, self.map_spec["cell_size"], rel_tol=1e-6):
+                size = self.map_spec["cell_size"]
+                raise ValueError(f"{map}: cells of {self.field_map.cell_size:g}, the policy's view has {size:g}")
+
+    def with_map(self, obs: np.ndarray) -> np.ndarray:
+        """``obs`` ``[N, D]`` with the map view appended (a map-conditioned policy; unchanged otherwise)."""
+        if self.field_map is None or self.map_spec is None:
+            return obs
+        view = map_view(obs, self.field_map, int(self.map_spec["cells"]), self.kinematics is not None)
+        return np.concatenate([obs, view], -1)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         return self.session.run(None, {"observation": np.asarray(obs, dtype=np.float32)})[0]
@@ -164,14 +187,16 @@ class OnnxPolicy:
         (None: at rest), as the env executes it (:func:`~rsac_rl.deploy.steering.command`)."""
         c = self.constants
         geom = {k: c[k] for k in ("width", "height", "lidar_range", "step_length")}
+        if self.field_map is not None:  # the field the robot is on (a generalist was trained on many)
+            geom |= {"width": self.field_map.width, "height": self.field_map.height}
         kin = self.kinematics
         if kin is None:
-            action = self(observation(position, target, lidar, prev_lidar, **geom))
+            action = self(self.with_map(observation(position, target, lidar, prev_lidar, **geom)))
             discrete = c["action"] == "discrete"
             out = displacement(action, c["step_length"], c["num_headings"] if discrete else None)
         else:
             if heading is None:
                 raise ValueError(f"a {kin['kind']} robot's act needs its heading")
             obs = ego_observation(position, heading, target, velocity, lidar, prev_lidar, kinematics=kin, **geom)
-            out = command(self(obs), velocity, kin)  # velocity None: at rest, in both
+            out = command(self(self.with_map(obs)), velocity, kin)  # velocity None: at rest, in both
         return out[0] if np.ndim(position) == 1 else out

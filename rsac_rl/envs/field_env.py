@@ -30,6 +30,7 @@ from rsac_rl.envs.aot import batched_step
 from rsac_rl.envs.episodes import EpisodePool, draw_episodes
 from rsac_rl.envs.geometry import inflate, points_in_boxes, ray_table
 from rsac_rl.envs.layouts import Layout, RandomLayoutSpec, as_point, draws_generated_fields, load_layout
+from rsac_rl.envs.map_view import MapSpec, MapView, env_map_view
 from rsac_rl.envs.physics import _clean_unit, _Geometry, check_action, check_num_envs, observation
 from rsac_rl.envs.polygon_env import check_poly_point, check_step_free, polygon_parts
 from rsac_rl.envs.reward import RewardConfig
@@ -142,6 +143,7 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         threads: int | None = None,
         robot: Mapping[str, Any] | None = None,
         noise: Mapping[str, Any] | None = None,
+        map_observation: MapSpec | Mapping[str, Any] | None = None,
     ) -> None:
         configure_torch_threads(threads)
         check_num_envs(num_envs)
@@ -168,6 +170,7 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         self._target = as_point(target, "env.target")
 
         self._init_layout(layout, random_layout, layout_seeds)
+        self.map_spec = MapSpec.from_any(map_observation)
         for pt, name in ((self._start, "env.start"), (self._target, "env.target")):
             self._check_fixed_point(pt, name)
         if self._start is not None and self._target is not None:
@@ -210,7 +213,8 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         K = self.layout_spec.num_obstacles if self.layout is None else self.layout.num_obstacles
         N, R = self.num_envs, self.lidar_rays
         self.num_obstacles = K
-        self.obs_dim = self.robot.obs_dim(R)
+        self.obs_dim = self.robot.obs_dim(R) + self.map_spec.dim
+        self.map_view: MapView | None = env_map_view(self)
         dev = self.device
         self.rng = torch.Generator(device=dev)
         self.rng.manual_seed(0 if seed is None else int(seed))
@@ -251,7 +255,8 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
             "lidar": torch.zeros(N, R, **zeros),
         } | self.robot.initial_state(N, R, dev)
         self._public = public_keys(self._cfg)
-        self._obs = torch.zeros(N, self.obs_dim, device=dev)  # steering / noisy robots: the last observation
+        # steering / noisy robots: the last observation (less the map view)
+        self._obs = torch.zeros(N, self.obs_dim - self.map_spec.dim, device=dev)
         self._td_batch = torch.Size([N])
         self._use_compiled_step(compile)
 
@@ -322,11 +327,15 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
             s[k][idx] = False
         self._s = s
         if not self.robot.active:
-            return rows["observation"]
+            return self._with_map(rows["observation"])
         obs = self.robot.reset_rows(self, s, idx)
         self._obs = self._obs.clone()
         self._obs[idx] = obs
-        return obs
+        return self._with_map(obs)
+
+    def _with_map(self, obs: torch.Tensor) -> torch.Tensor:
+        """``obs`` with the map view appended (``env.map_observation``; unchanged without)."""
+        return obs if self.map_view is None else self.map_view(obs)
 
     def _reset_outputs(self) -> dict[str, torch.Tensor]:
         """The reset outputs of every robot (the public state, its observation and False done flags)."""
@@ -338,6 +347,7 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
             out["observation"] = observation(
                 s["position"], s["target"], s["lidar"], s["lidar"], self._field, self._geom
             )
+        out["observation"] = self._with_map(out["observation"])
         false = torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device)
         out["done"], out["terminated"], out["truncated"] = false, false.clone(), false.clone()
         return out
@@ -396,6 +406,7 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
         self._s = new
         for k in self._public:
             out[k] = new[k]
+        out["observation"] = self._with_map(out["observation"])
         return out
 
     # ------------------------------------------------------------------ EnvBase API

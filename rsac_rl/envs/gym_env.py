@@ -137,6 +137,8 @@ class AgriFieldGymEnv(gym.Env):
         env_kwargs.pop("num_envs", None)
         self._env = FieldEnv(num_envs=1, **env_kwargs)  # its own step is not used: no torch.compile of it
         fe = self._env
+        if fe.map_spec.active:
+            raise ValueError("env.map_observation is not supported by the gymnasium env yet: use FieldEnv")
         if backend is None:
             backend = "aot" if compile else self._eager_backend()
         if backend not in BACKENDS or (backend == "numpy" and (fe.device.type != "cpu" or fe._cfg.poly is not None)):

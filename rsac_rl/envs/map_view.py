@@ -1,0 +1,183 @@
+"""The map the robot already has, as part of its observation (``env.map_observation``, issue #28).
+
+An agricultural robot knows its field's boundary and static obstacles. With ``env.map_observation.kind=raster``
+the observation ``[N, D]`` gains ``C * C`` values: the occupancy of a ``C x C`` grid of points around the robot
+(``cell_size`` apart, centred on the robot; aligned with the field for a holonomic robot, turning with a
+steering robot's heading as its lidar does), read from a raster of the field.
+
+The raster (:func:`field_raster`) holds per cell of side ``cell_size`` the fraction of ``samples x samples``
+sub-points that the robot's centre may not occupy (outside the boundary or within ``robot_radius`` of an
+obstacle: :meth:`rsac_rl.fields.Field.contains`); beyond the raster everything is occupied. A grid point reads
+it by bilinear interpolation between cell centres (``torch.nn.functional.grid_sample``, zero padding of the
+free fraction), so the view changes smoothly with the pose. The pose is the observation's own (its first two
+values, and ``cos, sin`` of the heading for a steering robot): a pose error (``env.noise.pose_std``) moves
+the view as it moves the rest of the observation, and a robot outside our stack builds the same view from its
+own observation (:func:`rsac_rl.deploy.map_raster.map_view`, numpy, tested equal).
+
+Moving obstacles are not in the map (the lidar sees them). Why our own ~100 lines: no library samples a
+per-robot rotated window of a raster in a batched torch step; the sampling itself is torch's ``grid_sample``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from rsac_rl.fields import Field
+
+if TYPE_CHECKING:
+    from rsac_rl.envs.field_env import FieldEnv
+
+__all__ = ["MAP_KINDS", "MapRaster", "MapSpec", "MapView", "env_map_view", "field_raster"]
+
+MAP_KINDS = ("none", "raster")
+
+#: Rasters built, by (field, radius, cell size, samples): the same field in many envs is rasterised once.
+_RASTERS: OrderedDict[tuple, MapRaster] = OrderedDict()
+_RASTERS_KEPT = 256
+
+
+@dataclass(frozen=True)
+class MapSpec:
+    """``env.map_observation``: ``kind`` none | raster; ``cells`` ``C`` (the view is ``C x C``);
+    ``cell_size`` (field units; None: 2 step lengths); ``samples`` sub-points per cell side of the raster."""
+
+    kind: str = "none"
+    cells: int = 16
+    cell_size: float | None = None
+    samples: int = 3
+
+    def __post_init__(self) -> None:
+        if self.kind not in MAP_KINDS:
+            raise ValueError(f"env.map_observation.kind must be one of {MAP_KINDS}, got {self.kind!r}")
+        if int(self.cells) < 1 or int(self.samples) < 1:
+            raise ValueError("env.map_observation.cells and .samples must be >= 1")
+        if self.cell_size is not None and not (math.isfinite(self.cell_size) and self.cell_size > 0):
+            raise ValueError(f"env.map_observation.cell_size must be > 0 (or null), got {self.cell_size!r}")
+
+    @classmethod
+    def from_any(cls, value: MapSpec | Mapping[str, Any] | None) -> MapSpec:
+        """From a spec, a config mapping or None (off)."""
+        if isinstance(value, MapSpec):
+            return value
+        return cls(**dict(value or {}))
+
+    @property
+    def active(self) -> bool:
+        """Whether the observation carries the map."""
+        return self.kind != "none"
+
+    @property
+    def dim(self) -> int:
+        """Values the map adds to the observation (0 when off)."""
+        return int(self.cells) ** 2 if self.active else 0
+
+
+@dataclass(frozen=True)
+class MapRaster:
+    """A field's occupancy raster: ``occupied`` ``[H, W]`` float32 in ``[0, 1]`` (row ``i`` at
+    ``y = (i + 0.5) * cell_size``, column ``j`` at ``x = (j + 0.5) * cell_size``, origin at (0, 0))."""
+
+    occupied: np.ndarray
+    cell_size: float
+
+
+def field_raster(field: Field, radius: float, cell_size: float, samples: int = 3) -> MapRaster:
+    """The occupancy raster of ``field`` for a robot of ``radius`` (cached; see the module docstring)."""
+    key = (field, float(radius), float(cell_size), int(samples))
+    hit = _RASTERS.get(key)
+    if hit is None:
+        w, h = math.ceil(field.width / cell_size), math.ceil(field.height / cell_size)
+        sub = (np.arange(samples) + 0.5) / samples * cell_size
+        xs = (np.arange(w)[:, None] * cell_size + sub).reshape(-1)
+        ys = (np.arange(h)[:, None] * cell_size + sub).reshape(-1)
+        gx, gy = np.meshgrid(xs, ys)  # [h * samples, w * samples]
+        free = field.contains(np.stack([gx.ravel(), gy.ravel()], -1), radius).reshape(gx.shape)
+        occ = 1.0 - free.reshape(h, samples, w, samples).mean(axis=(1, 3))
+        hit = _RASTERS[key] = MapRaster(occ.astype(np.float32), float(cell_size))
+        if len(_RASTERS) > _RASTERS_KEPT:
+            _RASTERS.popitem(last=False)
+    _RASTERS.move_to_end(key)
+    return hit
+
+
+class MapView:
+    """Appends the map view to observations (see the module docstring).
+
+    Args:
+        spec: the ``env.map_observation`` spec (active).
+        raster: the field's raster; field: ``(width, height)``; steering: the observation is egocentric
+            (``cos, sin`` of the heading at columns 2-3) and the view turns with it.
+
+    Shapes: :meth:`__call__` maps ``[N, D]`` to ``[N, D + C * C]`` (the view row-major: ``C`` rows along the
+    robot's left (``y``) axis from right to left, ``C`` columns from behind to ahead).
+    """
+
+    def __init__(self, spec: MapSpec, raster: MapRaster, field: tuple[float, float], steering: bool) -> None:
+        self.spec, self.raster, self.steering = spec, raster, steering
+        self.field = torch.tensor(field, dtype=torch.float32)
+        c = int(spec.cells)
+        offs = (torch.arange(c, dtype=torch.float32) + 0.5 - c / 2) * raster.cell_size
+        oy, ox = torch.meshgrid(offs, offs, indexing="ij")
+        self._offsets = torch.stack([ox.reshape(-1), oy.reshape(-1)], -1)  # [C*C, 2] in the robot's frame
+        free = 1.0 - torch.from_numpy(raster.occupied)
+        self._free = free[None, None]  # [1, 1, H, W]
+        h, w = raster.occupied.shape
+        self._extent = torch.tensor([w * raster.cell_size, h * raster.cell_size], dtype=torch.float32)
+
+    def view(self, obs: torch.Tensor) -> torch.Tensor:
+        """The occupancy view ``[N, C * C]`` at each observation's pose."""
+        pos = (obs[:, :2] + 1) / 2 * self.field.to(obs.device)
+        off = self._offsets.to(obs.device)
+        if self.steering:
+            c, s = obs[:, 2:3], obs[:, 3:4]
+            off = torch.stack([c * off[:, 0] - s * off[:, 1], s * off[:, 0] + c * off[:, 1]], -1)  # [N, C*C, 2]
+        pts = pos[:, None, :] + off  # [N, C*C, 2]
+        grid = pts / self._extent.to(obs.device) * 2 - 1  # align_corners=False: -1 is the raster's edge
+        free = F.grid_sample(self._free.to(obs.device), grid[None], align_corners=False, padding_mode="zeros")
+        return 1.0 - free[0, 0]
+
+    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.cat([obs, self.view(obs)], -1)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the raster and the field's size as ``.npz``: what a robot's runtime reads
+        (:func:`rsac_rl.deploy.map_raster.load_map`)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        w, h = (float(v) for v in self.field)
+        with path.open("wb") as f:
+            np.savez(f, occupied=self.raster.occupied, cell_size=self.raster.cell_size, width=w, height=h)
+        return path
+
+
+def env_map_view(env: FieldEnv) -> MapView | None:
+    """The :class:`MapView` of a :class:`~rsac_rl.envs.FieldEnv` (its ``map_spec``, field, robot radius, step
+    length and kinematics); None when ``env.map_observation`` is off.
+
+    Raises:
+        ValueError: the env has no fixed field (``env.layout=random`` rectangle fields: not supported).
+    """
+    spec = env.map_spec
+    if not spec.active:
+        return None
+    layout = env.layout
+    field = None if layout is None else layout.field
+    if layout is not None and field is None:  # the paper map, a rectangle layout
+        field = Field.rectangle(layout.width, layout.height, layout.obstacles, name=layout.name)
+    if field is None:
+        raise ValueError(
+            "env.map_observation needs a fixed field or generated real fields (env.layout=FILE, paper, KIND:SEED "
+            "or env.layout=random with a real-field generator); rectangle fields drawn per robot are not supported"
+        )
+    size = spec.cell_size if spec.cell_size is not None else 2.0 * env.step_length
+    raster = field_raster(field, env.robot_radius, size, int(spec.samples))
+    return MapView(spec, raster, (field.width, field.height), env.robot.kind != "holonomic")
