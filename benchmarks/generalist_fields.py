@@ -1,7 +1,9 @@
 """The real-field generalist's table (issue #27), as JSON: a ``+experiment=generalist_fields`` checkpoint on the
 shipped fields (``conf/fields/*.geojson``) and on held-out generated fields (``polygons``, ``orchard``,
-``farmyard``, seeds from 1,000,000: training draws ``[0, 1000000)``), static and moving, ``--pairs`` random
-start/target pairs per row (a generated row: ``--fields`` fields with ``pairs / fields`` pairs each).
+``farmyard``, seeds from 1,000,000: training draws ``[0, 1000000)``) and on the rectangle world's four
+generators in metres (``rect_world/rects|touching|overlapping|compound``: never seen in training), static and
+moving, ``--pairs`` random start/target pairs per row (a generated row: ``--fields`` fields with
+``pairs / fields`` pairs each).
 
 Columns per row: the policy alone, shielded (``eval.shield=true``) and with the planner taking over stuck
 robots (``eval.shield=true eval.recovery=true eval.recovery_by=expert``): success, collision, timeout and
@@ -29,8 +31,11 @@ from typing import Any
 import torch
 
 from rsac_rl.analysis.stats import bootstrap_ci
+from rsac_rl.envs.generators import GENERATORS
+from rsac_rl.envs.layouts import RandomLayoutSpec, random_layout
 from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint, trained_env
 from rsac_rl.evaluation.evaluate import evaluate
+from rsac_rl.fields import Field
 from rsac_rl.fields.generators import KINDS
 from rsac_rl.safety import wear
 
@@ -41,6 +46,8 @@ ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = ("f2c_test_parcel", "orchard", "farmyard")
 #: Held-out generated fields: seeds from here on (``generalist_fields`` trains on ``[0, 1000000)``).
 HELD_OUT = 1_000_000
+#: The rectangle world (600 x 600 units, the paper's 5-unit step) in metres for this robot's 1 m step.
+RECT_SCALE = 0.2
 #: The three ways of running the policy: (name, eval.shield, eval.recovery).
 MODES = (("alone", False, False), ("shielded", True, False), ("takeover", True, True))
 #: Counts summed over a row's fields (rates are recomputed from them).
@@ -85,15 +92,29 @@ def score(policy: Any, kw: dict[str, Any], layouts: list[str], pairs: list[int],
     return _rates(total)
 
 
-def rows(args: argparse.Namespace) -> list[tuple[str, list[str], list[int]]]:
+def rect_world_field(generator: str, seed: int) -> Field:
+    """Field ``seed`` of a rectangle-world generator (``rects``, ``touching``, ``overlapping``, ``compound``:
+    8 rectangles of 30-120 units in the 600 x 600 field) in metres at :data:`RECT_SCALE` (120 m x 120 m, sides
+    6-24 m; the paper's 5-unit step is this robot's 1 m step)."""
+    spec = RandomLayoutSpec(generator=generator)
+    boxes = [tuple(v * RECT_SCALE for v in r) for r in random_layout(seed, spec).obstacles]
+    side = spec.width * RECT_SCALE
+    return Field.rectangle(side, spec.height * RECT_SCALE, boxes, name=f"{generator}_m:{seed}")
+
+
+def rows(args: argparse.Namespace) -> list[tuple[str, list[Any], list[int]]]:
     """``(name, layouts, pairs per layout)`` of every row."""
-    out = []
+    out: list[tuple[str, list[Any], list[int]]] = []
     if args.rows in ("all", "shipped"):
         out += [(f"shipped/{n}", [str(ROOT / "conf" / "fields" / f"{n}.geojson")], [args.pairs]) for n in SHIPPED]
     if args.rows in ("all", "generated"):
         per = [args.pairs // args.fields + (i < args.pairs % args.fields) for i in range(args.fields)]
         for kind in KINDS:
             out.append((f"held_out/{kind}", [f"{kind}:{HELD_OUT + i}" for i in range(args.fields)], per))
+    if args.rows in ("all", "rect_world"):
+        per = [args.pairs // args.fields + (i < args.pairs % args.fields) for i in range(args.fields)]
+        for gen in GENERATORS:
+            out.append((f"rect_world/{gen}", [rect_world_field(gen, HELD_OUT + i) for i in range(args.fields)], per))
     return out
 
 
@@ -167,7 +188,7 @@ def main() -> None:
     parser.add_argument("--checkpoint", type=Path, nargs="+", help="one or more (seeds: the table's IQM over them)")
     parser.add_argument("--pairs", type=int, default=1000, help="random start/target pairs per row")
     parser.add_argument("--fields", type=int, default=20, help="held-out generated fields per kind")
-    parser.add_argument("--rows", choices=("all", "shipped", "generated"), default="all")
+    parser.add_argument("--rows", choices=("all", "shipped", "generated", "rect_world"), default="all")
     parser.add_argument("--dynamic", choices=("both", "static", "moving"), default="both")
     parser.add_argument("--modes", default="alone,shielded,takeover", help="comma-separated: alone,shielded,takeover")
     parser.add_argument("--seed", type=int, default=12, help="env seed: the same pairs for every mode")
