@@ -136,6 +136,21 @@ def summary(per_seed: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def merge(parts: list[dict[str, Any]], label: str | None = None) -> dict[str, Any]:
+    """One-checkpoint results (the same rows, pairs and seed; one per training seed) as one multi-seed result."""
+    for p in parts[1:]:
+        if (p["pairs"], p["seed"], list(p["rows"])) != (parts[0]["pairs"], parts[0]["seed"], list(parts[0]["rows"])):
+            raise ValueError("--merge: the results differ in pairs, env seed or rows")
+    out = {k: v for k, v in parts[0].items() if k not in ("rows", "checkpoints", "wall_s", "label")}
+    out["label"] = label if label is not None else parts[0].get("label")
+    out["checkpoints"] = [c for p in parts for c in p["checkpoints"]]
+    out["commits"] = sorted({p["commit"] for p in parts})
+    out["wall_s"] = [p["wall_s"] for p in parts]
+    out["seeds"] = [p["rows"] for p in parts]
+    out["summary"] = summary(out["seeds"])
+    return out
+
+
 def _cell(c: dict[str, Any], key: str, pct: bool) -> str:
     """``value`` or, for a seeds summary, ``IQM [lo, hi]``."""
     v = c[key]
@@ -193,9 +208,13 @@ def main() -> None:
     parser.add_argument("--modes", default="alone,shielded,takeover", help="comma-separated: alone,shielded,takeover")
     parser.add_argument("--seed", type=int, default=12, help="env seed: the same pairs for every mode")
     parser.add_argument("--label", default=None, help="the policy's name in the table (e.g. the arm)")
+    parser.add_argument("--merge", type=Path, nargs="+", help="join one-checkpoint result JSONs (seeds) and stop")
     args = parser.parse_args()
     if args.markdown:
         print(markdown(json.loads(args.markdown.read_text())))
+        return
+    if args.merge:
+        print(json.dumps(merge([json.loads(p.read_text()) for p in args.merge], args.label), indent=1))
         return
     if not args.checkpoint:
         parser.error("--checkpoint is required")

@@ -126,10 +126,12 @@ class NoiseConfig:
 class MapObservationConfig:
     """``env.map_observation``: the field's static map in the observation (:mod:`rsac_rl.envs.map_view`)."""
 
-    kind: str = choice("none", "none", "raster")  # none | raster (a C x C occupancy view around the robot)
-    cells: int = num(16, lo=1)  # C: the view is C x C points (C * C more observation values)
-    cell_size: float | None = None  # spacing of the view's points and the raster's cells (None: 2 step lengths)
+    kind: str = choice("none", "none", "raster", "rays")  # none | raster (C x C occupancies) | rays (map ranges)
+    cells: int = num(16, lo=1)  # raster: the view is C x C points (C * C more observation values)
+    cell_size: float | None = None  # the raster's cells (None: raster 2 step lengths, rays half a step)
     samples: int = num(3, lo=1)  # raster sub-points per cell side (occupancy = the fraction not free)
+    rays: int = num(32, lo=1)  # rays: ranges to the robot-grown map along this many rays (more values)
+    reach: float | None = None  # rays: how far they look (None: twice lidar_range)
 
 
 @dataclass

@@ -34,8 +34,9 @@ def test_raster_fractions_by_hand() -> None:
     assert grown.occupied[3, 4] == 0.5 and grown.occupied[3, 3] == 0.25 and grown.occupied[4:6, 4:6].min() == 1
 
 
-def _view(cells: int, steering: bool) -> MapView:
-    return MapView(MapSpec("raster", cells, 1.0), field_raster(FIELD, 0.0, 1.0, 4), (10.0, 10.0), steering)
+def _view(cells: int, steering: bool, kind: str = "raster", rays: int = 8, reach: float = 4.0) -> MapView:
+    spec = MapSpec(kind, cells, 1.0, rays=rays, reach=reach).resolved(1.0, 5.0)
+    return MapView(spec, field_raster(FIELD, 0.0, 1.0, 4), (10.0, 10.0), steering)
 
 
 def _obs(pos: list[tuple[float, float]], heading: list[float] | None = None) -> torch.Tensor:
@@ -67,14 +68,42 @@ def test_view_turns_with_the_heading() -> None:
     assert float(fixed[6, 3:5].min()) == pytest.approx(1.0)  # world-aligned: rows are y
 
 
+def test_map_rays_by_hand() -> None:
+    """From (2, 5): the box (x 4-6) is 2 m ahead along +x; the wall 2 m behind; +y clear for 4 m (the reach)."""
+    v = _view(1, steering=False, kind="rays", rays=4, reach=4.0)
+    out = v.view(_obs([(2.0, 5.0)]))[0]
+    # +x: the box's edge 2 m on (clearance 1.5 at x = 2, then 0.5 at the cell centre 3.5, 0 at 4.0); -x: the
+    # field's edge 2 m on, up to half a cell beyond (the raster's edge); +y, -y: clear to the 4 m reach
+    assert out[0] == pytest.approx(2.0 / 4, abs=1e-6) and 2.0 / 4 <= out[2] <= 2.5 / 4
+    assert out[1] == out[3] == 1.0
+    head = _view(1, steering=True, kind="rays", rays=4, reach=4.0).view(_obs([(2.0, 5.0)], [math.pi / 2]))[0]
+    np.testing.assert_allclose(head.numpy(), out.roll(-1).numpy(), atol=1e-6)  # facing +y: ray 3 along +x
+
+
+def test_map_rays_close_gaps_narrower_than_the_robot() -> None:
+    """A 0.5-radius robot's ray toward a 0.6 m gap between two boxes stops at the grown boxes (2.5 m on); through
+    a 3 m gap it passes to its 8 m reach. (Sphere tracing stalls in gaps only a little wider than the robot:
+    there it stops short, never beyond.)"""
+    obs = _obs([(2.0, 5.0)])
+    spec = MapSpec("rays", cell_size=0.25, samples=4, rays=4, reach=8.0).resolved(1.0, 4.0)
+    for gap, expect in ((0.6, 2.5 / 8), (3.0, 1.0)):
+        lo, hi = 5.0 - gap / 2, 5.0 + gap / 2
+        field = Field.rectangle(10.0, 10.0, [(5.0, 0.0, 1.0, lo), (5.0, hi, 1.0, 10.0 - hi)], name=f"gap{gap}")
+        out = MapView(spec, field_raster(field, 0.5, 0.25, 4), (10.0, 10.0), False).view(obs)[0]
+        assert abs(float(out[0]) - expect) < 0.02, (gap, out)
+        # -x: the field's edge (the centre may reach it: contain_body=False), up to half a cell beyond
+        assert 2.0 / 8 - 1e-6 <= float(out[2]) <= 2.125 / 8 + 1e-6
+
+
+@pytest.mark.parametrize("kind", ["raster", "rays"])
 @pytest.mark.parametrize("steering", [False, True])
-def test_numpy_twin_equals_the_torch_view(steering: bool) -> None:
+def test_numpy_twin_equals_the_torch_view(steering: bool, kind: str) -> None:
     g = torch.Generator().manual_seed(0)
     pos = (torch.rand(500, 2, generator=g) * 12 - 1).tolist()  # some beyond the field
     obs = _obs(pos, (torch.rand(500, generator=g) * 7).tolist() if steering else None)
-    v = _view(6, steering)
-    fm = FieldMap(v.raster.occupied, 1.0, 10.0, 10.0)
-    np.testing.assert_allclose(map_view(obs.numpy(), fm, 6, steering), v.view(obs).numpy(), atol=1e-5)
+    v = _view(6, steering, kind=kind, rays=12, reach=6.0)
+    fm = FieldMap(v.raster.occupied, v.raster.clearance, 1.0, 10.0, 10.0)
+    np.testing.assert_allclose(map_view(obs.numpy(), fm, v.spec, steering), v.view(obs).numpy(), atol=1e-5)
 
 
 def test_env_appends_the_view_and_keeps_the_rest() -> None:

@@ -53,6 +53,7 @@ def policy_constants(ckpt: dict[str, Any]) -> dict[str, Any]:
     whose observation width is not ``9 + 2R``."""
     from rsac_rl.envs import FieldEnv
     from rsac_rl.envs.layouts import RandomLayoutSpec, load_layout
+    from rsac_rl.envs.map_view import MapSpec
 
     defaults = {k: p.default for k, p in inspect.signature(FieldEnv.__init__).parameters.items()}
     env = {**defaults, **(trained_env(ckpt) or {})}  # a checkpoint without an env config: FieldEnv's defaults
@@ -64,7 +65,7 @@ def policy_constants(ckpt: dict[str, Any]) -> dict[str, Any]:
     out |= {"action": meta["action"], "algo": meta.get("algo", "rsac"), "obs_dim": int(meta["obs_dim"])}
     kin = steering_constants(env)
     view = map_constants(env)
-    extra = 0 if view is None else view["cells"] ** 2
+    extra = 0 if view is None else MapSpec.from_any(env.get("map_observation")).dim
     if view is not None:
         out["map_observation"] = view
     if kin is not None:
@@ -85,8 +86,7 @@ def map_constants(env: dict[str, Any]) -> dict[str, Any] | None:
     spec = MapSpec.from_any(env.get("map_observation"))
     if not spec.active:
         return None
-    size = spec.cell_size if spec.cell_size is not None else 2.0 * float(env["step_length"])
-    return {"kind": spec.kind, "cells": int(spec.cells), "cell_size": float(size)}
+    return spec.resolved(float(env["step_length"]), float(env["lidar_range"]))
 
 
 def export_map(checkpoint: str | Path, layout: str, out: str | Path) -> Path:

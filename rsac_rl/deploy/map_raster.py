@@ -1,9 +1,10 @@
-"""The map view of a map-conditioned policy (``env.map_observation.kind=raster``) in numpy, for a robot
-without torch: the same values as :class:`rsac_rl.envs.map_view.MapView` (tested equal within 1e-5).
+"""The map view of a map-conditioned policy (``env.map_observation.kind=raster|rays``) in numpy, for a robot
+without torch: the same values as :class:`rsac_rl.envs.map_view.MapView` (tested equal within 1e-5); the
+view's points (:func:`view_offsets`, :func:`ray_directions`) and :data:`TRACE_STEPS` are shared with it.
 
-``rsac-export checkpoint=... map=FIELD`` writes the field's raster beside the policy (``<out>.map.npz``:
-``occupied`` ``[H, W]``, ``cell_size``, ``width``, ``height``); :class:`~rsac_rl.deploy.runtime.OnnxPolicy`
-reads it with ``map=`` and appends the view to every observation it builds.
+``rsac-export checkpoint=... map=FIELD`` writes the field's rasters beside the policy (``<out>.map.npz``:
+``occupied`` and ``clearance`` ``[H, W]``, ``cell_size``, ``width``, ``height``);
+:class:`~rsac_rl.deploy.runtime.OnnxPolicy` reads it with ``map=`` and appends the view to every observation.
 """
 
 from __future__ import annotations
@@ -13,15 +14,22 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FieldMap", "load_map", "map_view"]
+__all__ = ["TRACE_STEPS", "FieldMap", "bilinear", "load_map", "map_view", "ray_directions", "view_offsets"]
+
+#: Sphere-tracing steps of a map ray (``kind=rays``): each advances by the clearance where the ray has got to.
+TRACE_STEPS = 12
 
 
 @dataclass(frozen=True)
 class FieldMap:
     """A field's occupancy raster (``occupied`` ``[H, W]`` in ``[0, 1]``, cell ``(i, j)`` centred at
-    ``((j + 0.5) * cell_size, (i + 0.5) * cell_size)``) and the field's size."""
+    ``((j + 0.5) * cell_size, (i + 0.5) * cell_size)``), its clearance raster (``clearance`` ``[H, W]``: signed,
+    how far a cell centre is from the boundary of the cells at least half occupied, in field units:
+    :class:`rsac_rl.envs.map_view.MapRaster`) and
+    the field's size."""
 
     occupied: np.ndarray
+    clearance: np.ndarray
     cell_size: float
     width: float
     height: float
@@ -30,26 +38,53 @@ class FieldMap:
 def load_map(path: str | Path) -> FieldMap:
     """The ``.map.npz`` that ``rsac-export ... map=FIELD`` writes."""
     with np.load(path) as z:
-        return FieldMap(z["occupied"].astype(np.float32), float(z["cell_size"]), float(z["width"]), float(z["height"]))
+        rasters = (z["occupied"].astype(np.float32), z["clearance"].astype(np.float32))
+        return FieldMap(*rasters, float(z["cell_size"]), float(z["width"]), float(z["height"]))
 
 
-def map_view(obs: np.ndarray, field_map: FieldMap, cells: int, steering: bool) -> np.ndarray:
-    """The occupancy view ``[N, cells * cells]`` at each observation's pose (``obs`` ``[N, D]``: position in
-    ``[-1, 1]`` at columns 0-1, ``cos, sin`` of the heading at 2-3 for a steering robot): bilinear between
-    cell centres, everything beyond the raster occupied (``grid_sample(align_corners=False)`` with zero
-    padding of the free fraction)."""
-    obs = np.atleast_2d(np.asarray(obs, dtype=np.float32))
-    size = np.float32(field_map.cell_size)
-    offs = (np.arange(cells, dtype=np.float32) + np.float32(0.5 - cells / 2)) * size
+def view_offsets(cells: int, cell_size: float) -> np.ndarray:
+    """The raster view's points ``[C * C, 2]`` float32 in the robot's frame (x ahead or +x, y to the left or
+    +y): the ``cells x cells`` grid ``cell_size`` apart, centred on the robot, row-major (rows along y)."""
+    offs = (np.arange(cells, dtype=np.float32) + np.float32(0.5 - cells / 2)) * np.float32(cell_size)
     oy, ox = np.meshgrid(offs, offs, indexing="ij")
-    off = np.stack([ox.ravel(), oy.ravel()], -1)[None]  # [1, C*C, 2]
-    if steering:
-        c, s = obs[:, 2:3], obs[:, 3:4]
-        off = np.stack([c * off[..., 0] - s * off[..., 1], s * off[..., 0] + c * off[..., 1]], -1)
+    return np.stack([ox.ravel(), oy.ravel()], -1)
+
+
+def ray_directions(rays: int) -> np.ndarray:
+    """The map rays' unit vectors ``[R, 2]`` float32 (ray ``k`` at ``2 pi k / R``)."""
+    ang = np.arange(rays, dtype=np.float64) * (2 * np.pi / rays)
+    return np.stack([np.cos(ang), np.sin(ang)], -1).astype(np.float32)
+
+
+def map_view(obs: np.ndarray, field_map: FieldMap, spec: dict, steering: bool) -> np.ndarray:
+    """The map view at each observation's pose (``obs`` ``[N, D]``: position in ``[-1, 1]`` at columns 0-1,
+    ``cos, sin`` of the heading at 2-3 for a steering robot) for the exported ``map_observation`` ``spec``:
+    ``raster`` ``[N, cells^2]`` occupancies, bilinear between cell centres, everything beyond the raster
+    occupied (``grid_sample(align_corners=False)`` with zero padding of the free fraction); ``rays``
+    ``[N, rays]`` clear ranges over ``reach``, by :data:`TRACE_STEPS` sphere-tracing steps on the clearance
+    raster (each step advances by the clearance where the ray has got to; 0 beyond the raster)."""
+    obs = np.atleast_2d(np.asarray(obs, dtype=np.float32))
     pos = (obs[:, :2] + 1) / 2 * np.array([field_map.width, field_map.height], dtype=np.float32)
-    pts = pos[:, None, :] + off
-    free = 1.0 - field_map.occupied
-    h, w = free.shape
+    c, s = (obs[:, 2:3], obs[:, 3:4]) if steering else (np.float32(1), np.float32(0))
+    if spec["kind"] == "raster":
+        off = view_offsets(int(spec["cells"]), spec["cell_size"])[None]
+        off = np.stack([c * off[..., 0] - s * off[..., 1], s * off[..., 0] + c * off[..., 1]], -1)
+        return 1.0 - bilinear(1.0 - field_map.occupied, field_map.cell_size, pos[:, None, :] + off)
+    u = ray_directions(int(spec["rays"]))[None]
+    u = np.stack([c * u[..., 0] - s * u[..., 1], s * u[..., 0] + c * u[..., 1]], -1)  # [N or 1, R, 2]
+    reach = np.float32(spec["reach"])
+    t = np.zeros((obs.shape[0], u.shape[1]), dtype=np.float32)
+    for _ in range(TRACE_STEPS):
+        d = bilinear(field_map.clearance, field_map.cell_size, pos[:, None, :] + t[..., None] * u)
+        t = np.minimum(t + np.maximum(d, 0), reach)
+    return (t / reach).astype(np.float32)
+
+
+def bilinear(raster: np.ndarray, cell_size: float, pts: np.ndarray) -> np.ndarray:
+    """``raster`` ``[H, W]`` (cell ``(i, j)`` centred at ``((j + 0.5), (i + 0.5)) * cell_size``) at the points
+    ``[..., 2]``, bilinear between cell centres, 0 beyond it (``grid_sample(align_corners=False)``, zero padding)."""
+    size = np.float32(cell_size)
+    h, w = raster.shape
     u, v = pts[..., 0] / size - 0.5, pts[..., 1] / size - 0.5  # continuous column, row
     x0, y0 = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
     fx, fy = u - x0, v - y0
@@ -57,5 +92,5 @@ def map_view(obs: np.ndarray, field_map: FieldMap, cells: int, steering: bool) -
     for dx, dy, wgt in ((0, 0, (1 - fx) * (1 - fy)), (1, 0, fx * (1 - fy)), (0, 1, (1 - fx) * fy), (1, 1, fx * fy)):
         xi, yi = x0 + dx, y0 + dy
         inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-        total += np.where(inside, free[yi.clip(0, h - 1), xi.clip(0, w - 1)], 0.0) * wgt
-    return (1.0 - total).astype(np.float32)
+        total += np.where(inside, raster[yi.clip(0, h - 1), xi.clip(0, w - 1)], 0.0) * wgt
+    return total.astype(np.float32)

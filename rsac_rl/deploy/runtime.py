@@ -164,7 +164,7 @@ class OnnxPolicy:
         """``obs`` ``[N, D]`` with the map view appended (a map-conditioned policy; unchanged otherwise)."""
         if self.field_map is None or self.map_spec is None:
             return obs
-        view = map_view(obs, self.field_map, int(self.map_spec["cells"]), self.kinematics is not None)
+        view = map_view(obs, self.field_map, self.map_spec, self.kinematics is not None)
         return np.concatenate([obs, view], -1)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:

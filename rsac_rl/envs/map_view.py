@@ -1,9 +1,18 @@
 """The map the robot already has, as part of its observation (``env.map_observation``, issue #28).
 
-An agricultural robot knows its field's boundary and static obstacles. With ``env.map_observation.kind=raster``
-the observation ``[N, D]`` gains ``C * C`` values: the occupancy of a ``C x C`` grid of points around the robot
-(``cell_size`` apart, centred on the robot; aligned with the field for a holonomic robot, turning with a
-steering robot's heading as its lidar does), read from a raster of the field.
+An agricultural robot knows its field's boundary and static obstacles. Two views of that map, appended to the
+observation ``[N, D]`` (aligned with the field for a holonomic robot, turning with a steering robot's heading
+as its lidar does), both read from a raster of the field:
+
+* ``env.map_observation.kind=raster``: ``C * C`` values, the occupancy of a ``C x C`` grid of points around the
+  robot (``cell_size`` apart, centred on it);
+* ``kind=rays``: ``rays`` values, how far each of ``rays`` directions is clear for the robot's body, over
+  ``reach``: sphere tracing (:data:`~rsac_rl.deploy.map_raster.TRACE_STEPS` steps, each advancing by the
+  clearance where the ray has got to) on a clearance raster, the distance to the nearest cell at least half
+  occupied (signed, ``scipy.ndimage.distance_transform_edt``); a ray grazing an obstacle may stop short,
+  and a ray that leaves the raster goes up to half a cell beyond it. The raster is of the robot's centre
+  (obstacles grown by its radius), so a gap narrower than the robot is closed: where the lidar sees between
+  two trees of an orchard row, the map rays see the row.
 
 The raster (:func:`field_raster`) holds per cell of side ``cell_size`` the fraction of ``samples x samples``
 sub-points that the robot's centre may not occupy (outside the boundary or within ``robot_radius`` of an
@@ -30,7 +39,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 import torch.nn.functional as F
+from scipy.ndimage import distance_transform_edt
 
+from rsac_rl.deploy.map_raster import TRACE_STEPS, ray_directions, view_offsets
 from rsac_rl.fields import Field
 
 if TYPE_CHECKING:
@@ -38,7 +49,7 @@ if TYPE_CHECKING:
 
 __all__ = ["MAP_KINDS", "MapRaster", "MapSpec", "MapView", "env_map_view", "field_raster"]
 
-MAP_KINDS = ("none", "raster")
+MAP_KINDS = ("none", "raster", "rays")
 
 #: Rasters built, by (field, radius, cell size, samples): the same field in many envs is rasterised once.
 _RASTERS: OrderedDict[tuple, MapRaster] = OrderedDict()
@@ -47,19 +58,24 @@ _RASTERS_KEPT = 256
 
 @dataclass(frozen=True)
 class MapSpec:
-    """``env.map_observation``: ``kind`` none | raster; ``cells`` ``C`` (the view is ``C x C``);
-    ``cell_size`` (field units; None: 2 step lengths); ``samples`` sub-points per cell side of the raster."""
+    """``env.map_observation``: ``kind`` none | raster | rays; ``cells`` ``C`` (raster: the view is ``C x C``);
+    ``rays`` and ``reach`` (rays: how many, how far; None: twice the lidar's range); ``cell_size`` (field
+    units; None: 2 step lengths for a raster view, half a step for rays); ``samples`` sub-points per cell side."""
 
     kind: str = "none"
     cells: int = 16
     cell_size: float | None = None
     samples: int = 3
+    rays: int = 32
+    reach: float | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in MAP_KINDS:
             raise ValueError(f"env.map_observation.kind must be one of {MAP_KINDS}, got {self.kind!r}")
-        if int(self.cells) < 1 or int(self.samples) < 1:
-            raise ValueError("env.map_observation.cells and .samples must be >= 1")
+        if int(self.cells) < 1 or int(self.samples) < 1 or int(self.rays) < 1:
+            raise ValueError("env.map_observation.cells, .rays and .samples must be >= 1")
+        if self.reach is not None and not (math.isfinite(self.reach) and self.reach > 0):
+            raise ValueError(f"env.map_observation.reach must be > 0 (or null), got {self.reach!r}")
         if self.cell_size is not None and not (math.isfinite(self.cell_size) and self.cell_size > 0):
             raise ValueError(f"env.map_observation.cell_size must be > 0 (or null), got {self.cell_size!r}")
 
@@ -78,15 +94,29 @@ class MapSpec:
     @property
     def dim(self) -> int:
         """Values the map adds to the observation (0 when off)."""
-        return int(self.cells) ** 2 if self.active else 0
+        return {"none": 0, "raster": int(self.cells) ** 2, "rays": int(self.rays)}[self.kind]
+
+    def resolved(self, step_length: float, lidar_range: float) -> dict[str, Any]:
+        """The view's constants with the defaults filled in (what an exported policy records)."""
+        out: dict[str, Any] = {"kind": self.kind, "cells": int(self.cells)}
+        default = 2.0 * step_length if self.kind == "raster" else 0.5 * step_length
+        out["cell_size"] = float(self.cell_size if self.cell_size is not None else default)
+        if self.kind == "rays":
+            out["rays"] = int(self.rays)
+            out["reach"] = float(self.reach if self.reach is not None else 2.0 * lidar_range)
+        return out
 
 
 @dataclass(frozen=True)
 class MapRaster:
-    """A field's occupancy raster: ``occupied`` ``[H, W]`` float32 in ``[0, 1]`` (row ``i`` at
-    ``y = (i + 0.5) * cell_size``, column ``j`` at ``x = (j + 0.5) * cell_size``, origin at (0, 0))."""
+    """A field's rasters: ``occupied`` ``[H, W]`` float32 in ``[0, 1]`` (row ``i`` at ``y = (i + 0.5) *
+    cell_size``, column ``j`` at ``x = (j + 0.5) * cell_size``, origin at (0, 0)) and ``clearance`` ``[H, W]``
+    (field units, signed: in an open cell the distance from its centre to the nearest blocked cell's centre
+    (at least half occupied, or beyond the raster) less half a cell, in a blocked cell minus the distance to
+    the nearest open one less half a cell; bilinear, it crosses 0 on the boundary between them)."""
 
     occupied: np.ndarray
+    clearance: np.ndarray
     cell_size: float
 
 
@@ -102,7 +132,11 @@ def field_raster(field: Field, radius: float, cell_size: float, samples: int = 3
         gx, gy = np.meshgrid(xs, ys)  # [h * samples, w * samples]
         free = field.contains(np.stack([gx.ravel(), gy.ravel()], -1), radius).reshape(gx.shape)
         occ = 1.0 - free.reshape(h, samples, w, samples).mean(axis=(1, 3))
-        hit = _RASTERS[key] = MapRaster(occ.astype(np.float32), float(cell_size))
+        open_ = np.pad(occ < 0.5, 1, constant_values=False)  # beyond the raster: blocked
+        to_blocked = distance_transform_edt(open_, sampling=cell_size)[1:-1, 1:-1]
+        to_open = distance_transform_edt(~open_, sampling=cell_size)[1:-1, 1:-1]
+        clear = np.where(open_[1:-1, 1:-1], to_blocked, -to_open) - np.sign(open_[1:-1, 1:-1] - 0.5) * cell_size / 2
+        hit = _RASTERS[key] = MapRaster(occ.astype(np.float32), clear.astype(np.float32), float(cell_size))
         if len(_RASTERS) > _RASTERS_KEPT:
             _RASTERS.popitem(last=False)
     _RASTERS.move_to_end(key)
@@ -113,37 +147,47 @@ class MapView:
     """Appends the map view to observations (see the module docstring).
 
     Args:
-        spec: the ``env.map_observation`` spec (active).
-        raster: the field's raster; field: ``(width, height)``; steering: the observation is egocentric
-            (``cos, sin`` of the heading at columns 2-3) and the view turns with it.
+        spec: the view's resolved constants (:meth:`MapSpec.resolved`); raster: the field's raster; field:
+            ``(width, height)``; steering: the observation is egocentric (``cos, sin`` of the heading at
+            columns 2-3) and the view turns with it.
 
-    Shapes: :meth:`__call__` maps ``[N, D]`` to ``[N, D + C * C]`` (the view row-major: ``C`` rows along the
-    robot's left (``y``) axis from right to left, ``C`` columns from behind to ahead).
+    Shapes: :meth:`__call__` maps ``[N, D]`` to ``[N, D + V]``: ``raster`` ``V = C * C`` occupancies (row-major:
+    ``C`` rows along the robot's left (``y``) axis from right to left, ``C`` columns from behind to ahead);
+    ``rays`` ``V = rays`` clear ranges over ``reach`` (ray ``k`` at ``2 pi k / rays``, from the heading for a
+    steering robot), by sphere tracing on the clearance raster.
     """
 
-    def __init__(self, spec: MapSpec, raster: MapRaster, field: tuple[float, float], steering: bool) -> None:
+    def __init__(self, spec: dict[str, Any], raster: MapRaster, field: tuple[float, float], steering: bool) -> None:
         self.spec, self.raster, self.steering = spec, raster, steering
         self.field = torch.tensor(field, dtype=torch.float32)
-        c = int(spec.cells)
-        offs = (torch.arange(c, dtype=torch.float32) + 0.5 - c / 2) * raster.cell_size
-        oy, ox = torch.meshgrid(offs, offs, indexing="ij")
-        self._offsets = torch.stack([ox.reshape(-1), oy.reshape(-1)], -1)  # [C*C, 2] in the robot's frame
-        free = 1.0 - torch.from_numpy(raster.occupied)
-        self._free = free[None, None]  # [1, 1, H, W]
+        rays = spec["kind"] == "rays"
+        pts = ray_directions(spec["rays"]) if rays else view_offsets(spec["cells"], spec["cell_size"])
+        self._offsets = torch.from_numpy(pts)  # [P, 2] in the robot's frame: raster points or ray directions
+        layer = raster.clearance if rays else 1.0 - raster.occupied  # zero padding: blocked beyond the raster
+        self._layer = torch.from_numpy(np.ascontiguousarray(layer))[None, None]  # [1, 1, H, W]
         h, w = raster.occupied.shape
         self._extent = torch.tensor([w * raster.cell_size, h * raster.cell_size], dtype=torch.float32)
 
     def view(self, obs: torch.Tensor) -> torch.Tensor:
-        """The occupancy view ``[N, C * C]`` at each observation's pose."""
+        """The map view ``[N, V]`` at each observation's pose."""
         pos = (obs[:, :2] + 1) / 2 * self.field.to(obs.device)
         off = self._offsets.to(obs.device)
         if self.steering:
             c, s = obs[:, 2:3], obs[:, 3:4]
-            off = torch.stack([c * off[:, 0] - s * off[:, 1], s * off[:, 0] + c * off[:, 1]], -1)  # [N, C*C, 2]
-        pts = pos[:, None, :] + off  # [N, C*C, 2]
-        grid = pts / self._extent.to(obs.device) * 2 - 1  # align_corners=False: -1 is the raster's edge
-        free = F.grid_sample(self._free.to(obs.device), grid[None], align_corners=False, padding_mode="zeros")
-        return 1.0 - free[0, 0]
+            off = torch.stack([c * off[:, 0] - s * off[:, 1], s * off[:, 0] + c * off[:, 1]], -1)  # [N, P, 2]
+        if self.spec["kind"] != "rays":
+            return 1.0 - self._sample(pos[:, None, :] + off)
+        reach = float(self.spec["reach"])
+        t = torch.zeros(pos.shape[0], off.shape[-2], device=obs.device)
+        for _ in range(TRACE_STEPS):  # sphere tracing: advance by the clearance where the ray has got to
+            t = (t + self._sample(pos[:, None, :] + t[..., None] * off).clamp(min=0)).clamp(max=reach)
+        return t / reach
+
+    def _sample(self, pts: torch.Tensor) -> torch.Tensor:
+        """The layer (free fraction or clearance) at ``pts`` ``[N, P, 2]``: bilinear, 0 beyond the raster."""
+        grid = pts / self._extent.to(pts.device) * 2 - 1  # align_corners=False: -1 is the raster's edge
+        out = F.grid_sample(self._layer.to(pts.device), grid[None], align_corners=False, padding_mode="zeros")
+        return out[0, 0]
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.cat([obs, self.view(obs)], -1)
@@ -155,7 +199,8 @@ class MapView:
         path.parent.mkdir(parents=True, exist_ok=True)
         w, h = (float(v) for v in self.field)
         with path.open("wb") as f:
-            np.savez(f, occupied=self.raster.occupied, cell_size=self.raster.cell_size, width=w, height=h)
+            r = self.raster
+            np.savez(f, occupied=r.occupied, clearance=r.clearance, cell_size=r.cell_size, width=w, height=h)
         return path
 
 
@@ -178,6 +223,6 @@ def env_map_view(env: FieldEnv) -> MapView | None:
             "env.map_observation needs a fixed field or generated real fields (env.layout=FILE, paper, KIND:SEED "
             "or env.layout=random with a real-field generator); rectangle fields drawn per robot are not supported"
         )
-    size = spec.cell_size if spec.cell_size is not None else 2.0 * env.step_length
-    raster = field_raster(field, env.robot_radius, size, int(spec.samples))
-    return MapView(spec, raster, (field.width, field.height), env.robot.kind != "holonomic")
+    view = spec.resolved(env.step_length, env.lidar_range)
+    raster = field_raster(field, env.robot_radius, view["cell_size"], int(spec.samples))
+    return MapView(view, raster, (field.width, field.height), env.robot.kind != "holonomic")
