@@ -37,7 +37,7 @@ from rsac_rl.evaluation.checkpoint import atomic_save, read_checkpoint, trained_
 from rsac_rl.models.policy import build_policy
 from rsac_rl.planning import plan_batch
 
-CKPT = Path(__file__).resolve().parent / "results" / "demo_run" / "checkpoints" / "best.pt"
+CKPT = Path(__file__).resolve().parents[1] / "tests" / "data" / "demo_run" / "checkpoints" / "best.pt"
 
 
 def interleaved_median_s(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:

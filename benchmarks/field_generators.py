@@ -36,7 +36,7 @@ from rsac_rl.evaluation.evaluate import evaluate
 from rsac_rl.planning.expert import EnvBoundExpert
 from rsac_rl.safety import SafetyShield, wear
 
-DEMO = Path(__file__).resolve().parent / "results" / "demo_run" / "checkpoints" / "best.pt"
+DEMO = Path(__file__).resolve().parents[1] / "tests" / "data" / "demo_run" / "checkpoints" / "best.pt"
 #: Field seeds per generator: rects on the held-out range of the layout-general training, the others their own.
 SEEDS = {
     "rects": (1_000_000, 1_010_000),

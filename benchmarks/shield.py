@@ -23,7 +23,7 @@ from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint, trained_
 from rsac_rl.evaluation.evaluate import evaluate
 from rsac_rl.safety import SafetyShield
 
-DEMO = Path(__file__).resolve().parent / "results" / "demo_run" / "checkpoints" / "best.pt"
+DEMO = Path(__file__).resolve().parents[1] / "tests" / "data" / "demo_run" / "checkpoints" / "best.pt"
 KEEP = ("success_rate", "collision_rate", "timeout_rate", "stuck_rate", "spl", "optimality_ratio", "mean_path_length")
 
 

@@ -21,7 +21,7 @@ from rsac_rl.evaluation.checkpoint import atomic_save
 from rsac_rl.models.policy import build_policy, policy_meta
 
 pytest.importorskip("onnxruntime")
-DEMO = Path(__file__).resolve().parent.parent / "benchmarks" / "results" / "demo_run" / "checkpoints" / "best.pt"
+DEMO = Path(__file__).resolve().parent / "data" / "demo_run" / "checkpoints" / "best.pt"
 MODEL = {"residual": True, "hidden": 32, "depth": 2}
 
 

@@ -1,5 +1,5 @@
 """The notebooks in ``notebooks/``: committed without outputs, and each runs end to end in its demo mode
-(``sweep_results.ipynb``: the committed real demo sweep ``benchmarks/results/demo_sweep``).
+(``sweep_results.ipynb``: the committed real demo sweep ``tests/data/demo_sweep``).
 
 Every notebook is executed with nbclient in a kernel of *this* interpreter (a kernelspec written to a temp
 dir and put first on ``JUPYTER_PATH``, so a user-level ``python3`` kernel pointing at another Python cannot

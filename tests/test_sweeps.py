@@ -1,4 +1,4 @@
-"""rsac_rl.analysis.sweeps on the committed real demo sweep (``benchmarks/results/demo_sweep``, a tiny
+"""rsac_rl.analysis.sweeps on the committed real demo sweep (``tests/data/demo_sweep``, a tiny
 ``+experiment=ablation`` multirun): its layout and tags, tables with rliable CIs, performance profiles, curve
 endpoints."""
 
@@ -27,7 +27,7 @@ from rsac_rl.analysis.sweeps import (
     run_table,
 )
 
-DEMO = Path(__file__).resolve().parent.parent / "benchmarks" / "results" / "demo_sweep"
+DEMO = Path(__file__).resolve().parent / "data" / "demo_sweep"
 ARMS = {"full": "Full", "no_expert": "w/o Expert Experience", "no_residual": "w/o Residual-like Network"}
 ARMS["no_multistep"] = "w/o Multi-step TD-error"
 

@@ -4,12 +4,12 @@ rliable's stratified-bootstrap 95 % CIs over seeds (the mean, the IQM from
 figure. Loading is :mod:`rsac_rl.analysis.runs`, grouping
 :func:`rsac_rl.analysis.grouping.group_runs`, curve bands :func:`rsac_rl.analysis.report_figures.curve_figure`.
 
-Example (``benchmarks/results/demo_sweep`` is a small real ``+experiment=ablation`` multirun)::
+Example (``tests/data/demo_sweep`` is a small real ``+experiment=ablation`` multirun)::
 
     from rsac_rl.analysis.grouping import group_runs
     from rsac_rl.analysis.runs import find_runs, load_run
     from rsac_rl.analysis.sweeps import curve_endpoints, open_sweep
-    sweep = open_sweep("benchmarks/results/demo_sweep")
+    sweep = open_sweep("tests/data/demo_sweep")
     sections = group_runs([load_run(p) for p in find_runs(sweep)])
     curve_endpoints(sections, "train/episode_reward")  # [{"arm": "Full", "mean": ..., "ci": ...}, ...]
 """

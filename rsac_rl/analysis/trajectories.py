@@ -12,7 +12,7 @@ record it in (:func:`make_env`); it re-exports the rest of the notebook's API fr
 Example::
 
     from rsac_rl.analysis.trajectories import load_subject, make_env, record_episodes, to_rollout, filter_episodes
-    subject = load_subject(None)                      # the committed demo run (benchmarks/results/demo_run)
+    subject = load_subject(None)                      # the committed demo run (tests/data/demo_run)
     env = make_env(subject.env_kwargs, robots=4, start="random", seed=0)
     rec = record_episodes(env, subject.policy, steps=300)          # [4, T]
     crashed = filter_episodes(to_rollout(rec), "collision")        # the episodes that ended in a collision
@@ -82,9 +82,9 @@ __all__ = [
     "trajectory",
 ]
 
-#: The small real run the notebook shows by default (a checkout's ``benchmarks/results/demo_run``: a few
+#: The small real run the notebook shows by default (a checkout's ``tests/data/demo_run``: a few
 #: seconds of ``rsac-train``, see its README.md); not part of a built wheel.
-DEMO_RUN = Path(__file__).resolve().parents[2] / "benchmarks" / "results" / "demo_run"
+DEMO_RUN = Path(__file__).resolve().parents[2] / "tests" / "data" / "demo_run"
 
 
 def default_env_kwargs(**overrides: Any) -> dict[str, Any]:
@@ -156,7 +156,7 @@ def load_subject(run_dir: str | Path | None = None, checkpoint: str = "last.pt")
 
     Raises:
         FileNotFoundError: ``run_dir`` has no ``eval.json`` or no such checkpoint (or, for None, the
-            demo run is not there: an installed wheel has no ``benchmarks/``).
+            demo run is not there: an installed wheel has no ``tests/``).
         ValueError: the checkpoint does not fit the run's env (observation size or action mode).
     """
     from rsac_rl.configs import env_kwargs
