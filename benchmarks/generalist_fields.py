@@ -151,30 +151,37 @@ def merge(parts: list[dict[str, Any]], label: str | None = None) -> dict[str, An
     return out
 
 
-def _cell(c: dict[str, Any], key: str, pct: bool) -> str:
-    """``value`` or, for a seeds summary, ``IQM [lo, hi]``."""
+def _cell(c: dict[str, Any], key: str, pct: bool | None = None) -> str:
+    """``value`` or, for a seeds summary, ``IQM [lo, hi]`` (rates in %, the SPL as a fraction)."""
     v = c[key]
+    pct = key != "spl" if pct is None else pct
     f = (lambda x: f"{100 * x:.1f}") if pct else (lambda x: f"{x:.3f}")  # noqa: E731
     if isinstance(v, list):
         return f"{f(v[0])} [{f(v[1])}, {f(v[2])}]" + (" %" if pct else "")
     return f(v) + (" %" if pct else "")
 
 
-def markdown(data: dict[str, Any]) -> str:
-    """The table of a result JSON: one line per row, success / collisions / stuck / SPL per mode (with several
-    checkpoints: the IQM over them and its 95 % CI)."""
-    table = data.get("summary") or data["rows"]
-    modes = [m for m, _, _ in MODES if m in next(iter(table.values()))]
+def markdown(results: list[dict[str, Any]]) -> str:
+    """The table of result JSONs side by side (one column block per result and mode, headed by its label):
+    one line per row, success / collisions / stuck / SPL (with several checkpoints: the IQM over them and its
+    95 % CI); rows missing from a result are left empty."""
+    tables = [d.get("summary") or d["rows"] for d in results]
+    cols = []
+    for d, table in zip(results, tables, strict=True):
+        modes = [m for m, _, _ in MODES if m in next(iter(table.values()))]
+        cols += [(table, m, f"{d.get('label') or ''} {m}".strip()) for m in modes]
     head = "| field | obstacles | " + " | ".join(
-        f"{m}: success, collisions{', stuck' if m == 'alone' else ''}, SPL" for m in modes
+        f"{name}: success, collisions{', stuck' if m == 'alone' else ''}, SPL" for _, m, name in cols
     )
-    lines = [head + " |", "|---|---|" + "---|" * len(modes)]
-    for name, row in table.items():
+    lines = [head + " |", "|---|---|" + "---|" * len(cols)]
+    names = list(dict.fromkeys(n for t in tables for n in t))
+    for name in names:
         field, motion = name.rsplit("/", 1)
         cells = [field, motion]
-        for m in modes:
+        for table, m, _ in cols:
+            row = table.get(name)
             keys = ["success_rate", "collision_rate"] + (["stuck_rate"] if m == "alone" else [])
-            cells.append(", ".join([_cell(row[m], k, True) for k in keys] + [_cell(row[m], "spl", False)]))
+            cells.append("" if row is None else ", ".join([_cell(row[m], k) for k in keys + ["spl"]]))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -199,7 +206,7 @@ def score_checkpoint(path: Path, args: argparse.Namespace, modes: list[tuple[str
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--markdown", type=Path, help="print the table of this result JSON and stop")
+    parser.add_argument("--markdown", type=Path, nargs="+", help="print the table of these result JSONs and stop")
     parser.add_argument("--checkpoint", type=Path, nargs="+", help="one or more (seeds: the table's IQM over them)")
     parser.add_argument("--pairs", type=int, default=1000, help="random start/target pairs per row")
     parser.add_argument("--fields", type=int, default=20, help="held-out generated fields per kind")
@@ -211,7 +218,7 @@ def main() -> None:
     parser.add_argument("--merge", type=Path, nargs="+", help="join one-checkpoint result JSONs (seeds) and stop")
     args = parser.parse_args()
     if args.markdown:
-        print(markdown(json.loads(args.markdown.read_text())))
+        print(markdown([json.loads(p.read_text()) for p in args.markdown]))
         return
     if args.merge:
         print(json.dumps(merge([json.loads(p.read_text()) for p in args.merge], args.label), indent=1))
