@@ -105,9 +105,9 @@ def rect_world_field(generator: str, seed: int) -> Field:
 def rows(args: argparse.Namespace) -> list[tuple[str, list[Any], list[int]]]:
     """``(name, layouts, pairs per layout)`` of every row."""
     out: list[tuple[str, list[Any], list[int]]] = []
-    if args.rows in ("all", "shipped"):
+    if args.rows in ("all", "shipped", "fields"):
         out += [(f"shipped/{n}", [str(ROOT / "conf" / "fields" / f"{n}.geojson")], [args.pairs]) for n in SHIPPED]
-    if args.rows in ("all", "generated"):
+    if args.rows in ("all", "generated", "fields"):
         per = [args.pairs // args.fields + (i < args.pairs % args.fields) for i in range(args.fields)]
         for kind in KINDS:
             out.append((f"held_out/{kind}", [f"{kind}:{HELD_OUT + i}" for i in range(args.fields)], per))
@@ -137,16 +137,18 @@ def summary(per_seed: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def merge(parts: list[dict[str, Any]], label: str | None = None) -> dict[str, Any]:
-    """One-checkpoint results (the same rows, pairs and seed; one per training seed) as one multi-seed result."""
+    """One-checkpoint results (the same pairs and env seed; one per training seed) as one multi-seed result,
+    over the rows every part has."""
     for p in parts[1:]:
-        if (p["pairs"], p["seed"], list(p["rows"])) != (parts[0]["pairs"], parts[0]["seed"], list(parts[0]["rows"])):
-            raise ValueError("--merge: the results differ in pairs, env seed or rows")
-    out = {k: v for k, v in parts[0].items() if k not in ("rows", "checkpoints", "wall_s", "label")}
+        if (p["pairs"], p["seed"]) != (parts[0]["pairs"], parts[0]["seed"]):
+            raise ValueError("--merge: the results differ in pairs or env seed")
+    common = [n for n in parts[0]["rows"] if all(n in p["rows"] for p in parts)]
+    out = {k: v for k, v in parts[0].items() if k not in ("rows", "checkpoints", "wall_s", "label", "commit")}
     out["label"] = label if label is not None else parts[0].get("label")
     out["checkpoints"] = [c for p in parts for c in p["checkpoints"]]
     out["commits"] = sorted({p["commit"] for p in parts})
     out["wall_s"] = [p["wall_s"] for p in parts]
-    out["seeds"] = [p["rows"] for p in parts]
+    out["seeds"] = [{n: p["rows"][n] for n in common} for p in parts]
     out["summary"] = summary(out["seeds"])
     return out
 
@@ -210,7 +212,7 @@ def main() -> None:
     parser.add_argument("--checkpoint", type=Path, nargs="+", help="one or more (seeds: the table's IQM over them)")
     parser.add_argument("--pairs", type=int, default=1000, help="random start/target pairs per row")
     parser.add_argument("--fields", type=int, default=20, help="held-out generated fields per kind")
-    parser.add_argument("--rows", choices=("all", "shipped", "generated", "rect_world"), default="all")
+    parser.add_argument("--rows", choices=("all", "fields", "shipped", "generated", "rect_world"), default="all")
     parser.add_argument("--dynamic", choices=("both", "static", "moving"), default="both")
     parser.add_argument("--modes", default="alone,shielded,takeover", help="comma-separated: alone,shielded,takeover")
     parser.add_argument("--seed", type=int, default=12, help="env seed: the same pairs for every mode")
