@@ -10,6 +10,7 @@ view's points (:func:`view_offsets`, :func:`ray_directions`) and :data:`TRACE_ST
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ __all__ = ["TRACE_STEPS", "FieldMap", "bilinear", "load_map", "map_view", "ray_d
 TRACE_STEPS = 12
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class FieldMap:
     """A field's occupancy raster (``occupied`` ``[H, W]`` in ``[0, 1]``, cell ``(i, j)`` centred at
     ``((j + 0.5) * cell_size, (i + 0.5) * cell_size)``), its clearance raster (``clearance`` ``[H, W]``: signed,
@@ -33,6 +34,11 @@ class FieldMap:
     cell_size: float
     width: float
     height: float
+
+    @cached_property
+    def free(self) -> np.ndarray:
+        """``1 - occupied``: what the raster view interpolates (zero beyond the raster)."""
+        return (1.0 - self.occupied).astype(np.float32)
 
 
 def load_map(path: str | Path) -> FieldMap:
@@ -69,7 +75,7 @@ def map_view(obs: np.ndarray, field_map: FieldMap, spec: dict, steering: bool) -
     if spec["kind"] == "raster":
         off = view_offsets(int(spec["cells"]), spec["cell_size"])[None]
         off = np.stack([c * off[..., 0] - s * off[..., 1], s * off[..., 0] + c * off[..., 1]], -1)
-        return 1.0 - bilinear(1.0 - field_map.occupied, field_map.cell_size, pos[:, None, :] + off)
+        return 1.0 - bilinear(field_map.free, field_map.cell_size, pos[:, None, :] + off)
     u = ray_directions(int(spec["rays"]))[None]
     u = np.stack([c * u[..., 0] - s * u[..., 1], s * u[..., 0] + c * u[..., 1]], -1)  # [N or 1, R, 2]
     reach = np.float32(spec["reach"])
@@ -83,14 +89,29 @@ def map_view(obs: np.ndarray, field_map: FieldMap, spec: dict, steering: bool) -
 def bilinear(raster: np.ndarray, cell_size: float, pts: np.ndarray) -> np.ndarray:
     """``raster`` ``[H, W]`` (cell ``(i, j)`` centred at ``((j + 0.5), (i + 0.5)) * cell_size``) at the points
     ``[..., 2]``, bilinear between cell centres, 0 beyond it (``grid_sample(align_corners=False)``, zero padding)."""
+    padded = _padded(raster)
+    hp, wp = padded.shape
     size = np.float32(cell_size)
-    h, w = raster.shape
-    u, v = pts[..., 0] / size - 0.5, pts[..., 1] / size - 0.5  # continuous column, row
-    x0, y0 = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+    u, v = pts[..., 0] / size - np.float32(0.5), pts[..., 1] / size - np.float32(0.5)  # continuous column, row
+    x0, y0 = np.floor(u), np.floor(v)
     fx, fy = u - x0, v - y0
-    total = np.zeros(u.shape, dtype=np.float32)
-    for dx, dy, wgt in ((0, 0, (1 - fx) * (1 - fy)), (1, 0, fx * (1 - fy)), (0, 1, (1 - fx) * fy), (1, 1, fx * fy)):
-        xi, yi = x0 + dx, y0 + dy
-        inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-        total += np.where(inside, raster[yi.clip(0, h - 1), xi.clip(0, w - 1)], 0.0) * wgt
-    return total.astype(np.float32)
+    xi = np.clip(x0.astype(np.int64) + _PAD, 0, wp - 2)  # far outside: two padding (zero) columns
+    yi = np.clip(y0.astype(np.int64) + _PAD, 0, hp - 2)
+    flat = padded.ravel()
+    i00 = yi * wp + xi
+    top = flat[i00] * (1 - fx) + flat[i00 + 1] * fx
+    bottom = flat[i00 + wp] * (1 - fx) + flat[i00 + wp + 1] * fx
+    return (top * (1 - fy) + bottom * fy).astype(np.float32)
+
+
+#: Zero cells around a raster for :func:`bilinear` (two: a point far outside reads two of them).
+_PAD = 2
+_PADDED: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _padded(raster: np.ndarray) -> np.ndarray:
+    """``raster`` with :data:`_PAD` zero cells around it (cached per array)."""
+    hit = _PADDED.get(id(raster))
+    if hit is None or hit[0] is not raster:
+        hit = _PADDED[id(raster)] = (raster, np.pad(raster.astype(np.float32), _PAD))
+    return hit[1]
