@@ -79,7 +79,7 @@ GRIDS = $(shell $(EXPERIMENTS) grids)
 # less wall time for a pair of jobs than with two threads each, benchmarks/results/parallel_update_grid_fb792ec.json)
 LAUNCH ?= hydra/launcher=joblib hydra.launcher.n_jobs=2 algo.parallel_update=false
 
-# make paper's before / after RL tables (benchmarks/expert_quality_grid.py -> report/before_after_<grid>.{json,md},
+# make paper's before / after RL tables (rsac-report before-after -> report/before_after_<grid>.{json,md},
 # written before the report, which shows each in its grid's section): the ratio pre-trained and after RL, RL's
 # change, success and collisions, the paired difference from a reference arm; a grid's options: the registry's
 TABLES = $(shell $(EXPERIMENTS) table-args $(1))
@@ -100,9 +100,9 @@ paper: $(STAMP)
 	done
 	mkdir -p report
 	$(foreach g,$(filter $(TABLE_GRIDS),$(GRIDS)),\
-	  $(BIN)/python benchmarks/expert_quality_grid.py multirun/paper/$(g) $(call TABLES,$(g)) \
+	  $(BIN)/rsac-report before-after multirun/paper/$(g) $(call TABLES,$(g)) \
 	    --markdown report/before_after_$(g).md > report/before_after_$(g).json || exit 1;)
-	$(BIN)/python benchmarks/grid_times.py $(addprefix multirun/paper/,$(GRIDS)) > report/grid_times.json.tmp \
+	$(BIN)/rsac-report grid-times $(addprefix multirun/paper/,$(GRIDS)) > report/grid_times.json.tmp \
 	  && mv report/grid_times.json.tmp report/grid_times.json
 	$(BIN)/rsac-report $(addprefix multirun/paper/,$(GRIDS)) --out report
 

@@ -4,7 +4,7 @@ and how its before / after RL table is made. The Makefile, the report and the te
 What stays in the YAML: an experiment's config and its sweep axes (``hydra.sweeper.params``: Hydra reads them
 there, and :func:`sweep_axes` / :func:`jobs` read them back); what lives here: its title, ``make paper``'s run
 order (:data:`PAPER_GRIDS`: a repeated config is copied from the earliest grid that ran it, so the order
-decides which runs are copies) and the options of ``benchmarks/expert_quality_grid.py`` for its table.
+decides which runs are copies) and the options of ``rsac-report before-after`` for its table.
 
 The command line (what the Makefile calls; no torch import, ~0.3 s)::
 
@@ -73,7 +73,7 @@ class Experiment:
         return self.name in PAPER_GRIDS
 
     def table_args(self) -> list[str]:
-        """The options of ``benchmarks/expert_quality_grid.py`` for its table (``[]`` without one)."""
+        """The options of ``rsac-report before-after`` for its table (``[]`` without one)."""
         if not self.table:
             return []
         out: list[str] = []
@@ -180,7 +180,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     grids = sub.add_parser("grids", help="make paper's grids, space-separated, in run order")
     grids.add_argument("--tables", action="store_true", help="only those with a before / after RL table")
-    sub.add_parser("table-args", help="expert_quality_grid.py's options for a grid's table").add_argument("name")
+    sub.add_parser("table-args", help="rsac-report before-after's options for a grid's table").add_argument("name")
     sub.add_parser("list", help="every experiment: name, paper grid or not, title")
     sub.add_parser("jobs", help="one line of overrides per job of an experiment's sweep").add_argument("name")
     args = parser.parse_args(argv)

@@ -1,21 +1,24 @@
-"""``benchmarks/expert_quality_grid.py``: the before / after RL tables README and ``make paper`` quote, on a
-hand-made sweep (two arms, two seeds) whose numbers are checked by hand."""
+"""``rsac-report before-after`` (:mod:`rsac_rl.analysis.before_after`): the before / after RL tables README and
+``make paper`` quote, on a hand-made sweep (two arms, two seeds) whose numbers are checked by hand; and
+``benchmarks/expert_quality_grid.py``, its earlier name, giving the same output."""
 
 from __future__ import annotations
 
 import json
+import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-from fixtures.scripts import BENCHMARKS, load_benchmark
+from fixtures.scripts import load_benchmark
 from omegaconf import OmegaConf
 
-SCRIPT = BENCHMARKS / "expert_quality_grid.py"
+from rsac_rl.analysis import before_after as ba
+from rsac_rl.analysis.runs import load_pretrained_eval
+from rsac_rl.cli.errors import PREFIX
+from rsac_rl.cli.report import main
 
-
-def _module():
-    return load_benchmark(SCRIPT)
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _row(ratio: float | None, success: float, collision: float = 0.0) -> dict:
@@ -62,24 +65,24 @@ def sweep(tmp_path: Path) -> Path:
     return s
 
 
-def test_tables_by_hand(sweep: Path, tmp_path: Path, monkeypatch, capsys):
+@pytest.fixture
+def expert_json(tmp_path: Path) -> Path:
+    """An expert-quality result holding the exact expert's ratio at (500, 500)."""
+    path = tmp_path / "x"
+    path.write_text(json.dumps({"kinds": {"exact": {"summary": {"ratio_500_500": 1.006}}}}))
+    return path
+
+
+def _argv(sweep: Path, expert_json: Path, md: Path) -> list[str]:
+    ref = ["--group", "arm", "--reference", "full"]
+    return [str(sweep), *ref, "--expert-json", str(expert_json), "--markdown", str(md)]
+
+
+def test_tables_by_hand(sweep: Path, expert_json: Path, tmp_path: Path, capsys) -> None:
     md = tmp_path / "t.md"
-    argv = [
-        str(SCRIPT),
-        str(sweep),
-        "--group",
-        "arm",
-        "--reference",
-        "full",
-        "--expert-json",
-        "x",
-        "--markdown",
-        str(md),
-    ]
-    (tmp_path / "x").write_text(json.dumps({"kinds": {"exact": {"summary": {"ratio_500_500": 1.006}}}}))
-    monkeypatch.setattr(sys, "argv", [a if a != "x" else str(tmp_path / "x") for a in argv])
-    _module().main()
+    assert main(["before-after", *_argv(sweep, expert_json, md)]) == 0
     out = json.loads(capsys.readouterr().out)
+    assert (out["benchmark"], out["sweep"], out["group"]) == ("expert_quality_grid", [str(sweep)], "arm")
     full, n1 = out["kinds"]["full"], out["kinds"]["n1"]
     # 2 runs: means (IQM from 5 on); RL's change is paired per run: (+0.01, 0.00) -> +0.005
     assert full["pretrained_ratio"]["point"] == pytest.approx(1.02) and full["after_rl_ratio"][
@@ -99,19 +102,88 @@ def test_tables_by_hand(sweep: Path, tmp_path: Path, monkeypatch, capsys):
     table = md.read_text().splitlines()
     assert len(table) == 4 and table[2].startswith("| full | 2 | 1.006 | 1.020 [")
     assert "1.050 [1.050, 1.050] (1/2)" in table[3] and "+0.030 [+0.030, +0.030]" in table[3]
+    # the library gives the subcommand's table
+    lib = ba.before_after([sweep], "arm", "full", None, expert_json)
+    assert lib == out and ba.markdown(lib, "full") == md.read_text()
 
 
-def test_a_reference_that_is_no_arm_is_an_error(sweep: Path, monkeypatch, capsys):
-    monkeypatch.setattr(sys, "argv", [str(SCRIPT), str(sweep), "--group", "arm", "--reference", "n_step=5"])
-    with pytest.raises(SystemExit):
-        _module().main()
-    assert "none of the groups ['full', 'n1']" in capsys.readouterr().err
+def test_the_benchmark_script_is_the_subcommand(sweep: Path, expert_json: Path, tmp_path: Path, monkeypatch, capsys):
+    """``benchmarks/expert_quality_grid.py ARGS`` (the commands of benchmarks/results/) writes what
+    ``rsac-report before-after ARGS`` writes, byte for byte."""
+    assert main(["before-after", *_argv(sweep, expert_json, tmp_path / "a.md")]) == 0
+    by_subcommand = capsys.readouterr().out
+    monkeypatch.setattr(sys, "argv", ["expert_quality_grid.py", *_argv(sweep, expert_json, tmp_path / "b.md")])
+    with pytest.raises(SystemExit) as e:
+        load_benchmark("expert_quality_grid").main()
+    assert e.value.code == 0 and capsys.readouterr().out == by_subcommand
+    assert (tmp_path / "a.md").read_bytes() == (tmp_path / "b.md").read_bytes()
+
+
+def test_a_reference_that_is_no_arm_is_an_error(sweep: Path, capsys) -> None:
+    assert main(["before-after", str(sweep), "--group", "arm", "--reference", "n_step=5"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "none of the groups ['full', 'n1']" in captured.err
+    assert captured.err.startswith(PREFIX + "rsac-report before-after: ") and captured.err.count("\n") == 1
+    with pytest.raises(ValueError, match=r"none of the groups \['full', 'n1'\]"):
+        ba.before_after([sweep], "arm", "n_step=5")
+
+
+def test_no_runs_or_no_dir_is_one_error_line(tmp_path: Path, capsys) -> None:
+    (tmp_path / "empty" / "0").mkdir(parents=True)
+    assert main(["before-after", str(tmp_path / "empty")]) == 2
+    assert "no run with an eval.json one level below" in capsys.readouterr().err
+    assert main(["before-after", str(tmp_path / "missing")]) == 2
+    assert "missing: no such directory" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:  # argparse's choices: exits, as plain rsac-report's bad options do
+        main(["before-after", str(tmp_path / "empty"), "--group", "seed"])
+    assert e.value.code == 2
+    assert capsys.readouterr().err.startswith(PREFIX + "rsac-report before-after: argument --group")
+
+
+def test_bad_arguments_answer_before_torch_loads(tmp_path: Path) -> None:
+    code = (
+        "import sys; from rsac_rl.cli.report import main; "
+        "r = main(sys.argv[1:]); print('torch' in sys.modules); sys.exit(r)"
+    )
+    p = subprocess.run(
+        [sys.executable, "-c", code, "before-after", str(tmp_path / "missing")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert p.returncode == 2 and p.stdout.strip() == "False", p.stderr[-2000:]
+    assert p.stderr.startswith(PREFIX) and "no such directory" in p.stderr
+
+
+def test_runs_one_level_below_in_path_order(tmp_path: Path) -> None:
+    """The table's runs: each sweep's job dirs (not deeper run dirs), pooled in path order (``10/`` before
+    ``2/``: the order the bootstrap saw the seeds in when the tables of benchmarks/results/ were made)."""
+    row = {"500,500": _row(1.0, 1.0)}
+    for name in ("2", "10", "0"):
+        _run(tmp_path / "s", name, "full", int(name), row, row)
+    _run(tmp_path / "t", "1", "full", 1, row, row)
+    _run(tmp_path / "s" / "0", "nested", "full", 99, row, row)  # a run dir inside a job: not a job of the sweep
+    dirs = ba.sweep_run_dirs([tmp_path / "t", tmp_path / "s"])
+    assert [(p.parent.name, p.name) for p in dirs] == [("s", "0"), ("s", "10"), ("s", "2"), ("t", "1")]
+    runs, _ = ba.load_groups([tmp_path / "s"], "arm", None)
+    assert [r["seed"] for r in runs["full"]] == [0, 10, 2]
 
 
 def test_cells_round_once() -> None:
     """A table cell rounds the estimate once, to 3 decimals: -0.00147 prints -0.001 (rounding to 4 decimals
     first gave -0.0015 and then -0.002, as it did in README's n-step row)."""
-    grid = _module()
-    cell = grid.ci([-0.00147, -0.00147, -0.00147])
+    cell = ba.ci([-0.00147, -0.00147, -0.00147])
     assert cell["point"] == pytest.approx(-0.00147)
-    assert grid._cell(cell, signed=True) == "-0.001 [-0.001, -0.001]"
+    assert ba.cell(cell, signed=True) == "-0.001 [-0.001, -0.001]"
+
+
+def test_a_run_without_a_pretrained_evaluation_has_none_before(sweep: Path, expert_json: Path) -> None:
+    """``eval_pretrained.json`` is read by :func:`rsac_rl.analysis.runs.load_pretrained_eval` (None without one):
+    such a run's pre-trained figures are None, and the CIs before RL count the other runs only."""
+    assert load_pretrained_eval(sweep / "0") is not None
+    (sweep / "0" / "eval_pretrained.json").unlink()
+    assert load_pretrained_eval(sweep / "0") is None
+    full = ba.before_after([sweep], "arm", row="600,600", expert_json=expert_json)["kinds"]["full"]
+    assert full["per_seed"]["pretrained"] == [None, 1.1] and full["pretrained_success"] == [None, 0.0]
+    assert full["pretrained_ratio"]["point"] == pytest.approx(1.1) and full["rl_change"]["point"] == pytest.approx(0.1)

@@ -169,17 +169,26 @@ GROUP_KEYS = {"env", "model", "algo", "collector", "expert", "eval", "logger"}
 
 
 # ------------------------------------------------------------------------------------------------ CLIs
-def cli_help(name: str) -> str:
-    """``rsac-<name> --help`` (run in a fresh process, as a user would)."""
+def cli_help(name: str, *subcommand: str) -> str:
+    """``rsac-<name> [subcommand] --help`` (run in a fresh process, as a user would)."""
     code = f"import sys; sys.argv[0] = 'rsac-{name}'; from rsac_rl.cli.{name} import main; main()"
     out = subprocess.run(
-        [sys.executable, "-c", code, "--help"], capture_output=True, text=True, cwd=ROOT, timeout=120, check=True
+        [sys.executable, "-c", code, *subcommand, "--help"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+        check=True,
     )
     return out.stdout.rstrip()
 
 
 def cli_reference() -> str:
-    """The CLI reference page: every console script's ``--help``."""
+    """The CLI reference page: every console script's ``--help``, and each subcommand's (``rsac-report
+    before-after``: :data:`rsac_rl.cli.report.SUBCOMMANDS`)."""
+    from rsac_rl.cli.report import SUBCOMMANDS as REPORT_SUBCOMMANDS
+
+    subcommands = {"report": tuple(REPORT_SUBCOMMANDS)}
     lines = [
         "# CLI reference",
         "",
@@ -191,6 +200,9 @@ def cli_reference() -> str:
     ]
     for name in CLIS:
         lines += [f"## `rsac-{name}`", "", "```text", f"$ rsac-{name} --help", cli_help(name), "```", ""]
+        for sub in subcommands.get(name, ()):
+            title = f"rsac-{name} {sub}"
+            lines += [f"### `{title}`", "", "```text", f"$ {title} --help", cli_help(name, sub), "```", ""]
     return "\n".join(lines)
 
 
@@ -215,7 +227,7 @@ def results_page() -> str:
         "# Results: the latest `make paper`",
         "",
         f"Generated at build time from `{PAPER_DIR}/report.json` (`rsac-report` over the ten grids) and",
-        f"`{PAPER_DIR}/before_after_<grid>.json` (`benchmarks/expert_quality_grid.py`). IQM over seeds with 95 %",
+        f"`{PAPER_DIR}/before_after_<grid>.json` (`rsac-report before-after`). IQM over seeds with 95 %",
         "stratified-bootstrap confidence intervals (rliable); the mean where fewer than 5 runs count. The whole",
         "command: `make paper` (5 seeds, 230 runs, ~4 h on 2 cores); one grid:",
         "",
@@ -263,13 +275,13 @@ def results_page() -> str:
 
 
 def _before_after(path: Path, grid: str) -> list[str]:
-    """The before / after RL table of one grid (``expert_quality_grid.py``'s JSON), or nothing."""
+    """The before / after RL table of one grid (``rsac-report before-after``'s JSON), or nothing."""
     if not path.is_file():
         return []
     data = json.loads(path.read_text())
     out = [
-        f"Before / after RL: `python benchmarks/expert_quality_grid.py multirun/paper/{grid} ARGS` with make paper's"
-        f" arguments (`TABLES_{grid}` in the Makefile), from `{path.relative_to(ROOT)}`:",
+        f"Before / after RL: `rsac-report before-after multirun/paper/{grid} ARGS` with make paper's"
+        f" arguments (`python -m rsac_rl.experiments table-args {grid}`), from `{path.relative_to(ROOT)}`:",
         "",
         "| arm | target | ratio pre-trained | ratio after RL | RL's change | success after RL | collisions after RL |",
         "|---|---|---|---|---|---|---|",
@@ -296,7 +308,8 @@ API = {
     "evaluation": "one rollout loop, metrics, evaluate -> eval.json, checkpoint loading",
     "safety": "the safety shield and stuck-robot recovery",
     "deploy": "export to ONNX / torch.export and the numpy + onnxruntime runtime",
-    "analysis": "run loading, statistics, grouping, tables, figures, the report, trajectories",
+    "analysis": "run loading, statistics, grouping, tables, figures, the report, trajectories, before / after RL "
+    "tables, grid times",
     "cli": "the console scripts' mains",
 }
 TOP_MODULES = ("configs", "config_checks", "compose", "experiments", "paper", "progress", "threads", "torchrl_compat")

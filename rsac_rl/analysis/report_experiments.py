@@ -58,7 +58,7 @@ def _inlined(body: list[str], sub: str) -> list[str]:
 
 def _grid_times(out_dir: Path, dirs: Sequence[str | Path]) -> dict[str, str]:
     """Per grid, ``"<wall_min> min"`` (with its copies' count) from ``out_dir/grid_times.json`` (``make paper``
-    writes it with ``benchmarks/grid_times.py``), for the grids whose ``dir`` is one of the reported ``dirs``;
+    writes it with ``rsac-report grid-times``), for the grids whose ``dir`` is one of the reported ``dirs``;
     empty without a readable file (a stale or broken one is ignored, not trusted)."""
     try:
         grids = json.loads((out_dir / "grid_times.json").read_text()).get("grids", {})
@@ -89,7 +89,7 @@ def write_index(
         f"{n_runs} run(s) in {len(parts)} experiment(s) from " + ", ".join(f"`{d}`" for d in dirs) + ".",
         "Each experiment's own report (with its list of runs) is in its sub-directory. A",
         "`before_after_<experiment>.md` beside this file (`make paper` writes them with",
-        "`benchmarks/expert_quality_grid.py`) is shown at the end of its experiment's section: per arm the ratio",
+        "`rsac-report before-after`) is shown at the end of its experiment's section: per arm the ratio",
         "pre-trained and after RL, RL's change, success and collisions, the paired difference from the grid's",
         "reference arm.",
     ]
@@ -97,7 +97,7 @@ def write_index(
     if times:
         lines += [
             "",
-            "**Wall time**: from `grid_times.json` beside this file (`benchmarks/grid_times.py`: the first run's start",
+            "**Wall time**: from `grid_times.json` beside this file (`rsac-report grid-times`: the first run's start",
             "to the last run's end; a copied run takes none; a re-run grid counts from its last start, and runs that",
             "had finished before are left out).",
         ]

@@ -10,6 +10,8 @@ A *run dir* is any directory holding an ``eval.json``; a Hydra multirun dir (``m
   per-target rows (``success_rate``, ``mean_steps``, ``mean_path_length``, ``optimal_path_length``, ...).
 - ``curves.json``: ``{metric: [[step, value], ...]}`` (``train/episode_reward``, ``train/td_error``, ...).
 - ``rollouts.pt``: ``{target_key: dict of tensors}`` of the evaluated episodes (see :func:`load_rollouts`).
+- ``eval_pretrained.json`` (with ``eval.pretrained=true``): ``eval.json``'s evaluation of the policy before RL
+  (see :func:`load_pretrained_eval`).
 
 Example::
 
@@ -34,11 +36,23 @@ from tensordict import TensorDict
 
 log = logging.getLogger(__name__)
 
-__all__ = ["REWARD_METRIC", "TD_METRIC", "Run", "find_runs", "load_curves", "load_rollouts", "load_run"]
+__all__ = [
+    "PRETRAINED_EVAL",
+    "REWARD_METRIC",
+    "TD_METRIC",
+    "Run",
+    "find_runs",
+    "load_curves",
+    "load_pretrained_eval",
+    "load_rollouts",
+    "load_run",
+]
 
 #: The ``curves.json`` metrics of the report's training-curve figures.
 REWARD_METRIC = "train/episode_reward"
 TD_METRIC = "train/td_error"
+#: The file of a run dir with the evaluation of its policy before RL (``eval.pretrained=true``).
+PRETRAINED_EVAL = "eval_pretrained.json"
 
 
 @dataclass
@@ -212,3 +226,19 @@ def load_run(path: str | Path, rollouts: bool = True) -> Run:
         except Exception as e:  # a corrupt file must not hide the run's table row
             log.warning("cannot read %s: %s", p / "rollouts.pt", e)
     return Run(path=p, config=cfg, eval=ev, curves=load_curves(p), rollouts=ro, overrides=overrides)
+
+
+def load_pretrained_eval(path: str | Path) -> dict[str, Any] | None:
+    """A run dir's ``eval_pretrained.json`` (``eval.json``'s evaluation of the policy before RL, written with
+    ``eval.pretrained=true``), or None where the run has none (no such option, or no pre-training).
+
+    Raises:
+        ValueError: the file is not valid JSON.
+    """
+    p = Path(path).expanduser() / PRETRAINED_EVAL
+    if not p.is_file():
+        return None
+    try:
+        return json.loads(p.read_text())
+    except ValueError as e:
+        raise ValueError(f"{p}: invalid JSON ({e})") from e
