@@ -48,10 +48,12 @@ noise:                   # sensor and actuation noise (rsac_rl/envs/noise.py); G
   latency_steps: 0       # the action executes this many steps late (continuous actions)
   randomize: false       # domain randomisation: each episode draws each level uniformly in [0, level]
 map_observation:         # the field's static map in the observation (rsac_rl/envs/map_view.py)
-  kind: none             # none | raster: a cells x cells occupancy view around the robot (read from the known map)
-  cells: 16              # the view is cells x cells points (cells^2 more observation values)
-  cell_size: null        # spacing of the view's points and of the raster (field units; null: 2 step lengths)
+  kind: none             # none | raster (cells x cells occupancies around the robot) | rays (clear ranges to the robot-grown map)
+  cells: 16              # raster: the view is cells x cells points (cells^2 more observation values)
+  cell_size: null        # the raster's cells (field units; null: raster 2 step lengths, rays half a step)
   samples: 3             # raster sub-points per cell side (a cell's occupancy: the fraction not free)
+  rays: 32               # rays: how many directions (that many more observation values)
+  reach: null            # rays: how far they look (field units; null: twice lidar_range)
 reward:                  # Section 3.3 magnitudes (see rsac_rl/envs/field_env.py)
   progress: 1.0          # x (previous distance - distance) / step_length
   closer: 0.0            # added when the robot got closer than at the previous step
