@@ -7,7 +7,8 @@ The whole step is one pure function of (state, action), :func:`rsac_rl.envs.step
 one graph with ``compile=True``); its rules are in :mod:`rsac_rl.envs.physics`, the reward in
 :mod:`rsac_rl.envs.reward` and the sampling of random starts, targets and fields in
 :mod:`rsac_rl.envs.sampling`. This module holds the env around them: specs, input validation, the state
-dict, resets by mask and cheap output TensorDicts.
+dict and cheap output TensorDicts; resets by mask and TorchRL's ``maybe_reset`` / ``step_and_maybe_reset``
+are :class:`~rsac_rl.envs.resets.MaskedResets`'s (a mixin).
 """
 
 from __future__ import annotations
@@ -31,21 +32,20 @@ from rsac_rl.envs.episodes import EpisodePool, draw_episodes
 from rsac_rl.envs.geometry import inflate, points_in_boxes, ray_table
 from rsac_rl.envs.layouts import Layout, RandomLayoutSpec, as_point, draws_generated_fields, load_layout
 from rsac_rl.envs.map_view import MapSpec, MapView, env_map_view
-from rsac_rl.envs.physics import _clean_unit, _Geometry, check_action, check_num_envs, observation
+from rsac_rl.envs.physics import _clean_unit, _Geometry, check_action, check_num_envs
 from rsac_rl.envs.polygon_env import check_poly_point, check_step_free, polygon_parts
+from rsac_rl.envs.resets import MaskedResets
 from rsac_rl.envs.reward import RewardConfig
 from rsac_rl.envs.robot_state import RobotState
 from rsac_rl.envs.sampling import LayoutCache
 from rsac_rl.envs.specs import field_specs
-from rsac_rl.envs.step import COMPILE_OPTIONS, STATE_KEYS, StepConfig, StepTables, env_step, public_keys
+from rsac_rl.envs.step import COMPILE_OPTIONS, StepConfig, StepTables, env_step, public_keys
 from rsac_rl.threads import configure_torch_threads
 
 log = logging.getLogger(__name__)
 ACTION_MODES = ("continuous", "discrete")
 #: New episodes are drawn at least this many at a time (:class:`~rsac_rl.envs.episodes.EpisodePool`).
 _POOL_MIN = 64
-#: The keys a reset writes (the public state, the observation and the done flags).
-_RESET_KEYS = (*STATE_KEYS[:-2], "observation", "done", "terminated", "truncated")
 
 
 class _FieldEnvMeta(type(EnvBase)):  # type: ignore[misc]
@@ -67,7 +67,7 @@ class _FieldEnvMeta(type(EnvBase)):  # type: ignore[misc]
         return env
 
 
-class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
+class FieldEnv(MaskedResets, EnvBase, metaclass=_FieldEnvMeta):
     """``N`` robots in fields with obstacles, static or moving: rectangles (the paper) or real fields.
 
     Args:
@@ -311,83 +311,9 @@ class FieldEnv(EnvBase, metaclass=_FieldEnvMeta):
                 k = int(inside.nonzero()[0])
                 raise ValueError(f"{name}={list(pt)} lies inside obstacle {k} {list(self.layout.obstacles[k])}")
 
-    def _reset_rows(self, idx: torch.Tensor) -> torch.Tensor:
-        """Start new episodes for the robots ``idx`` ``[M]`` (a new state dict; the old one is untouched);
-        returns their first observations ``[M, 5 + 2R]``."""
-        rows = self._pool.take(idx.numel())
-        written = {*rows, "path_length", "steps", "success", "collision", "out_of_field"}
-        # copy-on-write: earlier outputs share the old tensors
-        s = {k: v.clone() if k in written else v for k, v in self._s.items()}
-        for k, v in rows.items():
-            if k != "observation":
-                s[k][idx] = v
-        s["path_length"][idx] = 0.0
-        s["steps"][idx] = 0
-        for k in ("success", "collision", "out_of_field"):
-            s[k][idx] = False
-        self._s = s
-        if not self.robot.active:
-            return self._with_map(rows["observation"])
-        obs = self.robot.reset_rows(self, s, idx)
-        self._obs = self._obs.clone()
-        self._obs[idx] = obs
-        return self._with_map(obs)
-
     def _with_map(self, obs: torch.Tensor) -> torch.Tensor:
         """``obs`` with the map view appended (``env.map_observation``; unchanged without)."""
         return obs if self.map_view is None else self.map_view(obs)
-
-    def _reset_outputs(self) -> dict[str, torch.Tensor]:
-        """The reset outputs of every robot (the public state, its observation and False done flags)."""
-        s = self._s
-        out = {k: s[k] for k in self._public}
-        if self.robot.active:
-            out["observation"] = self._obs
-        else:
-            out["observation"] = observation(
-                s["position"], s["target"], s["lidar"], s["lidar"], self._field, self._geom
-            )
-        out["observation"] = self._with_map(out["observation"])
-        false = torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device)
-        out["done"], out["terminated"], out["truncated"] = false, false.clone(), false.clone()
-        return out
-
-    def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """TorchRL's ``maybe_reset`` (reset the robots whose ``done`` is set), same result, cheaper: only the
-        finished rows are rebuilt, instead of a reset of every output and a masked ``where`` over all keys."""
-        done = compat.td_get_str(tensordict, "done") if compat.env_simple_done(self) else None
-        if done is not None and not bool(done.any()):
-            return tensordict
-        if done is None or any(k not in tensordict.keys() for k in _RESET_KEYS):
-            return super().maybe_reset(tensordict)
-        idx = done.reshape(self.num_envs).nonzero().squeeze(-1)
-        obs = compat.td_get_str(tensordict, "observation").clone()
-        obs[idx] = self._reset_rows(idx)
-        s = self._s  # once: a generated-fields env joins its slots' states to give it
-        new = {k: s[k] for k in self._public} | {"observation": obs}
-        new |= {k: torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device) for k in _RESET_KEYS[-3:]}
-        for k, v in new.items():
-            compat.td_set_str_unchecked(tensordict, k, v)
-        return tensordict
-
-    def step_and_maybe_reset(self, tensordict: TensorDictBase) -> tuple[TensorDictBase, TensorDictBase]:
-        """TorchRL's ``step_and_maybe_reset``, the same TensorDicts with less machinery around the step: its
-        ``step`` checks and completes outputs this env always gives whole (reward shape, done keys), so in the
-        plain case (no partial ``_step``, no preset ``"next"``, no hooks, no type checks, no TorchRL-compiled
-        step) the step's outputs go straight under ``"next"``; anything else takes TorchRL's path."""
-        plain = (
-            tensordict.batch_size == self.batch_size
-            and tensordict.device == self.device
-            and not self.run_type_checks
-            and not compat.env_has_post_step_hooks(self)
-            and not compat.env_takes_special_step_path(self)
-            and "_step" not in tensordict.keys()
-            and "next" not in tensordict.keys()
-        )
-        if not plain:
-            return super().step_and_maybe_reset(tensordict)
-        tensordict.set("next", self._step(tensordict))
-        return tensordict, self.maybe_reset(compat.env_step_mdp(self, tensordict))
 
     def _advance(self, action: torch.Tensor, checked: bool = False) -> dict[str, torch.Tensor]:
         """Validate ``action`` (unless the caller has: ``checked``), step every robot and return the public
