@@ -31,6 +31,15 @@ def run_cli(script: str, run_dir: Path, *overrides: str, cwd: Path | None = None
     return run_in_process(script, [*overrides, f"hydra.run.dir={run_dir}"], cwd=cwd)
 
 
+def export_onnx(checkpoint: Path, out: Path) -> None:
+    """``rsac-export checkpoint=... format=onnx out=...`` as a process of this venv; it must succeed."""
+    p = sp.run(
+        [str(BIN / "rsac-export"), f"checkpoint={checkpoint}", "format=onnx", f"out={out}"],
+        env=ENV, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr[-2000:]
+
+
 def score_checkpoint(checkpoint: Path, out_dir: Path, *overrides: str) -> dict:
     """``rsac-eval checkpoint=...`` with ``overrides`` into ``out_dir``; it must succeed. Returns its eval.json."""
     p = run_cli("rsac-eval", out_dir, f"checkpoint={checkpoint}", *overrides)

@@ -6,6 +6,7 @@ import math
 
 import pytest
 import torch
+from fixtures.batches import random_transitions
 from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical
 
@@ -18,20 +19,7 @@ DISC = Categorical(N_ACT)
 
 
 def _sample(discrete: bool, batch: int = B) -> TensorDict:
-    g = torch.Generator().manual_seed(1)
-    action = torch.randint(0, N_ACT, (batch,), generator=g) if discrete else torch.rand(batch, 2, generator=g) * 2 - 1
-    term = torch.rand(batch, 1, generator=g) < 0.2
-    return TensorDict(
-        {
-            "observation": torch.randn(batch, OBS, generator=g),
-            "action": action,
-            ("next", "observation"): torch.randn(batch, OBS, generator=g),
-            ("next", "reward"): torch.randn(batch, 1, generator=g),
-            ("next", "done"): term.clone(),
-            ("next", "terminated"): term,
-        },
-        batch_size=[batch],
-    )
+    return random_transitions(batch, OBS, torch.Generator().manual_seed(1), discrete, N_ACT, term_prob=0.2)
 
 
 def _build(discrete: bool, residual: bool = True, **kw):

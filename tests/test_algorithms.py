@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+from fixtures.batches import random_actions, random_transitions
 from fixtures.budgets import tiny_overrides
 from hydra import compose, initialize_config_dir
 
@@ -255,31 +256,13 @@ def _torchrl_reference(discrete: bool):
 
 
 def _sac_batch(i: int, batch: int, obs: int, training: bool, discrete: bool):
-    from tensordict import TensorDict
-
     g = torch.Generator().manual_seed(1000 + i)
-    term = torch.rand(batch, 1, generator=g) < 0.2
-    act = (
-        (lambda: torch.randint(0, 5, (batch,), generator=g))
-        if discrete
-        else (lambda: torch.rand(batch, 2, generator=g) * 2 - 1)
-    )  # noqa: E731
-    td = TensorDict(
-        {
-            "observation": torch.randn(batch, obs, generator=g),
-            "action": act(),
-            ("next", "observation"): torch.randn(batch, obs, generator=g),
-            ("next", "reward"): torch.randn(batch, 1, generator=g),
-            ("next", "done"): term.clone(),
-            ("next", "terminated"): term,
-        },
-        batch_size=[batch],
-    )
+    td = random_transitions(batch, obs, g, discrete, num_actions=5)
     if training:  # what a training batch carries: IS weights, n-step counts, expert rows and their labels
         td["priority_weight"] = torch.rand(batch, generator=g) + 0.5
         td["steps_to_next_obs"] = torch.randint(1, 6, (batch, 1), generator=g)
         td["is_expert"] = td["bc_label"] = torch.rand(batch, generator=g) < 0.5
-        td["expert_action"] = act()
+        td["expert_action"] = random_actions(batch, discrete, 5, g)
     return td
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from smoke import BIN, ENV
+from smoke import ENV, export_onnx
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -49,11 +49,7 @@ CASES = [("demo", None), ("rsac", "discrete"), ("dqn", "discrete"), ("d3qn", "di
 def test_exported_onnx_equals_the_torchrl_actor_without_torchrl(tmp_path, algo, action):
     ckpt = DEMO if algo == "demo" else _checkpoint(tmp_path, algo, action)
     out = tmp_path / "policy.onnx"
-    p = subprocess.run(
-        [str(BIN / "rsac-export"), f"checkpoint={ckpt}", "format=onnx", f"out={out}"],
-        env=ENV, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert p.returncode == 0, p.stderr[-2000:]
+    export_onnx(ckpt, out)
     obs = (np.random.default_rng(0).random((1000, 37), dtype=np.float32) * 2 - 1).astype(np.float32)
     np.save(tmp_path / "obs.npy", obs)
     code = (

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from smoke import BIN, ENV, run_cli, tiny
+from smoke import ENV, export_onnx, run_cli, tiny
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -132,11 +132,7 @@ def test_exported_steering_policy_equals_the_torchrl_actor_without_torch(trained
     ``commands(actor(env observation), velocity)``."""
     kind, ckpt = trained
     out = tmp_path / "policy.onnx"
-    p = subprocess.run(
-        [str(BIN / "rsac-export"), f"checkpoint={ckpt}", "format=onnx", f"out={out}"],
-        env=ENV, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert p.returncode == 0, p.stderr[-2000:]
+    export_onnx(ckpt, out)
     s = _env_states(ROBOTS[kind], steps=8)
     obs = (np.random.default_rng(0).random((1000, 41), dtype=np.float32) * 2 - 1).astype(np.float32)
     np.savez(tmp_path / "in.npz", obs=obs, **{k: s[k] for k in s if k != "observation"})

@@ -11,7 +11,7 @@ import json
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
+from fixtures.configs import compose_config
 from hydra.errors import ConfigCompositionException
 from smoke import score_checkpoint
 from tensordict import TensorDict
@@ -31,7 +31,7 @@ from rsac_rl.algorithms import (
     q_margin_loss,
 )
 from rsac_rl.config_checks import validate
-from rsac_rl.configs import ConfigError, conf_dir
+from rsac_rl.configs import ConfigError
 from rsac_rl.data.replay import make_replay_buffer
 from rsac_rl.models import make_qnet
 from rsac_rl.models.policy import build_policy, policy_meta
@@ -246,21 +246,16 @@ def test_checkpoint_meta_rebuilds_q_actor_and_stays_compatible() -> None:
         build_policy({**old, "action": "continuous", "algo": "dqn"})
 
 
-def _compose(*overrides: str):
-    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        return compose("config", overrides=list(overrides))
-
-
 def test_algo_configs_compose_and_validate() -> None:
     for algo, double, dueling in (("dqn", False, False), ("d3qn", True, True)):
-        cfg = _compose(f"algo={algo}")
+        cfg = compose_config(f"algo={algo}")
         validate(cfg)
         assert cfg.env.action == "discrete" and cfg.model.residual is False
         assert (cfg.algo.name, cfg.algo.double, cfg.algo.dueling) == (algo, double, dueling)
         assert cfg.algo.expert_pretrain is False and cfg.algo.expert_ratio == 0.0
-    cfg = _compose("algo=d3qn", "env=dynamic")
+    cfg = compose_config("algo=d3qn", "env=dynamic")
     assert cfg.env.dynamic and cfg.env.action == "discrete"
-    cfg = _compose("algo=rsac")
+    cfg = compose_config("algo=rsac")
     assert cfg.env.action == "continuous" and cfg.model.residual is True
     for bad, key in (
         (["algo.eps_init=1.5"], "algo.eps_init"),
@@ -273,11 +268,11 @@ def test_algo_configs_compose_and_validate() -> None:
         (["algo.name=ppo"], "algo.name"),
     ):
         with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
-            validate(_compose("algo=dqn", *bad))
+            validate(compose_config("algo=dqn", *bad))
     # wrong types and keys of another algorithm fail when Hydra composes the typed config
     for bad in (["algo.double=maybe"], ["algo.bc_weight=0.4"], ["algo.eps_init=high"]):
         with pytest.raises(ConfigCompositionException):
-            _compose("algo=dqn", *bad)
+            compose_config("algo=dqn", *bad)
 
 
 @pytest.mark.parametrize(

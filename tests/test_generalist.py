@@ -8,22 +8,17 @@ from pathlib import Path
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
+from fixtures.configs import compose_config
 from smoke import run_cli, score_checkpoint, tiny
 
 from rsac_rl.config_checks import validate
-from rsac_rl.configs import ConfigError, conf_dir, env_kwargs, eval_env_config
+from rsac_rl.configs import ConfigError, env_kwargs, eval_env_config
 from rsac_rl.data.expert_dataset import collect_expert_data
 from rsac_rl.envs import FieldEnv
 from rsac_rl.envs.layouts import random_layout
 from rsac_rl.evaluation.env_record import eval_env_record, layout_seed_overlap
 
 LAYOUT = Path(__file__).parent / "data" / "simple_field.yaml"
-
-
-def _compose(*overrides: str):
-    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        return compose("config", overrides=list(overrides))
 
 
 def _drawn_seeds(kw: dict, resets: int = 20, n: int = 64) -> set[int]:
@@ -36,7 +31,7 @@ def _drawn_seeds(kw: dict, resets: int = 20, n: int = 64) -> set[int]:
 
 
 def test_generalist_layouts_trains_and_evaluates_on_disjoint_fields() -> None:
-    cfg = _compose("+experiment=generalist_layouts")
+    cfg = compose_config("+experiment=generalist_layouts")
     validate(cfg)
     train, ev = cfg.env, eval_env_config(cfg)
     assert train.layout == ev.layout == "random"
@@ -56,15 +51,15 @@ def test_generalist_layouts_trains_and_evaluates_on_disjoint_fields() -> None:
 
 
 def test_overlap_is_reported_and_eval_env_is_validated() -> None:
-    cfg = _compose("env.layout=random", "+eval.env.layout_seeds=[5000,20000]")
+    cfg = compose_config("env.layout=random", "+eval.env.layout_seeds=[5000,20000]")
     assert layout_seed_overlap(cfg.env, eval_env_config(cfg)) == (5000, 10000)
     assert eval_env_record(cfg, cfg.env)["layouts"]["overlap"] == [5000, 10000]
     assert eval_env_record(cfg, None) == {"eval_env": {"layout_seeds": [5000, 20000]}}  # e.g. the expert
-    assert layout_seed_overlap(cfg.env, _compose().env) is None  # the paper map is not a random field
+    assert layout_seed_overlap(cfg.env, compose_config().env) is None  # the paper map is not a random field
     with pytest.raises(ConfigError, match="eval.env.colour"):
-        validate(_compose("+eval.env.colour=red"))
+        validate(compose_config("+eval.env.colour=red"))
     with pytest.raises(ConfigError, match="eval.env.goal_radius"):
-        validate(_compose("+eval.env.goal_radius=-1"))
+        validate(compose_config("+eval.env.goal_radius=-1"))
 
 
 def test_dagger_rollout_executes_the_learner_and_labels_with_the_expert() -> None:

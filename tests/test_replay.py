@@ -176,6 +176,16 @@ def test_one_step_buffer_and_memmap(tmp_path) -> None:
     assert len(rb2) == 8
 
 
+def _id_stream(steps: int) -> dict:
+    """``[N, steps]`` transitions whose observation is the row's id (``0 .. N * steps - 1``), next observation
+    id + 0.5, zero actions and rewards, no episode end."""
+    obs = torch.arange(N * steps, dtype=torch.float32).view(N, steps, 1)
+    data = {"observation": obs, "action": torch.zeros(N, steps, 2), ("next", "observation"): obs + 0.5}
+    data |= {("next", k): torch.zeros(N, steps, 1, dtype=torch.bool) for k in ("done", "terminated", "truncated")}
+    data[("next", "reward")] = torch.zeros(N, steps, 1)
+    return data
+
+
 def test_prioritized_sampling_follows_priorities() -> None:
     torch.manual_seed(0)
     rb = make_replay_buffer(200, 64, n_step=1, prioritized=True, alpha=0.7, beta=0.5, num_envs=N)
@@ -220,10 +230,7 @@ def test_mixed_batches_shapes_and_priorities() -> None:
     online = make_replay_buffer(400, 8, n_step=1, prioritized=True, alpha=1.0, beta=1.0, num_envs=N)
     demos = make_replay_buffer(400, 8, n_step=1, num_envs=N)
     steps = 50
-    obs = torch.arange(N * steps, dtype=torch.float32).view(N, steps, 1)
-    data = {"observation": obs, "action": torch.zeros(N, steps, 2), ("next", "observation"): obs + 0.5}
-    data |= {("next", k): torch.zeros(N, steps, 1, dtype=torch.bool) for k in ("done", "terminated", "truncated")}
-    data[("next", "reward")] = torch.zeros(N, steps, 1)
+    data = _id_stream(steps)
     online.extend(TensorDict(data, batch_size=[N, steps]))
     demos.extend(TensorDict({**data, "expert_action": torch.ones(N, steps, 2)}, batch_size=[N, steps]))
     mixed = MixedBatches(online, demos, batch_size=8, expert_ratio=0.25)
@@ -253,10 +260,7 @@ def test_one_priority_write_per_chunk_equals_one_per_update() -> None:
     torch.manual_seed(0)
     online = make_replay_buffer(64, 8, n_step=1, prioritized=True, alpha=0.6, beta=0.4, num_envs=N)
     steps = 8  # few rows: a chunk of 6 x 8 draws many rows twice
-    obs = torch.arange(N * steps, dtype=torch.float32).view(N, steps, 1)
-    data = {"observation": obs, "action": torch.zeros(N, steps, 2), ("next", "observation"): obs + 0.5}
-    data |= {("next", k): torch.zeros(N, steps, 1, dtype=torch.bool) for k in ("done", "terminated", "truncated")}
-    data[("next", "reward")] = torch.zeros(N, steps, 1)
+    data = _id_stream(steps)
     online.extend(TensorDict(data, batch_size=[N, steps]))
     mixed = MixedBatches(online, None, batch_size=8, expert_ratio=0.0)
     chunk = mixed.sample(6)
@@ -286,10 +290,7 @@ def test_demos_shorter_than_n_step_give_a_clear_error() -> None:
     online = make_replay_buffer(400, 8, n_step=10, num_envs=N)
     demos = make_replay_buffer(400, 8, n_step=10, num_envs=N)
     steps = 6  # fewer than n_step per robot, no episode end: no complete 10-step transition
-    obs = torch.arange(N * steps, dtype=torch.float32).view(N, steps, 1)
-    data = {"observation": obs, "action": torch.zeros(N, steps, 2), ("next", "observation"): obs + 0.5}
-    data |= {("next", k): torch.zeros(N, steps, 1, dtype=torch.bool) for k in ("done", "terminated", "truncated")}
-    data[("next", "reward")] = torch.zeros(N, steps, 1)
+    data = _id_stream(steps)
     demos.extend(TensorDict({**data, "expert_action": torch.ones(N, steps, 2)}, batch_size=[N, steps]))
     online.extend(TensorDict({k: v.repeat(1, 3, *([1] * (v.dim() - 2))) for k, v in data.items()},
                              batch_size=[N, 3 * steps]))  # fmt: skip

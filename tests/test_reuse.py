@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 from fixtures.budgets import tiny_overrides
+from fixtures.configs import compose_config
 from fixtures.scripts import load_benchmark
 from hydra import compose, initialize_config_dir
 from smoke import run_cli
@@ -22,8 +23,7 @@ register_configs()
 
 
 def fingerprint(*overrides: str) -> dict:
-    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        return run_fingerprint(compose("config", overrides=list(overrides)))
+    return run_fingerprint(compose_config(*overrides))
 
 
 def test_fingerprints_of_make_papers_overlapping_grids():
@@ -91,8 +91,7 @@ def test_paper_compute_counts_the_updates_a_run_makes(tmp_path, monkeypatch):
     assert p.returncode == 0, p.stderr[-3000:]
     rows = (run / "logs" / "train" / "scalars" / "train" / "loss.csv").read_text().strip().splitlines()
     register_configs()
-    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        cfg = compose("config", overrides=[*overrides, "algo.expert_ratio=0", "algo.bc_weight=0"])
+    cfg = compose_config(*overrides, "algo.expert_ratio=0", "algo.bc_weight=0")
     assert paper_compute.rl_updates(cfg) == len(rows) * int(64 * 0.1) == 3 * 6  # batches 2-4 of 4 update
     assert paper_compute.pretrain_steps(cfg) == 0
     cfg.algo.expert_pretrain, cfg.expert.dagger_rounds, cfg.expert.dagger_steps = True, 2, 5

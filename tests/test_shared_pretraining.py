@@ -9,18 +9,17 @@ from pathlib import Path
 
 import torch
 from fixtures.budgets import tiny_overrides
-from hydra import compose, initialize_config_dir
+from fixtures.configs import compose_config
 from smoke import run_cli
 
-from rsac_rl.configs import conf_dir, register_configs
+from rsac_rl.configs import register_configs
 from rsac_rl.training.shared_pretraining import pretraining_fingerprint
 
 register_configs()
 
 
 def fingerprint(*overrides: str) -> dict:
-    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        return pretraining_fingerprint(compose("config", overrides=list(overrides)))
+    return pretraining_fingerprint(compose_config(*overrides))
 
 
 def test_which_of_make_papers_arms_share_a_pretraining():

@@ -11,6 +11,7 @@ from contextlib import contextmanager
 
 import pytest
 import torch
+from fixtures.batches import random_transitions
 from tensordict import TensorDict, TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.data import Bounded, Categorical, LazyTensorStorage, TensorDictReplayBuffer
@@ -43,19 +44,7 @@ def relied_on(what: str) -> Iterator[None]:
 
 def _sample(discrete: bool = False, weights: bool = False) -> TensorDict:
     g = torch.Generator().manual_seed(1)
-    action = torch.randint(0, 4, (B,), generator=g) if discrete else torch.rand(B, 2, generator=g) * 2 - 1
-    term = torch.rand(B, 1, generator=g) < 0.3
-    td = TensorDict(
-        {
-            "observation": torch.randn(B, OBS, generator=g),
-            "action": action,
-            ("next", "observation"): torch.randn(B, OBS, generator=g),
-            ("next", "reward"): torch.randn(B, 1, generator=g),
-            ("next", "done"): term.clone(),
-            ("next", "terminated"): term,
-        },
-        batch_size=[B],
-    )
+    td = random_transitions(B, OBS, g, discrete, num_actions=4, term_prob=0.3)
     if weights:
         td["priority_weight"] = torch.rand(B, generator=g) + 0.5
     return td
