@@ -1,5 +1,6 @@
 """rsac_rl.evaluation: the one rollout loop, metrics by hand, planning once per target, the dependency rule,
-and the figures drawn from evaluated episodes (rsac_rl.analysis.figures)."""
+and the figures drawn from evaluated episodes (rsac_rl.evaluation.figures; rsac_rl.analysis.figures re-exports
+them)."""
 
 from __future__ import annotations
 

@@ -305,7 +305,7 @@ API = {
     "algorithms": "the Algorithm interface, SAC (continuous + discrete), DQN / D3QN, updater, pre-training",
     "data": "replay buffers, mixed online + expert batches, expert datasets",
     "training": "the Trainer, its state, checkpoints, logging, reuse of runs and pre-trainings",
-    "evaluation": "one rollout loop, metrics, evaluate -> eval.json, checkpoint loading",
+    "evaluation": "one rollout loop, metrics, evaluate -> eval.json, checkpoint loading, the path figures",
     "safety": "the safety shield and stuck-robot recovery",
     "deploy": "export to ONNX / torch.export and the numpy + onnxruntime runtime",
     "analysis": "run loading, statistics, grouping, tables, figures, the report, trajectories, before / after RL "

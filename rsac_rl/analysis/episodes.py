@@ -3,6 +3,8 @@
 Functions here take *episode results* (TensorDict ``[N]``, :func:`rsac_rl.evaluation.rollout.rollout`'s
 format, also a dict of tensors as in ``rollouts.pt``) or a *recording* (TensorDict ``[N, T]``,
 :func:`rsac_rl.evaluation.rollout.record_episodes`), which :func:`as_episodes` turns into episode results.
+:data:`OUTCOMES`, :data:`OUTCOME_COLORS` and :func:`outcome_of` (one episode's outcome) live in
+:mod:`rsac_rl.evaluation.outcomes`, where the evaluator's path figures read them, and are re-exported here.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from tensordict import TensorDict, TensorDictBase
 
 from rsac_rl.envs import FieldEnv
 from rsac_rl.evaluation.metrics import optimal_lengths
+from rsac_rl.evaluation.outcomes import OUTCOME_COLORS, OUTCOMES, outcome_of
 from rsac_rl.evaluation.rollout import to_rollout, trajectory
 from rsac_rl.planning.visgraph import shortest_path
 
@@ -38,11 +41,6 @@ __all__ = [
     "target_distance",
 ]
 
-#: The ways an episode ends (exclusive and exhaustive: a timeout is any episode that neither reached the
-#: target nor collided before its step limit).
-OUTCOMES: tuple[str, ...] = ("success", "collision", "timeout")
-#: Path colours by outcome in the figures.
-OUTCOME_COLORS: dict[str, str] = {"success": "tab:blue", "collision": "tab:red", "timeout": "tab:orange"}
 #: Filters :func:`filter_episodes` accepts besides :data:`OUTCOMES`.
 EXTRA_FILTERS: tuple[str, ...] = ("failure", "out_of_field")
 #: How a caption names each outcome.
@@ -61,13 +59,6 @@ def as_episodes(res: TensorDictBase | Mapping[str, Any]) -> TensorDictBase:
         return to_rollout(res) if res.batch_dims == 2 else res
     n = int(torch.as_tensor(res["steps"]).shape[0])
     return TensorDict({k: torch.as_tensor(v) for k, v in res.items()}, batch_size=[n])
-
-
-def outcome_of(res: TensorDictBase | Mapping[str, Any], index: int) -> str:
-    """The outcome (one of :data:`OUTCOMES`) of episode ``index`` of episode results ``res`` ``[N]``."""
-    if bool(res["success"][index]):
-        return "success"
-    return "collision" if bool(res["collision"][index]) else "timeout"
 
 
 # ------------------------------------------------------------------------------------------ outcomes, tables
@@ -233,10 +224,10 @@ def optimal_path(res: TensorDictBase | Mapping[str, Any], index: int, env: Any, 
     its obstacles at the start. ``env`` supplies ``width``, ``height``, ``robot_radius`` and ``goal_radius``.
 
     Rectangle worlds: :func:`rsac_rl.planning.visgraph.shortest_path`'s ``PlanResult`` (``length``,
-    ``waypoints``, ``ok``); a polygon field (:func:`~rsac_rl.analysis.field_figures.env_field`):
+    ``waypoints``, ``ok``); a polygon field (:func:`~rsac_rl.evaluation.field_drawing.env_field`):
     :func:`rsac_rl.planning.polygon_planner.shortest_path`'s ``Plan`` (``length``, ``path`` ``[P, 2]``, ``ok``).
     """
-    from rsac_rl.analysis.field_figures import env_field, field_at
+    from rsac_rl.evaluation.field_drawing import env_field, field_at
 
     ep = as_episodes(res)
     field = env_field(env)

@@ -35,7 +35,7 @@ DEFAULT_GOAL_RADIUS = 5.0
 def _field(run: Run | None) -> tuple[float, float, float, Any]:
     """(width, height, robot_radius, polygon field or None) of a run's field: the paper's 600 x 600 unless its
     layout says else; a real field (GeoJSON / YAML with polygons or circles) also gives its
-    :class:`~rsac_rl.fields.Field` (:func:`~rsac_rl.analysis.field_figures.env_field`), drawn in metres."""
+    :class:`~rsac_rl.fields.Field` (:func:`~rsac_rl.evaluation.field_drawing.env_field`), drawn in metres."""
     env_cfg = run.config.get("env") if run is not None and run.has_config else None
     if env_cfg is None:
         return (*paper.FIELD_SIZE, 0.0, None)
@@ -44,9 +44,9 @@ def _field(run: Run | None) -> tuple[float, float, float, Any]:
     if layout in ("paper", None):
         return (*paper.FIELD_SIZE, radius, None)
     try:
-        from rsac_rl.analysis.field_figures import env_field
         from rsac_rl.configs import env_kwargs
         from rsac_rl.envs import FieldEnv
+        from rsac_rl.evaluation.field_drawing import env_field
 
         env = FieldEnv(**{**env_kwargs(env_cfg), "num_envs": 1})
         return (float(env.width), float(env.height), radius, env_field(env))

@@ -1,11 +1,11 @@
 """Figures of recorded episodes for ``notebooks/explore_trajectories.ipynb``: paths by outcome, moving
 obstacles as small multiples, per-step signals (reward, distance, lidar, action) and a path against the
-exact optimum. Paths are drawn by :func:`rsac_rl.analysis.figures.draw_episode`; every function returns a
+exact optimum. Paths are drawn by :func:`rsac_rl.evaluation.figures.draw_episode`; every function returns a
 :class:`matplotlib.figure.Figure` (or draws on a given axes) without pyplot.
 
 ``env`` arguments are anything with the field's geometry (a :class:`~rsac_rl.envs.FieldEnv`): ``width``,
 ``height``, ``robot_radius``, ``goal_radius``, ``dynamic``, ``lidar_rays``, ``lidar_range``,
-``num_headings``. On a polygon field (:func:`~rsac_rl.analysis.field_figures.env_field` of ``env``) the
+``num_headings``. On a polygon field (:func:`~rsac_rl.evaluation.field_drawing.env_field` of ``env``) the
 field is drawn in metres with a scale bar and the optimum is the polygon planner's.
 """
 
@@ -29,8 +29,8 @@ from rsac_rl.analysis.episodes import (
     outcomes,
     target_distance,
 )
-from rsac_rl.analysis.field_figures import draw_field_outlines, env_field, field_at
-from rsac_rl.analysis.figures import draw_episode, draw_episodes, draw_obstacles, draw_outlines
+from rsac_rl.evaluation.field_drawing import draw_field_outlines, env_field, field_at
+from rsac_rl.evaluation.figures import draw_episode, draw_episodes, draw_obstacles, draw_outlines
 from rsac_rl.evaluation.rollout import episode, episode_lengths, trajectory
 
 __all__ = ["plot_compare_optimum", "plot_episodes", "plot_obstacle_frames", "plot_step_signals"]
@@ -51,7 +51,7 @@ def plot_episodes(
     title: str | None = None,
     optimum: bool = True,
 ) -> Figure:
-    """Several episodes over one field (:func:`~rsac_rl.analysis.figures.draw_episodes`): paths coloured by
+    """Several episodes over one field (:func:`~rsac_rl.evaluation.figures.draw_episodes`): paths coloured by
     outcome, starts (green dots), targets (red stars), the obstacles of the first shown episode (dynamic
     fields: at its end in grey, its start dashed) and, with ``optimum``, that episode's exact shortest path
     (black dashed). ``res``: episode results ``[N]`` or a recording ``[N, T]``. Returns the figure."""

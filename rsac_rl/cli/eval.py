@@ -123,7 +123,7 @@ def _run(cfg: DictConfig) -> None:
     record = {"policy": name, **safety_record(cfg.eval), **eval_env_record(cfg, train_env)}
     write_eval_json(result, out_dir / "eval.json", **record)
     if cfg.eval.plots:
-        from rsac_rl.analysis.figures import plot_paths
+        from rsac_rl.evaluation.figures import plot_paths
 
         plot_paths(result["rollouts"], out_dir / "plots", probe)
     log.info("wrote %s", out_dir / "eval.json")

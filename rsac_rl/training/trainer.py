@@ -264,7 +264,7 @@ class Trainer(Checkpointing):
             before = self._evaluate(load_policy(self.ckpt_dir / "pretrained.pt")[0], keep_rollouts=False)
             write_eval_json(before, self.run_dir / "eval_pretrained.json", **{**record, "env_frames": 0})
         if ev.plots:
-            from rsac_rl.analysis.figures import plot_paths
+            from rsac_rl.evaluation.figures import plot_paths
 
             final_kw = env_kwargs(eval_env_config(cfg))
             plot_paths(result["rollouts"], self.run_dir / "plots", FieldEnv(**{**final_kw, "num_envs": 1}))
