@@ -51,6 +51,7 @@ docs: $(STAMP)
 # the Ray launcher's test (the ray extra is in no other target: it is large and pins cloudpickle)
 test-ray: $(STAMP)
 	$(BIN)/pip install --quiet -e '.[ray]'
+	$(BIN)/python -c "import hydra_plugins.hydra_ray_launcher, ray"  # fail here, not as a pytest skip
 	OMP_NUM_THREADS=1 $(BIN)/pytest -q tests/test_launchers.py -k ray $(ARGS)
 
 # benchmarks/results/INDEX.md: every result file with its command, commit, date and machine
