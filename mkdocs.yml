@@ -84,6 +84,7 @@ nav:
       - Tables of the latest make paper: results/paper-tables.md
       - The paper's experiments: results/paper-experiments.md
       - Beyond the paper: results/beyond-the-paper.md
+      - A policy good on its own: results/policy-alone.md
       - Issue 15 grids: results/issue-15.md
       - Speed: results/speed.md
       - Results index: results/files.md
