@@ -190,8 +190,9 @@ def markdown(results: list[dict[str, Any]]) -> str:
 
 def score_checkpoint(path: Path, args: argparse.Namespace, modes: list[tuple[str, bool, bool]]) -> dict[str, Any]:
     """Every row of one checkpoint: ``{row: {mode: rates, "wall_s": s}}``."""
-    actor, _ = load_policy(read_checkpoint(path))
-    kw, _ = base_env(read_checkpoint(path))
+    ckpt = read_checkpoint(path)
+    actor, _ = load_policy(ckpt)
+    kw, _ = base_env(ckpt)
     out: dict[str, Any] = {}
     dyns = {"both": (False, True), "static": (False,), "moving": (True,)}[args.dynamic]
     with torch.no_grad():

@@ -36,7 +36,7 @@ def test_raster_fractions_by_hand() -> None:
 
 def _view(cells: int, steering: bool, kind: str = "raster", rays: int = 8, reach: float = 4.0) -> MapView:
     spec = MapSpec(kind, cells, 1.0, rays=rays, reach=reach).resolved(1.0, 5.0)
-    return MapView(spec, field_raster(FIELD, 0.0, 1.0, 4), (10.0, 10.0), steering)
+    return MapView(spec, field_raster(FIELD, 0.0, 1.0, 4), steering)
 
 
 def _obs(pos: list[tuple[float, float]], heading: list[float] | None = None) -> torch.Tensor:
@@ -89,7 +89,7 @@ def test_map_rays_close_gaps_narrower_than_the_robot() -> None:
     for gap, expect in ((0.6, 2.5 / 8), (3.0, 1.0)):
         lo, hi = 5.0 - gap / 2, 5.0 + gap / 2
         field = Field.rectangle(10.0, 10.0, [(5.0, 0.0, 1.0, lo), (5.0, hi, 1.0, 10.0 - hi)], name=f"gap{gap}")
-        out = MapView(spec, field_raster(field, 0.5, 0.25, 4), (10.0, 10.0), False).view(obs)[0]
+        out = MapView(spec, field_raster(field, 0.5, 0.25, 4), False).view(obs)[0]
         assert abs(float(out[0]) - expect) < 0.02, (gap, out)
         # -x: the field's edge (the centre may reach it: contain_body=False), up to half a cell beyond
         assert 2.0 / 8 - 1e-6 <= float(out[2]) <= 2.125 / 8 + 1e-6
@@ -102,7 +102,7 @@ def test_numpy_twin_equals_the_torch_view(steering: bool, kind: str) -> None:
     pos = (torch.rand(500, 2, generator=g) * 12 - 1).tolist()  # some beyond the field
     obs = _obs(pos, (torch.rand(500, generator=g) * 7).tolist() if steering else None)
     v = _view(6, steering, kind=kind, rays=12, reach=6.0)
-    fm = FieldMap(v.raster.occupied, v.raster.clearance, 1.0, 10.0, 10.0)
+    fm = FieldMap(v.raster.occupied, v.raster.clearance, 1.0, 10.0, 10.0)  # as the runtime loads it
     np.testing.assert_allclose(map_view(obs.numpy(), fm, v.spec, steering), v.view(obs).numpy(), atol=1e-5)
 
 

@@ -9,8 +9,9 @@ The file carries the env constants a robot needs to build observations and turn 
 steering robot (``env.robot.kinematics=unicycle|ackermann``) also ``kinematics``, the constants that turn
 the action into its command (:data:`rsac_rl.deploy.steering.KINEMATICS_KEYS`). A holonomic policy's file has
 no ``kinematics`` key (as before steering robots existed), which the runtime reads as holonomic. A
-map-conditioned policy (``env.map_observation.kind=raster``) records ``map_observation`` (its view's ``cells``
-and ``cell_size``); its field's raster is a file of its own (:func:`export_map`, ``rsac-export ... map=FIELD``).
+map-conditioned policy (``env.map_observation.kind=raster|rays``) records ``map_observation`` (its view's
+resolved constants: :meth:`rsac_rl.envs.map_view.MapSpec.resolved`); its field's rasters are a file of their
+own (:func:`export_map`, ``rsac-export ... map=FIELD``).
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ def policy_constants(ckpt: dict[str, Any]) -> dict[str, Any]:
     out |= {"action": meta["action"], "algo": meta.get("algo", "rsac"), "obs_dim": int(meta["obs_dim"])}
     kin = steering_constants(env)
     view = map_constants(env)
-    extra = 0 if view is None else MapSpec.from_any(env.get("map_observation")).dim
+    extra = MapSpec.from_any(env.get("map_observation")).dim
     if view is not None:
         out["map_observation"] = view
     if kin is not None:
@@ -79,8 +80,7 @@ def policy_constants(ckpt: dict[str, Any]) -> dict[str, Any]:
 
 
 def map_constants(env: dict[str, Any]) -> dict[str, Any] | None:
-    """A map-conditioned policy's view (``env.map_observation``: ``cells``, ``cell_size`` resolved); None
-    without one."""
+    """A map-conditioned policy's view (``env.map_observation`` with its defaults resolved); None without one."""
     from rsac_rl.envs.map_view import MapSpec
 
     spec = MapSpec.from_any(env.get("map_observation"))
@@ -106,7 +106,7 @@ def export_map(checkpoint: str | Path, layout: str, out: str | Path) -> Path:
     kw = env_kwargs({**env_cfg, "layout": layout}, num_envs=1, start="random", target="random", dynamic=False)
     env = FieldEnv(**kw)
     assert env.map_view is not None
-    return env.map_view.save(out)
+    return env.map_view.raster.save(out)
 
 
 def steering_constants(env: dict[str, Any]) -> dict[str, Any] | None:

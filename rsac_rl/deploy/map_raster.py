@@ -23,11 +23,14 @@ TRACE_STEPS = 12
 
 @dataclass(frozen=True, eq=False)
 class FieldMap:
-    """A field's occupancy raster (``occupied`` ``[H, W]`` in ``[0, 1]``, cell ``(i, j)`` centred at
-    ``((j + 0.5) * cell_size, (i + 0.5) * cell_size)``), its clearance raster (``clearance`` ``[H, W]``: signed,
-    how far a cell centre is from the boundary of the cells at least half occupied, in field units:
-    :class:`rsac_rl.envs.map_view.MapRaster`) and
-    the field's size."""
+    """A field's rasters and size, what the env's view and the runtime's read.
+
+    ``occupied`` ``[H, W]`` float32 in ``[0, 1]`` (cell ``(i, j)`` centred at ``((j + 0.5) * cell_size,
+    (i + 0.5) * cell_size)``, origin at (0, 0)); ``clearance`` ``[H, W]`` (field units, signed: in an open cell
+    the distance from its centre to the nearest blocked cell's centre (at least half occupied, or beyond the
+    raster) less half a cell, in a blocked cell minus the distance to the nearest open one less half a cell;
+    bilinear, it crosses 0 on the boundary between them); ``width``, ``height``: the field's size.
+    """
 
     occupied: np.ndarray
     clearance: np.ndarray
@@ -36,13 +39,31 @@ class FieldMap:
     height: float
 
     @cached_property
-    def free(self) -> np.ndarray:
-        """``1 - occupied``: what the raster view interpolates (zero beyond the raster)."""
-        return (1.0 - self.occupied).astype(np.float32)
+    def padded_free(self) -> np.ndarray:
+        """``1 - occupied`` with :data:`_PAD` zero cells around it: what the raster view interpolates."""
+        return np.pad((1.0 - self.occupied).astype(np.float32), _PAD)
+
+    @cached_property
+    def padded_clearance(self) -> np.ndarray:
+        """``clearance`` with :data:`_PAD` zero cells around it: what the map rays trace."""
+        return np.pad(self.clearance.astype(np.float32), _PAD)
+
+    def save(self, path: str | Path) -> Path:
+        """Write it as ``.npz`` (what :func:`load_map` reads)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("wb") as f:
+            np.savez(f, occupied=self.occupied, clearance=self.clearance, cell_size=self.cell_size,
+                     width=self.width, height=self.height)  # fmt: skip
+        return path
+
+
+#: Zero cells around a raster for :func:`bilinear` (two: a point far outside reads two of them).
+_PAD = 2
 
 
 def load_map(path: str | Path) -> FieldMap:
-    """The ``.map.npz`` that ``rsac-export ... map=FIELD`` writes."""
+    """The ``.map.npz`` that ``rsac-export ... map=FIELD`` writes (:meth:`FieldMap.save`)."""
     with np.load(path) as z:
         rasters = (z["occupied"].astype(np.float32), z["clearance"].astype(np.float32))
         return FieldMap(*rasters, float(z["cell_size"]), float(z["width"]), float(z["height"]))
@@ -75,21 +96,21 @@ def map_view(obs: np.ndarray, field_map: FieldMap, spec: dict, steering: bool) -
     if spec["kind"] == "raster":
         off = view_offsets(int(spec["cells"]), spec["cell_size"])[None]
         off = np.stack([c * off[..., 0] - s * off[..., 1], s * off[..., 0] + c * off[..., 1]], -1)
-        return 1.0 - bilinear(field_map.free, field_map.cell_size, pos[:, None, :] + off)
+        return 1.0 - bilinear(field_map.padded_free, field_map.cell_size, pos[:, None, :] + off)
     u = ray_directions(int(spec["rays"]))[None]
     u = np.stack([c * u[..., 0] - s * u[..., 1], s * u[..., 0] + c * u[..., 1]], -1)  # [N or 1, R, 2]
     reach = np.float32(spec["reach"])
     t = np.zeros((obs.shape[0], u.shape[1]), dtype=np.float32)
     for _ in range(TRACE_STEPS):
-        d = bilinear(field_map.clearance, field_map.cell_size, pos[:, None, :] + t[..., None] * u)
+        d = bilinear(field_map.padded_clearance, field_map.cell_size, pos[:, None, :] + t[..., None] * u)
         t = np.minimum(t + np.maximum(d, 0), reach)
     return (t / reach).astype(np.float32)
 
 
-def bilinear(raster: np.ndarray, cell_size: float, pts: np.ndarray) -> np.ndarray:
-    """``raster`` ``[H, W]`` (cell ``(i, j)`` centred at ``((j + 0.5), (i + 0.5)) * cell_size``) at the points
-    ``[..., 2]``, bilinear between cell centres, 0 beyond it (``grid_sample(align_corners=False)``, zero padding)."""
-    padded = _padded(raster)
+def bilinear(padded: np.ndarray, cell_size: float, pts: np.ndarray) -> np.ndarray:
+    """A raster (cell ``(i, j)`` centred at ``((j + 0.5), (i + 0.5)) * cell_size``), given with :data:`_PAD`
+    zero cells around it (``FieldMap.padded_*``), at the points ``[..., 2]``: bilinear between cell centres, 0
+    beyond it (``grid_sample(align_corners=False)``, zero padding)."""
     hp, wp = padded.shape
     size = np.float32(cell_size)
     u, v = pts[..., 0] / size - np.float32(0.5), pts[..., 1] / size - np.float32(0.5)  # continuous column, row
@@ -102,16 +123,3 @@ def bilinear(raster: np.ndarray, cell_size: float, pts: np.ndarray) -> np.ndarra
     top = flat[i00] * (1 - fx) + flat[i00 + 1] * fx
     bottom = flat[i00 + wp] * (1 - fx) + flat[i00 + wp + 1] * fx
     return (top * (1 - fy) + bottom * fy).astype(np.float32)
-
-
-#: Zero cells around a raster for :func:`bilinear` (two: a point far outside reads two of them).
-_PAD = 2
-_PADDED: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-
-
-def _padded(raster: np.ndarray) -> np.ndarray:
-    """``raster`` with :data:`_PAD` zero cells around it (cached per array)."""
-    hit = _PADDED.get(id(raster))
-    if hit is None or hit[0] is not raster:
-        hit = _PADDED[id(raster)] = (raster, np.pad(raster.astype(np.float32), _PAD))
-    return hit[1]

@@ -33,7 +33,6 @@ import math
 from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -41,18 +40,18 @@ import torch
 import torch.nn.functional as F
 from scipy.ndimage import distance_transform_edt
 
-from rsac_rl.deploy.map_raster import TRACE_STEPS, ray_directions, view_offsets
+from rsac_rl.deploy.map_raster import TRACE_STEPS, FieldMap, ray_directions, view_offsets
 from rsac_rl.fields import Field
 
 if TYPE_CHECKING:
     from rsac_rl.envs.field_env import FieldEnv
 
-__all__ = ["MAP_KINDS", "MapRaster", "MapSpec", "MapView", "env_map_view", "field_raster"]
+__all__ = ["MAP_KINDS", "MapSpec", "MapView", "env_map_view", "field_raster"]
 
 MAP_KINDS = ("none", "raster", "rays")
 
 #: Rasters built, by (field, radius, cell size, samples): the same field in many envs is rasterised once.
-_RASTERS: OrderedDict[tuple, MapRaster] = OrderedDict()
+_RASTERS: OrderedDict[tuple, FieldMap] = OrderedDict()
 _RASTERS_KEPT = 256
 
 
@@ -107,21 +106,9 @@ class MapSpec:
         return out
 
 
-@dataclass(frozen=True)
-class MapRaster:
-    """A field's rasters: ``occupied`` ``[H, W]`` float32 in ``[0, 1]`` (row ``i`` at ``y = (i + 0.5) *
-    cell_size``, column ``j`` at ``x = (j + 0.5) * cell_size``, origin at (0, 0)) and ``clearance`` ``[H, W]``
-    (field units, signed: in an open cell the distance from its centre to the nearest blocked cell's centre
-    (at least half occupied, or beyond the raster) less half a cell, in a blocked cell minus the distance to
-    the nearest open one less half a cell; bilinear, it crosses 0 on the boundary between them)."""
-
-    occupied: np.ndarray
-    clearance: np.ndarray
-    cell_size: float
-
-
-def field_raster(field: Field, radius: float, cell_size: float, samples: int = 3) -> MapRaster:
-    """The occupancy raster of ``field`` for a robot of ``radius`` (cached; see the module docstring)."""
+def field_raster(field: Field, radius: float, cell_size: float, samples: int = 3) -> FieldMap:
+    """The occupancy and clearance rasters of ``field`` for a robot of ``radius`` (cached; see the module
+    docstring and :class:`~rsac_rl.deploy.map_raster.FieldMap`)."""
     key = (field, float(radius), float(cell_size), int(samples))
     hit = _RASTERS.get(key)
     if hit is None:
@@ -135,8 +122,9 @@ def field_raster(field: Field, radius: float, cell_size: float, samples: int = 3
         open_ = np.pad(occ < 0.5, 1, constant_values=False)  # beyond the raster: blocked
         to_blocked = distance_transform_edt(open_, sampling=cell_size)[1:-1, 1:-1]
         to_open = distance_transform_edt(~open_, sampling=cell_size)[1:-1, 1:-1]
-        clear = np.where(open_[1:-1, 1:-1], to_blocked, -to_open) - np.sign(open_[1:-1, 1:-1] - 0.5) * cell_size / 2
-        hit = _RASTERS[key] = MapRaster(occ.astype(np.float32), clear.astype(np.float32), float(cell_size))
+        clear = np.where(open_[1:-1, 1:-1], to_blocked - cell_size / 2, cell_size / 2 - to_open)
+        rasters = (occ.astype(np.float32), clear.astype(np.float32))
+        hit = _RASTERS[key] = FieldMap(*rasters, float(cell_size), float(field.width), float(field.height))
         if len(_RASTERS) > _RASTERS_KEPT:
             _RASTERS.popitem(last=False)
     _RASTERS.move_to_end(key)
@@ -147,8 +135,8 @@ class MapView:
     """Appends the map view to observations (see the module docstring).
 
     Args:
-        spec: the view's resolved constants (:meth:`MapSpec.resolved`); raster: the field's raster; field:
-            ``(width, height)``; steering: the observation is egocentric (``cos, sin`` of the heading at
+        spec: the view's resolved constants (:meth:`MapSpec.resolved`); raster: the field's rasters and size
+            (:func:`field_raster`); steering: the observation is egocentric (``cos, sin`` of the heading at
             columns 2-3) and the view turns with it.
 
     Shapes: :meth:`__call__` maps ``[N, D]`` to ``[N, D + V]``: ``raster`` ``V = C * C`` occupancies (row-major:
@@ -157,9 +145,9 @@ class MapView:
     steering robot), by sphere tracing on the clearance raster.
     """
 
-    def __init__(self, spec: dict[str, Any], raster: MapRaster, field: tuple[float, float], steering: bool) -> None:
+    def __init__(self, spec: dict[str, Any], raster: FieldMap, steering: bool) -> None:
         self.spec, self.raster, self.steering = spec, raster, steering
-        self.field = torch.tensor(field, dtype=torch.float32)
+        self.field = torch.tensor([raster.width, raster.height], dtype=torch.float32)
         rays = spec["kind"] == "rays"
         pts = ray_directions(spec["rays"]) if rays else view_offsets(spec["cells"], spec["cell_size"])
         self._offsets = torch.from_numpy(pts)  # [P, 2] in the robot's frame: raster points or ray directions
@@ -192,17 +180,6 @@ class MapView:
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.cat([obs, self.view(obs)], -1)
 
-    def save(self, path: str | Path) -> Path:
-        """Write the raster and the field's size as ``.npz``: what a robot's runtime reads
-        (:func:`rsac_rl.deploy.map_raster.load_map`)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        w, h = (float(v) for v in self.field)
-        with path.open("wb") as f:
-            r = self.raster
-            np.savez(f, occupied=r.occupied, clearance=r.clearance, cell_size=r.cell_size, width=w, height=h)
-        return path
-
 
 def env_map_view(env: FieldEnv) -> MapView | None:
     """The :class:`MapView` of a :class:`~rsac_rl.envs.FieldEnv` (its ``map_spec``, field, robot radius, step
@@ -225,4 +202,4 @@ def env_map_view(env: FieldEnv) -> MapView | None:
         )
     view = spec.resolved(env.step_length, env.lidar_range)
     raster = field_raster(field, env.robot_radius, view["cell_size"], int(spec.samples))
-    return MapView(view, raster, (field.width, field.height), env.robot.kind != "holonomic")
+    return MapView(view, raster, env.robot.kind != "holonomic")
