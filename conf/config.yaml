@@ -33,6 +33,8 @@ expert:
   dataset: null          # path of a saved dataset (rsac-expert) to load instead of collecting
   dagger_rounds: 0       # DAgger rounds after BC: the pre-trained actor drives, the expert labels its states, BC again
   dagger_steps: null     # BC steps after each DAgger round (null = algo.pretrain_steps)
+  label: waypoint        # waypoint: a label steps to the next path vertex | along_path: a full step along the path (polygon fields)
+  fallback_clearances: []  # clearances tried between expert.clearance and 0 where a path has no room for it (metres)
 
 eval:
   episodes: 1            # episodes per target (one batched rollout); >1 matters for dynamic fields

@@ -169,6 +169,7 @@ class ModelConfig:
     residual: bool = MISSING
     hidden: int = num(lo=0)
     depth: int = num(lo=0)
+    target_bearing: bool = MISSING
 
 
 @dataclass
@@ -252,6 +253,8 @@ class ExpertConfig:
     dataset: str | None = MISSING
     dagger_rounds: int = num(lo=0, lo_incl=True)
     dagger_steps: int | None = num(lo=0)
+    label: str = choice(MISSING, "waypoint", "along_path")
+    fallback_clearances: list[float] = field(default_factory=list)
 
 
 @dataclass

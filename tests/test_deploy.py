@@ -26,9 +26,12 @@ MODEL = {"residual": True, "hidden": 32, "depth": 2}
 
 
 def _checkpoint(tmp_path: Path, algo: str, action: str) -> Path:
-    """An (untrained, seeded) checkpoint of ``algo`` in the format rsac-train writes."""
+    """An (untrained, seeded) checkpoint of ``algo`` in the format rsac-train writes (``rsac_bearing``: the
+    continuous R-SAC actor with ``model.target_bearing``)."""
     torch.manual_seed(1)
-    meta = policy_meta(37, action, 8, MODEL, algo=algo, dueling=algo == "d3qn")
+    model = {**MODEL, "bearing_at": 2} if algo == "rsac_bearing" else MODEL
+    algo = "rsac" if algo == "rsac_bearing" else algo
+    meta = policy_meta(37, action, 8, model, algo=algo, dueling=algo == "d3qn")
     path = tmp_path / f"{algo}_{action}.pt"
     atomic_save({"policy_meta": meta, "actor": build_policy(meta).state_dict(), "cfg": {"env": {}}}, path)
     return path
@@ -42,7 +45,13 @@ def _torchrl_actions(checkpoint: Path, obs: np.ndarray) -> np.ndarray:
         return actor(TensorDict({"observation": torch.from_numpy(obs)}, [len(obs)]))["action"].numpy()
 
 
-CASES = [("demo", None), ("rsac", "discrete"), ("dqn", "discrete"), ("d3qn", "discrete")]
+CASES = [
+    ("demo", None),
+    ("rsac", "discrete"),
+    ("dqn", "discrete"),
+    ("d3qn", "discrete"),
+    ("rsac_bearing", "continuous"),
+]
 
 
 @pytest.mark.parametrize(("algo", "action"), CASES)

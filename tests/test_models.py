@@ -156,3 +156,57 @@ def test_discrete_builders_from_specs() -> None:
         assert td["action"].shape == (10,)
         assert torch.equal(td["action"], td["action_value"].argmax(-1))
         assert isinstance(q.module[0].module, DuelingQNet if dueling else ResidualMLP)
+
+
+def test_target_bearing_appends_the_unit_vector_by_hand() -> None:
+    """``bearing_at=2``: the input is ``[x, u]`` with ``u`` the unit vector of ``x[..., 2:4]`` (every layer's
+    skip carries it too); the twin critics' stacked forward (bmm and loop) agrees with the module's."""
+    torch.manual_seed(0)
+    net = ResidualMLP(OBS, 3, hidden=8, depth=3, activation=nn.Tanh, bearing_at=2)
+    assert net.layers[0].in_features == OBS + 2 and net.layers[1].in_features == 8 + OBS + 2
+    x = torch.randn(5, OBS)
+    x[0, 2:4] = torch.tensor([3e-3, -4e-3])  # 5 mm over a 1 m field: the unit vector is (0.6, -0.8)
+    u = x[:, 2:4] / x[:, 2:4].norm(dim=-1, keepdim=True)
+    assert torch.allclose(u[0], torch.tensor([0.6, -0.8]))
+    xa = torch.cat([x, u], -1)
+    h = torch.tanh(net.layers[0](xa))
+    for layer in net.layers[1:]:
+        h = torch.tanh(layer(torch.cat([h, xa], -1)))
+    assert torch.allclose(net(x), net.out(h), atol=1e-6)
+    params = [torch.stack([p, p + 0.1]) for p in net.parameters()]
+    assert torch.allclose(net.forward_stacked(params, x)[0], net(x), atol=1e-5)
+    assert torch.allclose(net.forward_stacked(params, x, loop=True), net.forward_stacked(params, x), atol=1e-5)
+    with pytest.raises(ValueError, match="bearing_at"):
+        ResidualMLP(OBS, 1, bearing_at=OBS - 1)
+
+
+def test_target_bearing_in_builders_and_checkpoints() -> None:
+    """The builders pass ``bearing_at`` to every network; ``policy_meta`` keeps it, ``build_policy`` rebuilds it."""
+    from rsac_rl.models.policy import build_policy, policy_meta
+
+    spec = Bounded(low=-1.0, high=1.0, shape=(2,))
+    actor = make_sac_actor(OBS, spec, hidden=8, depth=2, bearing_at=2)
+    critic = make_sac_critic(OBS, spec, hidden=8, depth=2, bearing_at=2)
+    assert actor.module[0].module[0].bearing_at == 2 and critic.module.layers[0].in_features == OBS + 2 + 2
+    meta = policy_meta(OBS, "continuous", 8, {"residual": True, "hidden": 8, "depth": 2, "bearing_at": 2})
+    rebuilt = build_policy(meta)
+    rebuilt.load_state_dict(actor.state_dict())
+    assert rebuilt.module[0].module[0].bearing_at == 2
+    assert (
+        build_policy({**meta, "model": {"residual": True, "hidden": 8, "depth": 2}}).module[0].module[0].bearing_at
+        is None
+    )
+
+
+def test_the_trainer_resolves_target_bearing_for_the_robot() -> None:
+    """``model.target_bearing=true``: the vector to the target starts at 2 (holonomic) or 4 (steering)."""
+    from fixtures.configs import compose_config
+
+    from rsac_rl.envs import FieldEnv
+    from rsac_rl.training.trainer import model_for
+
+    cfg = compose_config("model.target_bearing=true")
+    assert model_for(cfg.model, FieldEnv(num_envs=1)).bearing_at == 2
+    steer = FieldEnv(num_envs=1, robot={"kinematics": "unicycle"})
+    assert model_for(cfg.model, steer).bearing_at == 4
+    assert "bearing_at" not in model_for(compose_config().model, steer)

@@ -5,3 +5,4 @@ defaults:
 residual: true           # false = plain MLP of the same width and depth ("w/o residual-like network")
 hidden: 256              # Table 1
 depth: 3                 # hidden layers
+target_bearing: false    # also feed the unit vector to the target (scale-free; the observation's vector is over the field's size)

@@ -71,6 +71,8 @@ class Algorithm(ABC):
         """The ``policy_meta`` of every checkpoint: what :func:`rsac_rl.models.policy.build_policy` needs."""
         dueling = bool(self.cfg.get("dueling", False))
         model = {k: self.model_cfg[k] for k in ("residual", "hidden", "depth")}
+        if self.model_cfg.get("bearing_at") is not None:  # model.target_bearing, resolved by the trainer
+            model["bearing_at"] = int(self.model_cfg.bearing_at)
         return policy_meta(self.obs_dim, self.action_mode, self.num_headings, model, algo=self.name, dueling=dueling)
 
     @abstractmethod

@@ -131,7 +131,7 @@ class SAC(Algorithm):
 
     def __init__(self, algo: DictConfig, model: DictConfig, obs_dim: int, action_spec: Any, num_headings: int) -> None:
         super().__init__(algo, model, obs_dim, action_spec, num_headings)
-        net = dict(hidden=model.hidden, depth=model.depth, residual=model.residual)
+        net = dict(hidden=model.hidden, depth=model.depth, residual=model.residual, bearing_at=model.get("bearing_at"))
         self.continuous = self.action_mode == "continuous"
         self.actor = build_policy(self.meta())
         make_critic = make_sac_critic if self.continuous else make_discrete_critic

@@ -50,6 +50,8 @@ def _collect(cfg: DictConfig) -> None:
         kind=cfg.expert.kind,
         kind_noise=cfg.expert.kind_noise,
         headings=cfg.expert.headings,
+        label=cfg.expert.label,
+        fallback_clearances=cfg.expert.fallback_clearances,
     )
     e = cfg.expert
     meta = dataset_meta(

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +52,8 @@ def collect_expert_data(
     kind: str = "exact",
     kind_noise: float = 0.0,
     headings: int = 8,
+    label: str = "waypoint",
+    fallback_clearances: Sequence[float] = (),
 ) -> TensorDict:
     """Roll the expert out for ``ceil(frames / num_envs)`` steps of ``num_envs`` robots.
 
@@ -62,7 +65,7 @@ def collect_expert_data(
         behaviour: DAgger (Ross et al. 2011): when given, this policy (e.g. the pre-trained actor, run in
             deterministic mode) chooses the executed ``action`` and the expert only labels the states it
             visits (``expert_action``), so the labels cover the learner's own mistakes.
-        kind, kind_noise, headings: which expert (``expert.kind``; see
+        kind, kind_noise, headings, label, fallback_clearances: which expert (``expert.kind``; see
             :func:`~rsac_rl.planning.expert.make_expert`); ``exact`` is the planner.
 
     Returns:
@@ -74,7 +77,8 @@ def collect_expert_data(
     if random_starts:
         kw["start"] = "random"
     env = FieldEnv(**kw)
-    expert = make_expert(kind, env, clearance, noise, seed, kind_noise=kind_noise, headings=headings)
+    expert = make_expert(kind, env, clearance, noise, seed, kind_noise=kind_noise, headings=headings, label=label,
+                         fallback_clearances=fallback_clearances)  # fmt: skip
     T = -(-frames // num_envs)
     td = env.reset()
     steps = []

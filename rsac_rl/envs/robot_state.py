@@ -77,6 +77,12 @@ class RobotState:
         """The observation's width: ``5 + 2R`` (holonomic), ``9 + 2R`` (steering)."""
         return (5 if self.kin is None else 9) + 2 * rays
 
+    @property
+    def target_at(self) -> int:
+        """Where the observation's 2-vector to the target starts: 2 (holonomic: world frame), 4 (steering:
+        the robot's frame, ahead and to the left)."""
+        return 2 if self.kin is None else 4
+
     def initial_state(self, n: int, rays: int, device: torch.device | str) -> dict[str, torch.Tensor]:
         """The extra state tensors of ``n`` robots (:func:`rsac_rl.envs.step.state_keys`)."""
         s: dict[str, torch.Tensor] = {}

@@ -118,6 +118,7 @@ def make_sac_actor(
     residual: bool = True,
     *,
     activation: type[nn.Module] = nn.ReLU,
+    bearing_at: int | None = None,
     scale_mapping: str = "biased_softplus_1.0",
     scale_lb: float = 1e-4,
     return_log_prob: bool = False,
@@ -131,7 +132,9 @@ def make_sac_actor(
     spec = per_robot_action_spec(action_spec)
     act_dim = action_dim_from(spec)
     net = nn.Sequential(
-        ResidualMLP(obs_dim_from(obs_dim_or_spec), 2 * act_dim, hidden, depth, residual, activation),
+        ResidualMLP(
+            obs_dim_from(obs_dim_or_spec), 2 * act_dim, hidden, depth, residual, activation, bearing_at=bearing_at
+        ),
         NormalParamExtractor(scale_mapping=scale_mapping, scale_lb=scale_lb),
     )
     low, high = _bounds(spec)
@@ -155,6 +158,7 @@ def make_discrete_actor(
     residual: bool = True,
     *,
     activation: type[nn.Module] = nn.ReLU,
+    bearing_at: int | None = None,
     return_log_prob: bool = False,
 ) -> ProbabilisticActor:
     """Categorical policy for discrete SAC: ``observation -> logits [*B, n] -> action``.
@@ -166,7 +170,7 @@ def make_discrete_actor(
     spec = per_robot_action_spec(action_spec)
     n = num_actions_from(spec)
     dist_class = OneHotCategorical if isinstance(spec, OneHot) else TorchCategorical
-    net = ResidualMLP(obs_dim_from(obs_dim_or_spec), n, hidden, depth, residual, activation)
+    net = ResidualMLP(obs_dim_from(obs_dim_or_spec), n, hidden, depth, residual, activation, bearing_at=bearing_at)
     return ProbabilisticActor(
         TensorDictModule(net, in_keys=[OBS_KEY], out_keys=["logits"]),
         in_keys=["logits"],
@@ -186,6 +190,7 @@ def make_sac_critic(
     residual: bool = True,
     *,
     activation: type[nn.Module] = nn.ReLU,
+    bearing_at: int | None = None,
 ) -> ValueOperator:
     """Q(s, a) critic: ``(observation, action) -> state_action_value [*B, 1]``.
 
@@ -193,7 +198,7 @@ def make_sac_critic(
     The residual skip carries the concatenated ``[observation, action]`` into every hidden layer.
     """
     in_features = obs_dim_from(obs_dim_or_spec) + action_dim_from(action_spec)
-    net = ResidualMLP(in_features, 1, hidden, depth, residual, activation)
+    net = ResidualMLP(in_features, 1, hidden, depth, residual, activation, bearing_at=bearing_at)
     return ValueOperator(net, in_keys=[OBS_KEY, ACTION_KEY], out_keys=["state_action_value"])
 
 
@@ -205,10 +210,11 @@ def make_discrete_critic(
     residual: bool = True,
     *,
     activation: type[nn.Module] = nn.ReLU,
+    bearing_at: int | None = None,
 ) -> TensorDictModule:
     """Discrete SAC critic: ``observation -> action_value [*B, n]`` (Q for every action)."""
     n = num_actions_from(action_spec_or_n)
-    net = ResidualMLP(obs_dim_from(obs_dim_or_spec), n, hidden, depth, residual, activation)
+    net = ResidualMLP(obs_dim_from(obs_dim_or_spec), n, hidden, depth, residual, activation, bearing_at=bearing_at)
     return TensorDictModule(net, in_keys=[OBS_KEY], out_keys=["action_value"])
 
 
@@ -221,6 +227,7 @@ def make_qnet(
     dueling: bool = False,
     *,
     activation: type[nn.Module] = nn.ReLU,
+    bearing_at: int | None = None,
 ) -> QValueActor:
     """Greedy Q-value actor for DQN / D3QN: ``observation -> action_value [*B, n]`` + argmax ``action``.
 
@@ -233,7 +240,7 @@ def make_qnet(
     in_features = obs_dim_from(obs_dim_or_spec)
     net: nn.Module
     if dueling:
-        net = DuelingQNet(in_features, n, hidden, depth, residual, activation)
+        net = DuelingQNet(in_features, n, hidden, depth, residual, activation, bearing_at=bearing_at)
     else:
-        net = ResidualMLP(in_features, n, hidden, depth, residual, activation)
+        net = ResidualMLP(in_features, n, hidden, depth, residual, activation, bearing_at=bearing_at)
     return QValueActor(net, in_keys=[OBS_KEY], spec=spec)

@@ -37,7 +37,7 @@ def policy_meta(
         "obs_dim": int(obs_dim),
         "action": action,
         "num_headings": int(num_headings),
-        "model": {k: model_cfg[k] for k in ("residual", "hidden", "depth")},
+        "model": {k: model_cfg[k] for k in ("residual", "hidden", "depth", "bearing_at") if k in model_cfg},
         "algo": str(algo),
         "dueling": bool(dueling),
     }
@@ -50,17 +50,18 @@ def build_policy(meta: dict[str, Any]) -> TensorDictModuleBase:
     :class:`~torchrl.modules.QValueActor` (dueling head when ``meta["dueling"]``).
     """
     m = meta["model"]
+    b = {"bearing_at": None if m.get("bearing_at") is None else int(m["bearing_at"])}  # model.target_bearing
     if meta.get("algo", "rsac") in Q_VALUE_ALGOS:
         if meta["action"] != "discrete":
             raise ValueError(f"checkpoint: algo {meta['algo']!r} needs a discrete action mode, got {meta['action']!r}")
         spec = Categorical(n=int(meta["num_headings"]), shape=(), dtype=torch.int64)
         net = (int(m["hidden"]), int(m["depth"]), bool(m["residual"]))
-        return make_qnet(meta["obs_dim"], spec, *net, dueling=bool(meta.get("dueling", False)))
+        return make_qnet(meta["obs_dim"], spec, *net, dueling=bool(meta.get("dueling", False)), **b)
     if meta["action"] == "continuous":
         spec = Bounded(low=-1.0, high=1.0, shape=(2,), dtype=torch.float32)
-        return make_sac_actor(meta["obs_dim"], spec, int(m["hidden"]), int(m["depth"]), bool(m["residual"]))
+        return make_sac_actor(meta["obs_dim"], spec, int(m["hidden"]), int(m["depth"]), bool(m["residual"]), **b)
     spec = Categorical(n=int(meta["num_headings"]), shape=(), dtype=torch.int64)
-    return make_discrete_actor(meta["obs_dim"], spec, int(m["hidden"]), int(m["depth"]), bool(m["residual"]))
+    return make_discrete_actor(meta["obs_dim"], spec, int(m["hidden"]), int(m["depth"]), bool(m["residual"]), **b)
 
 
 class GreedyNet(nn.Module):

@@ -46,6 +46,10 @@ class ResidualMLP(nn.Module):
         depth: number of hidden layers ``L`` (>= 1).
         residual: concatenate the raw input to the input of hidden layers 2..L.
         activation: activation class, instantiated once per hidden layer.
+        bearing_at: ``model.target_bearing``: the index of the target vector's first component in the input
+            (its 2 components ``input[..., i:i + 2]``); its unit vector is appended to the input (``x`` above
+            is then ``[*B, in_features + 2]``), a scale-free direction to the target, which the vector
+            itself (over the field's size) gives only to within its tiny length next to the target.
     """
 
     def __init__(
@@ -56,6 +60,7 @@ class ResidualMLP(nn.Module):
         depth: int = 3,
         residual: bool = True,
         activation: type[nn.Module] = nn.ReLU,
+        bearing_at: int | None = None,
     ) -> None:
         super().__init__()
         if depth < 1:
@@ -67,9 +72,13 @@ class ResidualMLP(nn.Module):
         self.hidden = int(hidden)
         self.depth = int(depth)
         self.residual = bool(residual)
-        skip = self.in_features if self.residual else 0
+        self.bearing_at = None if bearing_at is None else int(bearing_at)
+        if self.bearing_at is not None and not 0 <= self.bearing_at <= self.in_features - 2:
+            raise ValueError(f"bearing_at must index 2 input features of {self.in_features}, got {bearing_at}")
+        width = self.in_features + (0 if self.bearing_at is None else 2)
+        skip = width if self.residual else 0
         self.layers = nn.ModuleList(
-            [nn.Linear(self.in_features, self.hidden)]
+            [nn.Linear(width, self.hidden)]
             + [nn.Linear(self.hidden + skip, self.hidden) for _ in range(self.depth - 1)]
         )
         self.activations = nn.ModuleList([activation() for _ in range(self.depth)])
@@ -77,7 +86,7 @@ class ResidualMLP(nn.Module):
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
         """Map ``inputs`` (``[*B, d_i]`` each, concatenated on the last dim) to ``[*B, out_features]``."""
-        x = inputs[0] if len(inputs) == 1 else torch.cat(inputs, dim=-1)
+        x = self._input(inputs)
         h = self.activations[0](self.layers[0](x))
         for layer, act in zip(self.layers[1:], self.activations[1:], strict=True):
             h = act(layer(torch.cat([h, x], dim=-1) if self.residual else h))
@@ -98,7 +107,7 @@ class ResidualMLP(nn.Module):
         if loop:  # TorchRL's pseudo-vmap: params unbound, the module called once per copy, outputs stacked
             copies = zip(*(p.unbind(0) for p in params), strict=True)
             return torch.stack([self._forward_with(list(c), *inputs) for c in copies], 0)
-        x = inputs[0] if len(inputs) == 1 else torch.cat(inputs, dim=-1)
+        x = self._input(inputs)
         if x.dim() != 2:
             raise ValueError(f"forward_stacked takes [B, d] inputs, got {tuple(x.shape)}")
         k = params[0].shape[0]
@@ -114,16 +123,24 @@ class ResidualMLP(nn.Module):
 
     def _forward_with(self, params: Sequence[torch.Tensor], *inputs: torch.Tensor) -> torch.Tensor:
         """:meth:`forward` with ``params`` (``named_parameters()`` order) in place of the module's own."""
-        x = inputs[0] if len(inputs) == 1 else torch.cat(inputs, dim=-1)
+        x = self._input(inputs)
         h = self.activations[0](nn.functional.linear(x, params[0], params[1]))
         for j, act in enumerate(self.activations[1:], start=1):
             h = act(nn.functional.linear(torch.cat([h, x], dim=-1) if self.residual else h, *params[2 * j : 2 * j + 2]))
         return h if self.out_features is None else nn.functional.linear(h, *params[2 * self.depth : 2 * self.depth + 2])
 
+    def _input(self, inputs: Sequence[torch.Tensor]) -> torch.Tensor:
+        """``x``: the inputs concatenated ``[*B, in_features]`` (and the target's unit vector, ``bearing_at``)."""
+        x = inputs[0] if len(inputs) == 1 else torch.cat(inputs, dim=-1)
+        if self.bearing_at is None:
+            return x
+        rel = x[..., self.bearing_at : self.bearing_at + 2]
+        return torch.cat([x, rel / rel.norm(dim=-1, keepdim=True).clamp(min=1e-12)], dim=-1)
+
     def extra_repr(self) -> str:
         return (
             f"in_features={self.in_features}, out_features={self.out_features}, hidden={self.hidden}, "
-            f"depth={self.depth}, residual={self.residual}"
+            f"depth={self.depth}, residual={self.residual}, bearing_at={self.bearing_at}"
         )
 
 
@@ -164,11 +181,13 @@ class DuelingQNet(nn.Module):
         depth: int = 3,
         residual: bool = True,
         activation: type[nn.Module] = nn.ReLU,
+        bearing_at: int | None = None,
     ) -> None:
         super().__init__()
         self.trunk = ResidualMLP(
-            in_features, None, hidden=hidden, depth=depth, residual=residual, activation=activation
-        )
+            in_features, None, hidden=hidden, depth=depth, residual=residual, activation=activation,
+            bearing_at=bearing_at,
+        )  # fmt: skip
         self.head = DuelingHead(hidden, num_actions)
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:

@@ -13,6 +13,7 @@ to ``expert.headings`` directions, full steps) and ``bug`` (a reactive bug-style
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import torch
@@ -175,14 +176,17 @@ class ExpertPolicy(TensorDictModuleBase):
         :class:`~rsac_rl.planning.polygon_expert.PolygonExpert` on a polygon field."""
         from rsac_rl.safety.polygon_moves import poly_parts
 
+        label = kwargs.pop("label", "waypoint")
         if getattr(env, "generated_fields", False):  # a generated real field per slot: each row's own expert
             from rsac_rl.planning.slot_expert import SlotExpert
 
-            return SlotExpert.for_env(env, **kwargs)  # type: ignore[arg-type]
+            return SlotExpert.for_env(env, label=label, **kwargs)  # type: ignore[arg-type]
         if poly_parts(env) is not None:
             from rsac_rl.planning.polygon_expert import PolygonExpert
 
-            return PolygonExpert.for_env(env, **kwargs)
+            return PolygonExpert.for_env(env, label=label, **kwargs)
+        if label != "waypoint":
+            raise ValueError(f"expert.label={label!r} needs a polygon field (the rectangle expert steps to waypoints)")
         return cls(**env_geometry(env), **kwargs)
 
     def plan(self, pos: torch.Tensor, tgt: torch.Tensor, obstacles: torch.Tensor) -> tuple[torch.Tensor, ...]:
@@ -297,6 +301,8 @@ def make_expert(
     seed: int = 0,
     kind_noise: float = 0.0,
     headings: int = 8,
+    label: str = "waypoint",
+    fallback_clearances: Sequence[float] = (),
 ) -> TensorDictModuleBase:
     """The expert of ``expert.kind`` for ``env`` (the one factory of the evaluator and the demonstrations).
 
@@ -308,6 +314,9 @@ def make_expert(
         clearance: the planner's extra distance from obstacles (``bug``: the distance it follows edges at).
         noise: DART noise on the executed action (labels stay the kind's own clean action).
         seed: seed of the expert's noise generator.
+        label: ``waypoint`` or ``along_path`` (polygon fields: full steps along the path, see
+            :class:`~rsac_rl.planning.polygon_expert.PolygonExpert`).
+        fallback_clearances: clearances tried between ``clearance`` and zero where a path has no room for it.
 
     A steering env (``env.robot.kinematics`` unicycle or ackermann) gets the
     :class:`~rsac_rl.planning.steering_expert.SteeringExpert` tracking the kind's holonomic path (``exact``
@@ -326,25 +335,35 @@ def make_expert(
                 f"expert.kind={kind!r} has no steering version (env.robot.kinematics={env.robot.kind}): "
                 f"one of {', '.join(STEERING_KINDS)}"
             )
+        if label != "waypoint" or fallback_clearances:
+            raise ValueError(
+                f"expert.label={label!r}, expert.fallback_clearances={list(fallback_clearances)}: a steering robot's "
+                "expert tracks waypoints with its own margin ladder (label=waypoint, fallback_clearances=[])"
+            )
         extra = {"label_noise": kind_noise} if kind == "noisy" else {}
         return SteeringExpert.for_env(env, clearance=clearance, noise=noise, seed=seed, **extra)
+    lab: dict[str, Any] = {} if label == "waypoint" else {"label": label}
+    if fallback_clearances:
+        lab["fallback_clearances"] = tuple(float(c) for c in fallback_clearances)
     if kind == "exact":
-        return ExpertPolicy.for_env(env, clearance=clearance, noise=noise, seed=seed)
+        return ExpertPolicy.for_env(env, clearance=clearance, noise=noise, seed=seed, **lab)
     if kind == "noisy":
-        return ExpertPolicy.for_env(env, clearance=clearance, noise=noise, seed=seed, label_noise=kind_noise)
+        return ExpertPolicy.for_env(env, clearance=clearance, noise=noise, seed=seed, label_noise=kind_noise, **lab)
     if kind == "headings":
         if env.action_mode != "continuous":
             raise ValueError(
                 "expert.kind=headings snaps a continuous expert; a discrete env's exact expert already acts on "
                 f"env.num_headings={env.num_headings} headings"
             )
-        return ExpertPolicy.for_env(env, clearance=clearance, noise=noise, seed=seed, snap_headings=headings)
+        return ExpertPolicy.for_env(env, clearance=clearance, noise=noise, seed=seed, snap_headings=headings, **lab)
     if kind == "bug":
         from rsac_rl.planning.reactive import BugExpert
         from rsac_rl.safety.polygon_moves import poly_parts
 
         if poly_parts(env) is not None or getattr(env, "generated_fields", False):
             raise ValueError("expert.kind=bug follows rectangle edges; a polygon field needs exact, noisy or headings")
+        if label != "waypoint":
+            raise ValueError(f"expert.label={label!r} needs expert.kind exact, noisy or headings on a polygon field")
 
         return BugExpert.for_env(env, clearance=clearance, noise=noise, seed=seed)
     raise ValueError(f"expert.kind={kind!r} is invalid: one of {', '.join(EXPERT_KINDS)}")

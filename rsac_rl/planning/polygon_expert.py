@@ -53,6 +53,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "FAST_CIRCLE_SIDES",
+    "LABELS",
     "PAD",
     "PAD_REL",
     "PolygonExpert",
@@ -72,6 +73,12 @@ _AHEAD = 3
 FAST_CIRCLE_SIDES = 16
 #: Candidate moves of a moving-field step that is unsafe: 32 headings at these fractions of a step.
 _FAN = (1.0, 0.5)
+#: ``expert.label``: what a continuous label steps to (see :class:`PolygonExpert`).
+LABELS = ("waypoint", "along_path")
+#: ``along_path``: vertices a robot may pass in one step (short legs about a tree's polygon).
+_PASSED = 8
+#: ``along_path``: the arc lengths (in steps) a label tries, longest first, before the waypoint's.
+_ALONG = (1.0, 0.7, 0.4)
 
 
 class PolygonExpert(TensorDictModuleBase):
@@ -85,6 +92,13 @@ class PolygonExpert(TensorDictModuleBase):
         replan_every: moving obstacles: plan every robot again at least this often (steps).
         circle_sides: the planner's polygons about circles (fewer: faster graphs of tree-rich fields, paths
             at most ``1 / cos(pi / circle_sides)`` as long around each circle).
+        fallback_clearances: clearances tried (largest first) between ``clearance`` and zero for a path that
+            has no room for ``clearance`` (an orchard's tree rows: a path that keeps some margin instead of
+            grazing every tree).
+        label: ``waypoint`` (a step to the next path vertex, shorter within a step of it: labels that shrink
+            to zero before every corner) or ``along_path`` (the chord to the point one step further along
+            the path, past its vertices: full steps round corners, see :meth:`_along_path`). The path ends at
+            the target, so near the goal both are a full step towards it.
 
     TensorDict contract: reads ``position`` ``[B, 2]``, ``target`` ``[B, 2]``, ``obstacles`` ``[B, K, 4]``
     (bounding boxes: the offsets of moving obstacles) and, when present, ``steps`` ``[B, 1]``; writes
@@ -108,9 +122,14 @@ class PolygonExpert(TensorDictModuleBase):
         snap_headings: int | None = None,
         replan_every: int = 10,
         circle_sides: int = CIRCLE_SIDES,
+        label: str = "waypoint",
+        fallback_clearances: tuple[float, ...] = (),
     ) -> None:
         super().__init__()
         check_expert_args(action, clearance, noise, label_noise, snap_headings)
+        if label not in LABELS:
+            raise ValueError(f"expert.label={label!r} is invalid: one of {', '.join(LABELS)}")
+        self.label = label
         self.parts = parts
         self.field = parts.field
         self.step_length, self.goal_radius = float(step_length), float(goal_radius)
@@ -126,7 +145,8 @@ class PolygonExpert(TensorDictModuleBase):
         fan = unit_headings(32)
         self._fan = torch.cat([fan * f for f in _FAN])
         s = self.obstacle_speed
-        self.margins = sorted({clearance + s + PAD, s + PAD, PAD, 0.0}, reverse=True)
+        ladder = {clearance, *(float(c) for c in fallback_clearances)}
+        self.margins = sorted({*(c + s + PAD for c in ladder), s + PAD, PAD, 0.0}, reverse=True)
         self.plan_field = planning_field(parts.field, PAD_REL * self.robot_radius)
         self.in_keys = ["position", "target", "obstacles"]
         self.out_keys = ["action", "expert_action", "expert_cost_to_go"]
@@ -226,14 +246,31 @@ class PolygonExpert(TensorDictModuleBase):
         held = np.asarray([x is not None for x in self._paths], dtype=bool)
         fresh = ~held | new | (self._tgt != t).any(-1)
         tol = PAD / 2
-        for i in np.flatnonzero(~fresh & (np.linalg.norm(p - self._wp, axis=-1) <= tol)).tolist():
-            if self._k[i] < len(self._paths[i]) - 1:  # type: ignore[arg-type]
-                self._set_k(i, int(self._k[i]) + 1, self._wp[i].copy())
+        self._advance(p, ~fresh, tol)
         drift = ~fresh & (seg_dist(p, self._anchor, self._wp) > tol)
         far = drift & (seg_dist(p, self._anchor, self._wp) > self.step_length)
         lost = self._reconnect(np.flatnonzero(drift & ~far), p)
         for i in sorted({*np.flatnonzero(fresh | far).tolist(), *lost.tolist()}):
             self._plan_row(i, p[i], t[i], self.plan_field)
+
+    def _advance(self, p: np.ndarray, rows: np.ndarray, tol: float) -> None:
+        """Rows ``rows`` (``[B]`` bool) at their waypoint head for the next one; with ``along_path`` labels
+        (which cut corners) so do rows off their leg but on the one after it, up to ``_PASSED`` vertices a step."""
+        for _ in range(_PASSED if self.label == "along_path" else 1):
+            todo = rows & (np.linalg.norm(p - self._wp, axis=-1) <= tol)
+            if self.label == "along_path":
+                todo |= rows & (seg_dist(p, self._anchor, self._wp) > tol)
+            moved = False
+            for i in np.flatnonzero(todo).tolist():
+                path, k = self._paths[i], int(self._k[i])
+                if path is None or k >= len(path) - 1:
+                    continue
+                at_wp = np.linalg.norm(p[i] - self._wp[i]) <= tol
+                if at_wp or seg_dist(p[i : i + 1], path[k : k + 1], path[k + 1 : k + 2])[0] <= tol:
+                    self._set_k(i, k + 1, self._wp[i].copy())
+                    moved = True
+            if not moved:
+                return
 
     def _cost(self, p: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Cost-to-go ``[B]`` along each row's path from ``p`` (inf where none)."""
@@ -279,9 +316,7 @@ class PolygonExpert(TensorDictModuleBase):
         first = ~held | new | (self._tgt != t).any(-1)
         fresh = first | (self._age >= self.replan_every)
         tol = PAD / 2
-        for i in np.flatnonzero(~fresh & (np.linalg.norm(p - self._wp, axis=-1) <= tol)).tolist():
-            if self._k[i] < len(self._paths[i]) - 1:  # type: ignore[arg-type]
-                self._set_k(i, int(self._k[i]) + 1, self._wp[i].copy())
+        self._advance(p, ~fresh, tol)
         fresh |= ~fresh & (seg_dist(p, self._anchor, self._wp) > tol)
         keep = np.flatnonzero(~fresh)
         fresh[keep[self._legs_blocked(keep, p, off)]] = True
@@ -312,6 +347,8 @@ class PolygonExpert(TensorDictModuleBase):
         cost_np = self._cost(p, t)
         offset = torch.as_tensor(wp_np, dtype=torch.float32) - pos.float().cpu()
         moving = off if self.obstacle_speed > 0 else None
+        if self.label == "along_path" and self.action_mode == "continuous":
+            offset = self._along_path(p, t, held, offset, moving)
         clean, k = self._actions(pos.float().cpu(), offset, moving)
         if self.action_mode == "continuous":
             act = self._safe_dart(pos.float().cpu(), clean, dart(clean, self.noise, self.rng, None), moving)
@@ -325,6 +362,42 @@ class PolygonExpert(TensorDictModuleBase):
             td.set("expert_action", k.reshape(lead).to(pos.device))
         td.set("expert_cost_to_go", torch.as_tensor(cost_np, dtype=torch.float32).reshape(lead).to(pos.device))
         return td
+
+    def _along_path(
+        self, p: np.ndarray, t: np.ndarray, held: np.ndarray, offset: torch.Tensor, off: torch.Tensor | None
+    ) -> torch.Tensor:
+        """``expert.label=along_path``: each held row's offset ``[B, 2]`` to the point one ``step_length``
+        along its path from ``p``, through the next waypoints (the path ends at the target). The chord cuts
+        a corner by at most half a step into the planned clearance; one that could enter an obstacle (paths
+        that graze a grown tree) tries the points ``_ALONG`` steps along instead, then keeps the waypoint
+        ``offset``.
+        """
+        arcs = [self._carrots(p, t, held, f * self.step_length) for f in _ALONG]
+        moves = torch.as_tensor(np.stack([c - p for c in arcs], 1), dtype=torch.float32)  # [B, M, 2]
+        grow, speed = self.robot_radius + 1e-3, self.obstacle_speed if off is not None else 0.0
+        bad = self._blocked(torch.as_tensor(p, dtype=torch.float32), moves, off, grow, speed)  # [B, M]
+        bad |= ~torch.as_tensor(held)[:, None]
+        pick = torch.where(bad.all(-1), len(_ALONG), (~bad).int().argmax(-1))
+        cand = torch.cat([moves, offset[:, None]], 1)
+        return cand[torch.arange(len(p)), pick]
+
+    def _carrots(self, p: np.ndarray, t: np.ndarray, held: np.ndarray, arc: float) -> np.ndarray:
+        """The points ``[B, 2]`` ``arc`` along each held row's path from ``p`` (no shorter than the step to
+        its waypoint; past the path's end on towards the target); ``p`` for rows without a path."""
+        carrot = p.copy()
+        for i in np.flatnonzero(held).tolist():
+            path, k, cur = self._paths[i], int(self._k[i]), p[i]
+            assert path is not None
+            left = max(arc, min(float(np.linalg.norm(path[k] - cur)), self.step_length))
+            while k < len(path):
+                leg = float(np.linalg.norm(path[k] - cur))
+                if leg >= left:
+                    break
+                left, cur, k = left - leg, path[k], k + 1
+            nxt = path[k] if k < len(path) else t[i]  # past the path's end (the target): stay there
+            d = float(np.linalg.norm(nxt - cur))
+            carrot[i] = cur + (nxt - cur) * (min(left, d) / d if d > 0 else 0.0)
+        return carrot
 
     def _safe_dart(
         self, pos: torch.Tensor, clean: torch.Tensor, noisy: torch.Tensor, off: torch.Tensor | None

@@ -78,6 +78,14 @@ def make_env(env_cfg: DictConfig, num_envs: int, seed: int, device: str = "cpu")
     return TransformedEnv(base, Compose(InitTracker(), RewardSum()))
 
 
+def model_for(model: DictConfig, env: FieldEnv) -> DictConfig:
+    """``model`` with ``model.target_bearing`` resolved for ``env``'s observation: ``bearing_at``, where its
+    vector to the target starts (:class:`~rsac_rl.models.residual.ResidualMLP`)."""
+    if not model.get("target_bearing", False):
+        return model
+    return OmegaConf.create({**OmegaConf.to_container(model, resolve=True), "bearing_at": env.robot.target_at})
+
+
 class Trainer(Checkpointing):
     """Trains one config in ``run_dir`` (:meth:`run` returns the ``eval.json`` content).
 
@@ -100,7 +108,8 @@ class Trainer(Checkpointing):
         self.env = make_env(cfg.env, cfg.collector.num_envs, cfg.seed, cfg.device)
         base: FieldEnv = self.env.base_env
         self.base = base
-        self.algo = make_algorithm(cfg.algo, cfg.model, base.obs_dim, base.action_spec_unbatched, base.num_headings)
+        self.algo = make_algorithm(cfg.algo, model_for(cfg.model, base), base.obs_dim, base.action_spec_unbatched,
+                                   base.num_headings)  # fmt: skip
         self.algo.to(cfg.device)
         self.resumed = load_state(self.run_dir) if cfg.resume else None
         if self.resumed is not None:  # drop what the logger wrote after the last checkpoint
@@ -157,6 +166,8 @@ class Trainer(Checkpointing):
             kind=e.kind,
             kind_noise=e.kind_noise,
             headings=e.headings,
+            label=e.label,
+            fallback_clearances=e.fallback_clearances,
         )
 
     def pretrain(self) -> None:
