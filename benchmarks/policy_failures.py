@@ -42,6 +42,22 @@ def layout_of(name: str) -> object:
     return rect_world_field(gen, int(seed))
 
 
+def stall_kinds(ep: object, near: float = 5.0, window: int = 20) -> dict[str, int]:
+    """The stuck / timed-out episodes of rollout ``ep`` by where they ended: ``stopped_near_target`` (the
+    robot stood still, within ``near`` m of the target), ``stopped_far`` (stood still farther away: in front
+    of a wall or an obstacle) or ``moving`` (still moving at the end: a limit cycle). Standing still: moved
+    less than 5 cm over the last ``window`` steps."""
+    ok, coll = ep["success"].reshape(-1), ep["collision"].reshape(-1)  # type: ignore[index]
+    pos, tgt, steps = ep["positions"], ep["target"], ep["steps"].reshape(-1)  # type: ignore[index]
+    out = {"stopped_near_target": 0, "stopped_far": 0, "moving": 0}
+    for i in (~ok & ~coll).nonzero().squeeze(-1).tolist():
+        p = pos[i, : int(steps[i]) + 1]
+        still = float((p[-1] - p[max(0, len(p) - window)]).norm()) < 0.05
+        far = float((p[-1] - tgt[i]).norm()) >= near
+        out["moving" if not still else "stopped_far" if far else "stopped_near_target"] += 1
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--checkpoint", type=Path, required=True)
@@ -75,7 +91,8 @@ def main() -> None:
         fig.savefig(png, dpi=110)
         n_coll = int(coll.sum())
         summary["fields"][name] = {"png": png.name, "failed": len(failed), "collisions": n_coll,
-                                   "stuck_or_timeout": len(failed) - n_coll, "drawn": failed[: args.shown]}  # fmt: skip
+                                   "stuck_or_timeout": len(failed) - n_coll, "stuck_by_kind": stall_kinds(ep),
+                                   "drawn": failed[: args.shown]}  # fmt: skip
     (args.out / "failures.json").write_text(json.dumps(summary, indent=1))
     print(json.dumps(summary, indent=1))
 
