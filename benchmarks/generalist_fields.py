@@ -82,11 +82,15 @@ def _rates(total: dict[str, float]) -> dict[str, Any]:
     return out
 
 
-def score(policy: Any, kw: dict[str, Any], layouts: list[str], pairs: list[int], seed: int) -> dict[str, Any]:
-    """``policy`` on ``pairs[i]`` random pairs of ``layouts[i]``, summed into one row."""
+def score(
+    policy: Any, kw: dict[str, Any], layouts: list[str], pairs: list[int], seed: int, sampled: bool = False
+) -> dict[str, Any]:
+    """``policy`` on ``pairs[i]`` random pairs of ``layouts[i]``, summed into one row (``sampled``: actions
+    drawn from the policy's distribution instead of its deterministic mode)."""
     total: dict[str, float] = {}
     for layout, n in zip(layouts, pairs, strict=True):
-        res = evaluate(policy, {**kw, "layout": layout}, targets=["random"], episodes=n, seed=seed)["targets"]
+        res = evaluate(policy, {**kw, "layout": layout}, targets=["random"], episodes=n, seed=seed,
+                       deterministic=not sampled)["targets"]  # fmt: skip
         for k, v in _counts(res["random"]).items():
             total[k] = total.get(k, 0) + v
     return _rates(total)
@@ -200,7 +204,8 @@ def score_checkpoint(path: Path, args: argparse.Namespace, modes: list[tuple[str
             for dyn in dyns:
                 t0 = time.perf_counter()
                 env = {**kw, "dynamic": dyn, "start": "random", "target": "random"}
-                row = {m: score(wear(actor, sh, rec, "expert"), env, layouts, pairs, args.seed) for m, sh, rec in modes}
+                row = {m: score(wear(actor, sh, rec, "expert"), env, layouts, pairs, args.seed, args.sampled)
+                       for m, sh, rec in modes}  # fmt: skip
                 row["wall_s"] = round(time.perf_counter() - t0, 1)
                 out[f"{name}/{'moving' if dyn else 'static'}"] = row
                 logging.getLogger("rsac_rl").warning("%s %s %s: %s", path, name, dyn, json.dumps(row))
@@ -217,6 +222,7 @@ def main() -> None:
     parser.add_argument("--dynamic", choices=("both", "static", "moving"), default="both")
     parser.add_argument("--modes", default="alone,shielded,takeover", help="comma-separated: alone,shielded,takeover")
     parser.add_argument("--seed", type=int, default=12, help="env seed: the same pairs for every mode")
+    parser.add_argument("--sampled", action="store_true", help="sample the policy's actions (default: its mode)")
     parser.add_argument("--label", default=None, help="the policy's name in the table (e.g. the arm)")
     parser.add_argument("--merge", type=Path, nargs="+", help="join one-checkpoint result JSONs (seeds) and stop")
     args = parser.parse_args()
@@ -248,6 +254,7 @@ def main() -> None:
         },
         "pairs": args.pairs,
         "seed": args.seed,
+        "actions": "sampled" if args.sampled else "deterministic",
         "env": {k: v for k, v in kw.items() if k != "reward"},
     }
     t_all = time.perf_counter()
