@@ -50,8 +50,8 @@ def _collect(cfg: DictConfig) -> None:
         kind=cfg.expert.kind,
         kind_noise=cfg.expert.kind_noise,
         headings=cfg.expert.headings,
-        label=cfg.expert.label,
-        fallback_clearances=cfg.expert.fallback_clearances,
+        label=cfg.expert.get("label", "waypoint"),
+        fallback_clearances=cfg.expert.get("fallback_clearances", ()),
     )
     e = cfg.expert
     meta = dataset_meta(

@@ -40,8 +40,9 @@ class OnlineExpertLabels:
                 f"{expert_cfg.kind!r}"
             )
         e = expert_cfg
+        extra = {"label": e.get("label", "waypoint"), "fallback_clearances": e.get("fallback_clearances", ())}
         self.expert = make_expert(e.kind, env, e.clearance, seed=seed, kind_noise=e.kind_noise, headings=e.headings,
-                                  label=e.label, fallback_clearances=e.fallback_clearances)  # fmt: skip
+                                  **extra)  # fmt: skip
 
     @torch.no_grad()
     def __call__(self, data: TensorDictBase) -> TensorDictBase:

@@ -166,8 +166,8 @@ class Trainer(Checkpointing):
             kind=e.kind,
             kind_noise=e.kind_noise,
             headings=e.headings,
-            label=e.label,
-            fallback_clearances=e.fallback_clearances,
+            label=e.get("label", "waypoint"),  # configs of runs before the key: the labels then
+            fallback_clearances=e.get("fallback_clearances", ()),
         )
 
     def pretrain(self) -> None:
