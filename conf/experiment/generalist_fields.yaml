@@ -5,6 +5,8 @@
 # a 20 m lidar. Demonstrations and DAgger labels come from each field's exact planner (SlotExpert).
 # Scored on the shipped fields (conf/fields/) and on held-out generated fields by benchmarks/generalist_fields.py
 # (1,000 random pairs per row, static and moving, alone / shielded / with the planner takeover).
+# Issue #28 (docs/results/policy-alone.md): the labels step along the expert's path, its paths keep what room a
+# tree row has, the networks get the unit vector to the target and the observation the map rays.
 # Run: rsac-train +experiment=generalist_fields
 experiment: generalist_fields   # tag: rsac-report groups runs by (experiment, arm)
 arm: ${algo.name}
@@ -20,6 +22,8 @@ env:
   max_steps: 600
   obstacle_speed: 0.3             # env=dynamic (scoring); training fields are static
   min_target_distance: 10.0
+  map_observation:
+    kind: rays                    # 32 clear ranges to the field's static map, out to 2x the lidar range
   random_layout:
     generator: fields
     num_obstacles: 320            # orchards have up to ~300 trees
@@ -32,6 +36,10 @@ expert:
   num_envs: 512
   dagger_rounds: 2
   dagger_steps: 5000
+  label: along_path               # a full step along the path past corners (not one shrinking to each vertex)
+  fallback_clearances: [0.5, 0.25, 0.1]  # paths through tree rows keep what room there is
+model:
+  target_bearing: true            # the target's direction at any distance (its vector over the field is ~0 near it)
 algo:
   pretrain_steps: 8000
   pretrain_batch_size: 512
