@@ -65,7 +65,7 @@ class AlongPathLabels:
                 return
 
     def _along_path(
-        self, p: np.ndarray, t: np.ndarray, held: np.ndarray, offset: torch.Tensor, off: torch.Tensor | None
+        self, p: np.ndarray, held: np.ndarray, offset: torch.Tensor, off: torch.Tensor | None
     ) -> torch.Tensor:
         """``expert.label=along_path``: each held row's offset ``[B, 2]`` to the point one ``step_length``
         along its path from ``p``, through the next waypoints (the path ends at the target). The chord cuts
@@ -73,8 +73,9 @@ class AlongPathLabels:
         that graze a grown tree) tries the points ``_ALONG`` steps along instead, then keeps the waypoint
         ``offset``.
         """
-        arcs = [self._carrots(p, t, held, f * self.step_length) for f in _ALONG]
-        moves = torch.as_tensor(np.stack([c - p for c in arcs], 1), dtype=torch.float32)  # [B, M, 2]
+        moves = torch.as_tensor(
+            self._carrots(p, held, [f * self.step_length for f in _ALONG]) - p[:, None], dtype=torch.float32
+        )  # [B, M, 2] fmt: skip
         grow, speed = self.robot_radius + 1e-3, self.obstacle_speed if off is not None else 0.0
         bad = self._blocked(torch.as_tensor(p, dtype=torch.float32), moves, off, grow, speed)  # [B, M]
         bad |= ~torch.as_tensor(held)[:, None]
@@ -82,20 +83,22 @@ class AlongPathLabels:
         cand = torch.cat([moves, offset[:, None]], 1)
         return cand[torch.arange(len(p)), pick]
 
-    def _carrots(self, p: np.ndarray, t: np.ndarray, held: np.ndarray, arc: float) -> np.ndarray:
-        """The points ``[B, 2]`` ``arc`` along each held row's path from ``p`` (no shorter than the step to
-        its waypoint; past the path's end on towards the target); ``p`` for rows without a path."""
-        carrot = p.copy()
+    def _carrots(self, p: np.ndarray, held: np.ndarray, arcs: list[float]) -> np.ndarray:
+        """The points ``[B, M, 2]`` ``arcs[m]`` along each held row's path from ``p`` (each no shorter than the
+        step to its waypoint; past the path's end, the target, that end): one walk of each path for all arcs.
+        Rows without a path: ``p``."""
+        out = np.repeat(p[:, None], len(arcs), 1)
         for i in np.flatnonzero(held).tolist():
-            path, k, cur = self._paths[i], int(self._k[i]), p[i]
+            path = self._paths[i]
             assert path is not None
-            left = max(arc, min(float(np.linalg.norm(path[k] - cur)), self.step_length))
-            while k < len(path):
-                leg = float(np.linalg.norm(path[k] - cur))
-                if leg >= left:
-                    break
-                left, cur, k = left - leg, path[k], k + 1
-            nxt = path[k] if k < len(path) else t[i]  # past the path's end (the target): stay there
-            d = float(np.linalg.norm(nxt - cur))
-            carrot[i] = cur + (nxt - cur) * (min(left, d) / d if d > 0 else 0.0)
-        return carrot
+            pts = np.concatenate([p[i : i + 1], path[int(self._k[i]) :]])
+            legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+            ends = np.cumsum(legs)
+            for m, arc in enumerate(arcs):
+                s = max(arc, min(float(legs[0]), self.step_length))
+                j = int(np.searchsorted(ends, s))  # the first leg that ends at or past s
+                if j == len(legs):
+                    out[i, m] = pts[-1]
+                elif legs[j] > 0:
+                    out[i, m] = pts[j] + (pts[j + 1] - pts[j]) * ((s - (ends[j] - legs[j])) / legs[j])
+        return out

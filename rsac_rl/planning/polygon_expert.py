@@ -324,7 +324,7 @@ class PolygonExpert(AlongPathLabels, TensorDictModuleBase):
         offset = torch.as_tensor(wp_np, dtype=torch.float32) - pos.float().cpu()
         moving = off if self.obstacle_speed > 0 else None
         if self.label == "along_path" and self.action_mode == "continuous":
-            offset = self._along_path(p, t, held, offset, moving)
+            offset = self._along_path(p, held, offset, moving)
         clean, k = self._actions(pos.float().cpu(), offset, moving)
         if self.action_mode == "continuous":
             act = self._safe_dart(pos.float().cpu(), clean, dart(clean, self.noise, self.rng, None), moving)
