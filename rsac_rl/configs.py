@@ -362,6 +362,15 @@ def env_kwargs(env_cfg: Mapping[str, Any], **overrides: Any) -> dict[str, Any]:
     return kw
 
 
+def expert_options(expert_cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``expert`` keys :func:`~rsac_rl.planning.expert.make_expert` takes by name: ``kind_noise``,
+    ``headings``, ``label`` and ``fallback_clearances`` (the last two with their defaults for configs from
+    before them: saved runs, hand-made expert configs)."""
+    e = expert_cfg
+    return {"kind_noise": e["kind_noise"], "headings": e["headings"], "label": e.get("label", "waypoint"),
+            "fallback_clearances": tuple(to_plain(e.get("fallback_clearances", ())))}  # fmt: skip
+
+
 def eval_env_config(cfg: DictConfig) -> DictConfig:
     """The env group the final evaluation uses: ``env`` with the ``eval.env`` overrides merged in (e.g.
     held-out ``layout_seeds``, another ``layout`` file, ``dynamic: true``); plain ``env`` when there are none."""

@@ -105,3 +105,5 @@ def test_the_margin_ladder_keeps_room_in_a_corridor(ladder: tuple[float, ...], l
 def test_the_new_labels_need_a_polygon_field() -> None:
     with pytest.raises(ValueError, match="polygon field"):
         make_expert("exact", FieldEnv(num_envs=1), label="along_path")
+    with pytest.raises(ValueError, match="bug expert"):
+        make_expert("bug", FieldEnv(num_envs=1), fallback_clearances=(0.5,))

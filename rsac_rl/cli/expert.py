@@ -13,7 +13,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from rsac_rl.cli.common import hydra_app
-from rsac_rl.configs import env_kwargs
+from rsac_rl.configs import env_kwargs, expert_options
 
 log = logging.getLogger(__name__)
 
@@ -48,10 +48,7 @@ def _collect(cfg: DictConfig) -> None:
         cfg.expert.random_starts,
         cfg.seed,
         kind=cfg.expert.kind,
-        kind_noise=cfg.expert.kind_noise,
-        headings=cfg.expert.headings,
-        label=cfg.expert.get("label", "waypoint"),
-        fallback_clearances=cfg.expert.get("fallback_clearances", ()),
+        **expert_options(cfg.expert),
     )
     e = cfg.expert
     meta = dataset_meta(

@@ -362,8 +362,11 @@ def make_expert(
 
         if poly_parts(env) is not None or getattr(env, "generated_fields", False):
             raise ValueError("expert.kind=bug follows rectangle edges; a polygon field needs exact, noisy or headings")
-        if label != "waypoint":
-            raise ValueError(f"expert.label={label!r} needs expert.kind exact, noisy or headings on a polygon field")
+        if label != "waypoint" or fallback_clearances:
+            raise ValueError(
+                f"expert.label={label!r}, expert.fallback_clearances={list(fallback_clearances)}: the bug expert "
+                "follows edges at expert.clearance (label=waypoint, fallback_clearances=[])"
+            )
 
         return BugExpert.for_env(env, clearance=clearance, noise=noise, seed=seed)
     raise ValueError(f"expert.kind={kind!r} is invalid: one of {', '.join(EXPERT_KINDS)}")

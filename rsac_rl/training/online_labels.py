@@ -19,7 +19,7 @@ import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
 
-from rsac_rl.configs import STATELESS_EXPERTS
+from rsac_rl.configs import STATELESS_EXPERTS, expert_options
 from rsac_rl.envs import FieldEnv
 
 __all__ = ["STATELESS_EXPERTS", "OnlineExpertLabels"]
@@ -40,9 +40,7 @@ class OnlineExpertLabels:
                 f"{expert_cfg.kind!r}"
             )
         e = expert_cfg
-        extra = {"label": e.get("label", "waypoint"), "fallback_clearances": e.get("fallback_clearances", ())}
-        self.expert = make_expert(e.kind, env, e.clearance, seed=seed, kind_noise=e.kind_noise, headings=e.headings,
-                                  **extra)  # fmt: skip
+        self.expert = make_expert(e.kind, env, e.clearance, seed=seed, **expert_options(e))
 
     @torch.no_grad()
     def __call__(self, data: TensorDictBase) -> TensorDictBase:

@@ -33,7 +33,7 @@ from torchrl.collectors import Collector
 from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 
 from rsac_rl.algorithms import make_algorithm
-from rsac_rl.configs import env_kwargs, eval_env_config, to_plain
+from rsac_rl.configs import env_kwargs, eval_env_config, expert_options, to_plain
 from rsac_rl.data.batches import LABEL_KEYS, LOSS_KEYS, MixedBatches
 from rsac_rl.data.expert_dataset import collect_expert_data, load_dataset
 from rsac_rl.data.replay import anneal_beta, make_replay_buffer
@@ -164,10 +164,7 @@ class Trainer(Checkpointing):
             seed=self.cfg.seed + seed_offset,
             behaviour=behaviour,
             kind=e.kind,
-            kind_noise=e.kind_noise,
-            headings=e.headings,
-            label=e.get("label", "waypoint"),  # configs of runs before the key: the labels then
-            fallback_clearances=e.get("fallback_clearances", ()),
+            **expert_options(e),
         )
 
     def pretrain(self) -> None:
