@@ -132,6 +132,7 @@ class MapObservationConfig:
     samples: int = num(3, lo=1)  # raster sub-points per cell side (occupancy = the fraction not free)
     rays: int = num(32, lo=1)  # rays: ranges to the robot-grown map along this many rays (more values)
     reach: float | None = None  # rays: how far they look (None: twice lidar_range)
+    trace_steps: int = num(12, lo=1)  # rays: sphere-tracing steps (more: rays pass gates and run along walls)
 
 
 @dataclass

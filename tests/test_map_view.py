@@ -95,6 +95,26 @@ def test_map_rays_close_gaps_narrower_than_the_robot() -> None:
         assert 2.0 / 8 - 1e-6 <= float(out[2]) <= 2.125 / 8 + 1e-6
 
 
+def test_more_trace_steps_carry_a_ray_through_a_gate() -> None:
+    """Toward a 1.6 m gap in a 1 m thick wall (0.6 m wider than the 0.5-radius robot) 12 sphere-tracing steps
+    stall inside the gap (3.83 m on: the clearance there is at most 0.3 m), 24 pass it to the 8 m reach; the
+    numpy twin (what an exported policy runs) traces as many steps as its spec records, 12 when it has none."""
+    obs = _obs([(2.0, 5.0)])
+    field = Field.rectangle(10.0, 10.0, [(5.0, 0.0, 1.0, 4.2), (5.0, 5.8, 1.0, 4.2)], name="gate")
+    raster = field_raster(field, 0.5, 0.25, 4)
+    fm = FieldMap(raster.occupied, raster.clearance, 0.25, 10.0, 10.0)
+    for steps, expect in ((12, 3.83), (24, 8.0)):
+        spec = MapSpec("rays", cell_size=0.25, samples=4, rays=4, reach=8.0, trace_steps=steps).resolved(1.0, 4.0)
+        assert spec["trace_steps"] == steps
+        out = MapView(spec, raster, False).view(obs)[0]
+        assert abs(float(out[0]) * 8 - expect) < 0.02, (steps, out)
+        np.testing.assert_allclose(map_view(obs.numpy(), fm, spec, False), out[None].numpy(), atol=1e-5)
+    old = {k: v for k, v in spec.items() if k != "trace_steps"}  # a spec exported before the key existed
+    assert abs(float(map_view(obs.numpy(), fm, old, False)[0, 0]) * 8 - 3.83) < 0.02
+    with pytest.raises(ValueError, match="trace_steps"):
+        MapSpec("rays", trace_steps=0)
+
+
 @pytest.mark.parametrize("kind", ["raster", "rays"])
 @pytest.mark.parametrize("steering", [False, True])
 def test_numpy_twin_equals_the_torch_view(steering: bool, kind: str) -> None:

@@ -54,6 +54,7 @@ map_observation:         # the field's static map in the observation (rsac_rl/en
   samples: 3             # raster sub-points per cell side (a cell's occupancy: the fraction not free)
   rays: 32               # rays: how many directions (that many more observation values)
   reach: null            # rays: how far they look (field units; null: twice lidar_range)
+  trace_steps: 12        # rays: sphere-tracing steps (a ray far along a wall or through a gate needs more)
 reward:                  # Section 3.3 magnitudes (see rsac_rl/envs/field_env.py)
   progress: 1.0          # x (previous distance - distance) / step_length
   closer: 0.0            # added when the robot got closer than at the previous step

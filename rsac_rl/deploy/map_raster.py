@@ -15,10 +15,25 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["TRACE_STEPS", "FieldMap", "bilinear", "load_map", "map_view", "ray_directions", "view_offsets"]
+__all__ = [
+    "TRACE_STEPS",
+    "FieldMap",
+    "bilinear",
+    "load_map",
+    "map_view",
+    "ray_directions",
+    "trace_steps",
+    "view_offsets",
+]
 
 #: Sphere-tracing steps of a map ray (``kind=rays``): each advances by the clearance where the ray has got to.
 TRACE_STEPS = 12
+
+
+def trace_steps(spec: dict) -> int:
+    """The sphere-tracing steps of a rays ``spec`` (``env.map_observation.trace_steps``; specs exported before
+    that key existed traced :data:`TRACE_STEPS`)."""
+    return int(spec.get("trace_steps", TRACE_STEPS))
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,7 +103,7 @@ def map_view(obs: np.ndarray, field_map: FieldMap, spec: dict, steering: bool) -
     ``cos, sin`` of the heading at 2-3 for a steering robot) for the exported ``map_observation`` ``spec``:
     ``raster`` ``[N, cells^2]`` occupancies, bilinear between cell centres, everything beyond the raster
     occupied (``grid_sample(align_corners=False)`` with zero padding of the free fraction); ``rays``
-    ``[N, rays]`` clear ranges over ``reach``, by :data:`TRACE_STEPS` sphere-tracing steps on the clearance
+    ``[N, rays]`` clear ranges over ``reach``, by :func:`trace_steps` sphere-tracing steps on the clearance
     raster (each step advances by the clearance where the ray has got to; 0 beyond the raster)."""
     obs = np.atleast_2d(np.asarray(obs, dtype=np.float32))
     pos = (obs[:, :2] + 1) / 2 * np.array([field_map.width, field_map.height], dtype=np.float32)
@@ -101,7 +116,7 @@ def map_view(obs: np.ndarray, field_map: FieldMap, spec: dict, steering: bool) -
     u = np.stack([c * u[..., 0] - s * u[..., 1], s * u[..., 0] + c * u[..., 1]], -1)  # [N or 1, R, 2]
     reach = np.float32(spec["reach"])
     t = np.zeros((obs.shape[0], u.shape[1]), dtype=np.float32)
-    for _ in range(TRACE_STEPS):
+    for _ in range(trace_steps(spec)):
         d = bilinear(field_map.padded_clearance, field_map.cell_size, pos[:, None, :] + t[..., None] * u)
         t = np.minimum(t + np.maximum(d, 0), reach)
     return (t / reach).astype(np.float32)

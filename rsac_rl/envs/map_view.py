@@ -7,9 +7,9 @@ as its lidar does), both read from a raster of the field:
 * ``env.map_observation.kind=raster``: ``C * C`` values, the occupancy of a ``C x C`` grid of points around the
   robot (``cell_size`` apart, centred on it);
 * ``kind=rays``: ``rays`` values, how far each of ``rays`` directions is clear for the robot's body, over
-  ``reach``: sphere tracing (:data:`~rsac_rl.deploy.map_raster.TRACE_STEPS` steps, each advancing by the
-  clearance where the ray has got to) on a clearance raster, the distance to the nearest cell at least half
-  occupied (signed, ``scipy.ndimage.distance_transform_edt``); a ray grazing an obstacle may stop short,
+  ``reach``: sphere tracing (``trace_steps`` steps, :data:`~rsac_rl.deploy.map_raster.TRACE_STEPS` by
+  default, each advancing by the clearance where the ray has got to) on a clearance raster, the distance to
+  the nearest cell at least half occupied (signed, ``scipy.ndimage.distance_transform_edt``); a ray grazing an obstacle may stop short,
   and a ray that leaves the raster goes up to half a cell beyond it. The raster is of the robot's centre
   (obstacles grown by its radius), so a gap narrower than the robot is closed: where the lidar sees between
   two trees of an orchard row, the map rays see the row.
@@ -40,7 +40,7 @@ import torch
 import torch.nn.functional as F
 from scipy.ndimage import distance_transform_edt
 
-from rsac_rl.deploy.map_raster import TRACE_STEPS, FieldMap, ray_directions, view_offsets
+from rsac_rl.deploy.map_raster import TRACE_STEPS, FieldMap, ray_directions, trace_steps, view_offsets
 from rsac_rl.fields import Field
 
 if TYPE_CHECKING:
@@ -59,7 +59,8 @@ _RASTERS_KEPT = 256
 class MapSpec:
     """``env.map_observation``: ``kind`` none | raster | rays; ``cells`` ``C`` (raster: the view is ``C x C``);
     ``rays`` and ``reach`` (rays: how many, how far; None: twice the lidar's range); ``cell_size`` (field
-    units; None: 2 step lengths for a raster view, half a step for rays); ``samples`` sub-points per cell side."""
+    units; None: 2 step lengths for a raster view, half a step for rays); ``samples`` sub-points per cell side;
+    ``trace_steps`` (rays: sphere-tracing steps; a ray far along a wall or through a gap needs more)."""
 
     kind: str = "none"
     cells: int = 16
@@ -67,12 +68,13 @@ class MapSpec:
     samples: int = 3
     rays: int = 32
     reach: float | None = None
+    trace_steps: int = TRACE_STEPS
 
     def __post_init__(self) -> None:
         if self.kind not in MAP_KINDS:
             raise ValueError(f"env.map_observation.kind must be one of {MAP_KINDS}, got {self.kind!r}")
-        if int(self.cells) < 1 or int(self.samples) < 1 or int(self.rays) < 1:
-            raise ValueError("env.map_observation.cells, .rays and .samples must be >= 1")
+        if min(int(self.cells), int(self.samples), int(self.rays), int(self.trace_steps)) < 1:
+            raise ValueError("env.map_observation.cells, .rays, .samples and .trace_steps must be >= 1")
         if self.reach is not None and not (math.isfinite(self.reach) and self.reach > 0):
             raise ValueError(f"env.map_observation.reach must be > 0 (or null), got {self.reach!r}")
         if self.cell_size is not None and not (math.isfinite(self.cell_size) and self.cell_size > 0):
@@ -103,6 +105,7 @@ class MapSpec:
         if self.kind == "rays":
             out["rays"] = int(self.rays)
             out["reach"] = float(self.reach if self.reach is not None else 2.0 * lidar_range)
+            out["trace_steps"] = int(self.trace_steps)
         return out
 
 
@@ -167,7 +170,7 @@ class MapView:
             return 1.0 - self._sample(pos[:, None, :] + off)
         reach = float(self.spec["reach"])
         t = torch.zeros(pos.shape[0], off.shape[-2], device=obs.device)
-        for _ in range(TRACE_STEPS):  # sphere tracing: advance by the clearance where the ray has got to
+        for _ in range(trace_steps(self.spec)):  # sphere tracing: advance by the clearance where the ray has got to
             t = (t + self._sample(pos[:, None, :] + t[..., None] * off).clamp(min=0)).clamp(max=reach)
         return t / reach
 
