@@ -9,10 +9,10 @@ as its lidar does), both read from a raster of the field:
 * ``kind=rays``: ``rays`` values, how far each of ``rays`` directions is clear for the robot's body, over
   ``reach``: sphere tracing (``trace_steps`` steps, :data:`~rsac_rl.deploy.map_raster.TRACE_STEPS` by
   default, each advancing by the clearance where the ray has got to) on a clearance raster, the distance to
-  the nearest cell at least half occupied (signed, ``scipy.ndimage.distance_transform_edt``); a ray grazing an obstacle may stop short,
-  and a ray that leaves the raster goes up to half a cell beyond it. The raster is of the robot's centre
-  (obstacles grown by its radius), so a gap narrower than the robot is closed: where the lidar sees between
-  two trees of an orchard row, the map rays see the row.
+  the nearest cell at least half occupied (signed, ``scipy.ndimage.distance_transform_edt``); a ray grazing
+  an obstacle may stop short, and a ray that leaves the raster goes up to half a cell beyond it. The raster
+  is of the robot's centre (obstacles grown by its radius), so a gap narrower than the robot is closed: where
+  the lidar sees between two trees of an orchard row, the map rays see the row.
 
 The raster (:func:`field_raster`) holds per cell of side ``cell_size`` the fraction of ``samples x samples``
 sub-points that the robot's centre may not occupy (outside the boundary or within ``robot_radius`` of an
