@@ -36,26 +36,31 @@ from rsac_rl.evaluation.checkpoint import read_checkpoint  # noqa: E402
 
 
 def _readings(ckpt: Path, field: str, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Positions, targets and lidar ranges of ``n`` robots just reset on ``field`` (the plain env's)."""
+    """Positions, targets and lidar ranges of ``n`` robots just reset on ``field`` (in ``ckpt``'s env: its lidar)."""
     kw, _ = base_env(read_checkpoint(ckpt))
     env = FieldEnv(**{**kw, "layout": field, "num_envs": n, "start": "random", "target": "random", "seed": 3})
     td = env.reset()
     return td["position"].numpy(), td["target"].numpy(), env._s["lidar"].numpy()
 
 
-def _calls(plain: OnnxPolicy, mapped: OnnxPolicy, pos: np.ndarray, tgt: np.ndarray, lidar: np.ndarray) -> dict:
-    """What is timed: both policies' ``act``, their networks alone and the map view alone."""
+def _calls(plain: OnnxPolicy, mapped: OnnxPolicy, readings: dict[str, tuple[np.ndarray, ...]]) -> dict:
+    """What is timed: both policies' ``act``, their networks alone and the map view alone (``readings``: each
+    policy's positions, targets and lidar ranges, :func:`_readings`)."""
     fm = mapped.field_map
     assert fm is not None
-    geom = {k: plain.constants[k] for k in ("lidar_range", "step_length")} | {"width": fm.width, "height": fm.height}
-    obs_plain = observation(pos, tgt, lidar, **geom)
-    obs_mapped = mapped.with_map(obs_plain)
+
+    def obs(policy: OnnxPolicy, pos: np.ndarray, tgt: np.ndarray, lidar: np.ndarray) -> np.ndarray:
+        geom = {k: policy.constants[k] for k in ("lidar_range", "step_length")}
+        return observation(pos, tgt, lidar, **geom, width=fm.width, height=fm.height)
+
+    obs_plain, obs_lidar = obs(plain, *readings["plain"]), obs(mapped, *readings["mapped"])
+    obs_mapped = mapped.with_map(obs_lidar)
     return {
-        "plain_act": lambda: plain.act(pos, tgt, lidar),
-        "mapped_act": lambda: mapped.act(pos, tgt, lidar),
+        "plain_act": lambda: plain.act(*readings["plain"]),
+        "mapped_act": lambda: mapped.act(*readings["mapped"]),
         "plain_network": lambda: plain(obs_plain),
         "mapped_network": lambda: mapped(obs_mapped),
-        "map_view": lambda: mapped.with_map(obs_plain),
+        "map_view": lambda: mapped.with_map(obs_lidar),
     }
 
 
@@ -86,8 +91,8 @@ def main() -> None:
     out["map_observation"] = mapped.map_spec
     out["field"] = args.field
     for n in (1, 1024):
-        pos, tgt, lidar = _readings(args.plain, args.field, n)
-        calls = _calls(plain, mapped, pos, tgt, lidar)
+        readings = {k: _readings(getattr(args, k), args.field, n) for k in ("plain", "mapped")}
+        calls = _calls(plain, mapped, readings)
         for fn in calls.values():  # warm up
             fn()
         times: dict[str, list[float]] = {k: [] for k in calls}
