@@ -1,9 +1,10 @@
 """Decision latency of a map-conditioned policy (``env.map_observation``) beside a plain one, as JSON (issue #28).
 
-Both checkpoints are exported to ONNX (the map-conditioned one with its field's raster: ``rsac-export ...
-map=FIELD``) and run by :class:`rsac_rl.deploy.runtime.OnnxPolicy` (numpy + onnxruntime, one thread) on the
-same robots of that field: ``act`` (observation, map view, network, move) and the network alone, for 1 and
-1,024 robots, timed in turn (one of each per repeat, so other work on the machine slows both alike); medians.
+Both checkpoints are exported to ONNX (a map-conditioned one with its field's raster: ``rsac-export ...
+map=FIELD``; ``--plain`` may observe a map too, each gets its own view) and run by
+:class:`rsac_rl.deploy.runtime.OnnxPolicy` (numpy + onnxruntime, one thread) on the same robots of that field:
+``act`` (observation, map view, network, move) and the network alone, for 1 and 1,024 robots, timed in turn
+(one of each per repeat, so other work on the machine slows both alike); medians.
 
     python benchmarks/map_policy_latency.py --plain RUN/checkpoints/last.pt --mapped RUN2/checkpoints/last.pt
         [--field conf/fields/f2c_test_parcel.geojson] [--repeats 300]
@@ -27,12 +28,13 @@ import torch
 from rsac_rl.deploy.export import export_map, export_onnx
 from rsac_rl.deploy.runtime import OnnxPolicy, observation
 from rsac_rl.envs import FieldEnv
+from rsac_rl.envs.map_view import MapSpec
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(Path(__file__).parent))
 from field_generators import base_env  # noqa: E402
 
-from rsac_rl.evaluation.checkpoint import read_checkpoint  # noqa: E402
+from rsac_rl.evaluation.checkpoint import read_checkpoint, trained_env  # noqa: E402
 
 
 def _readings(ckpt: Path, field: str, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -41,6 +43,13 @@ def _readings(ckpt: Path, field: str, n: int) -> tuple[np.ndarray, np.ndarray, n
     env = FieldEnv(**{**kw, "layout": field, "num_envs": n, "start": "random", "target": "random", "seed": 3})
     td = env.reset()
     return td["position"].numpy(), td["target"].numpy(), env._s["lidar"].numpy()
+
+
+def _policy(ckpt: Path, path: Path, field: str) -> OnnxPolicy:
+    """``ckpt`` exported to ``path`` and loaded (one thread), with ``field``'s map where it observes one."""
+    path = export_onnx(ckpt, path)
+    observes_map = MapSpec.from_any((trained_env(read_checkpoint(ckpt)) or {}).get("map_observation")).active
+    return OnnxPolicy(path, threads=1, map=export_map(ckpt, field, f"{path}.map.npz") if observes_map else None)
 
 
 def _calls(plain: OnnxPolicy, mapped: OnnxPolicy, readings: dict[str, tuple[np.ndarray, ...]]) -> dict:
@@ -54,6 +63,8 @@ def _calls(plain: OnnxPolicy, mapped: OnnxPolicy, readings: dict[str, tuple[np.n
         return observation(pos, tgt, lidar, **geom, width=fm.width, height=fm.height)
 
     obs_plain, obs_lidar = obs(plain, *readings["plain"]), obs(mapped, *readings["mapped"])
+    if plain.field_map is not None:  # two map-conditioned policies compared (each its own view)
+        obs_plain = plain.with_map(obs_plain)
     obs_mapped = mapped.with_map(obs_lidar)
     return {
         "plain_act": lambda: plain.act(*readings["plain"]),
@@ -82,9 +93,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     tmp = Path(tempfile.mkdtemp())
-    plain = OnnxPolicy(export_onnx(args.plain, tmp / "plain.onnx"), threads=1)
-    path = export_onnx(args.mapped, tmp / "mapped.onnx")
-    mapped = OnnxPolicy(path, threads=1, map=export_map(args.mapped, args.field, f"{path}.map.npz"))
+    plain, mapped = (_policy(getattr(args, k), tmp / f"{k}.onnx", args.field) for k in ("plain", "mapped"))
     fm = mapped.field_map
     assert fm is not None
     out: dict = {"benchmark": "map_policy_latency", "plain": str(args.plain), "mapped": str(args.mapped)}

@@ -8,7 +8,10 @@ import shapely
 
 from rsac_rl.fields import MITRE_LIMIT, Field
 
-__all__ = ["planning_field", "seg_dist", "translated_field"]
+__all__ = ["PAD", "planning_field", "seg_dist", "translated_field"]
+
+#: Extra growth (metres) of every planned path beyond radius + clearance: float32 steps never graze.
+PAD = 1e-2
 
 
 def translated_field(field: Field, offsets: np.ndarray) -> Field:

@@ -13,12 +13,12 @@ step), :class:`PolygonExpert` is on real fields, with the path kept between step
   farthest remaining waypoint it sees in the same free space (never longer than through the skipped ones);
   one that sees none, or is more than ``step_length`` off, is planned again. As in the rectangle expert, no
   path at ``clearance`` (the robot is already closer) plans with less margin, down to zero.
-* **Moving obstacles.** A robot is planned among the obstacles where they are now (the field translated
-  by the offsets its ``obstacles`` key gives), grown by ``obstacle_speed`` more, when its episode starts,
-  it leaves its leg, one of its next ``_AHEAD`` legs enters an obstacle where it is now (grown by
-  ``robot_radius + obstacle_speed``), or every ``replan_every`` steps (1: every step, the exact rule; one
-  visibility graph per robot and step, see benchmarks/polygon_expert.py). A planned step that could enter
-  an obstacle moving at up to ``obstacle_speed`` (the shield's test,
+* **Moving obstacles** (:mod:`.moving_follower`). A robot is planned among the obstacles where they are now
+  (the field translated by the offsets its ``obstacles`` key gives), grown by ``obstacle_speed`` more, when
+  its episode starts, it leaves its leg, one of its next ``_AHEAD`` legs enters an obstacle where it is now
+  (grown by ``robot_radius + obstacle_speed``), or every ``replan_every`` steps (1: every step, the exact
+  rule; one visibility graph per robot and step, see benchmarks/polygon_expert.py). A planned step that could
+  enter an obstacle moving at up to ``obstacle_speed`` (the shield's test,
   :func:`~rsac_rl.safety.polygon_moves.moves_blocked`) is replaced by the safe fan move closest to it, or
   by standing still (the env never moves an obstacle over a robot).
 
@@ -44,7 +44,8 @@ from tensordict.nn import TensorDictModuleBase
 from rsac_rl.fields import Field
 from rsac_rl.fields.model import CIRCLE_SIDES
 from rsac_rl.planning.expert import check_expert_args, dart, rotate, unit_headings
-from rsac_rl.planning.field_variants import planning_field, seg_dist, translated_field
+from rsac_rl.planning.field_variants import PAD, planning_field, seg_dist, translated_field
+from rsac_rl.planning.moving_follower import MovingPathFollower
 from rsac_rl.planning.path_labels import LABELS, AlongPathLabels
 from rsac_rl.planning.polygon_planner import field_graph, shortest_path
 from rsac_rl.safety.polygon_moves import PolyParts, moves_blocked, obstacle_offsets, poly_parts
@@ -60,14 +61,10 @@ __all__ = [
     "PolygonExpert",
     "planning_field",
     "translated_field",
-]  # the two: field_variants
+]  # PAD and the two: field_variants
 
-#: Extra growth (metres) of every planned path beyond radius + clearance: float32 steps never graze.
-PAD = 1e-2
 #: Extra growth per metre of robot radius: the env's bevelled pieces reach ``sqrt(2) - 1`` radii farther.
 PAD_REL = 0.42
-#: Moving obstacles: legs of a kept path checked against the obstacles' current places every step.
-_AHEAD = 3
 #: The sides of the planner's polygons about circles where graphs are many (a graph per re-plan among moving
 #: obstacles; a graph per generated field, :mod:`.slot_expert`): an orchard's hundreds of trees build ~4x faster
 #: than at the exact planner's 32, a path around a tree at most 1 / cos(pi / 16) = 1.02x the arc.
@@ -76,7 +73,7 @@ FAST_CIRCLE_SIDES = 16
 _FAN = (1.0, 0.5)
 
 
-class PolygonExpert(AlongPathLabels, TensorDictModuleBase):
+class PolygonExpert(AlongPathLabels, MovingPathFollower, TensorDictModuleBase):
     """Exact-planner expert for a polygon :class:`~rsac_rl.envs.FieldEnv` (see the module docstring).
 
     Args:
@@ -258,48 +255,6 @@ class PolygonExpert(AlongPathLabels, TensorDictModuleBase):
                 out[i] = max(np.linalg.norm(t[i] - p[i]) - self.goal_radius, 0.0) if last else (
                     np.linalg.norm(self._wp[i] - p[i]) + rest[k])  # fmt: skip
         return out
-
-    # ------------------------------------------------------------------ moving obstacles
-    def _legs_blocked(self, rows: np.ndarray, p: np.ndarray, off: torch.Tensor) -> np.ndarray:
-        """Of ``rows``, those whose next ``_AHEAD`` legs (from ``p``) enter an obstacle where it is now, grown
-        by ``robot_radius + obstacle_speed`` (the shield's test): ``[len(rows)]`` bool."""
-        starts, ends, owner = [], [], []
-        for n, i in enumerate(rows.tolist()):
-            path, k = self._paths[i], int(self._k[i])
-            pts = np.concatenate([p[i : i + 1], path[k : k + _AHEAD]])  # type: ignore[index]
-            starts.append(pts[:-1])
-            ends.append(pts[1:])
-            owner += [n] * (len(pts) - 1)
-        if not owner:
-            return np.zeros(len(rows), dtype=bool)
-        s0 = torch.as_tensor(np.concatenate(starts), dtype=torch.float32)
-        mv = torch.as_tensor(np.concatenate(ends), dtype=torch.float32) - s0
-        own = torch.as_tensor(owner)
-        grow = self.robot_radius + self.obstacle_speed
-        hit = self._blocked(s0, mv[:, None], off[torch.as_tensor(rows)][own], grow)[:, 0]
-        out = np.zeros(len(rows), dtype=bool)
-        np.logical_or.at(out, np.asarray(owner), hit.numpy())
-        return out
-
-    def _follow_moving(self, p: np.ndarray, t: np.ndarray, new: np.ndarray, off: torch.Tensor) -> None:
-        """Moving obstacles: a row is planned again (on the field translated to its obstacles' offsets now)
-        when its episode starts, its target changes, it left its leg, its next legs are blocked where the
-        obstacles are now, or every ``replan_every`` steps; otherwise it follows its path."""
-        if p.shape[0] != self._n:
-            self._reset_cache(p.shape[0])
-        held = np.asarray([x is not None for x in self._paths], dtype=bool)
-        self._age += 1
-        first = ~held | new | (self._tgt != t).any(-1)
-        fresh = first | (self._age >= self.replan_every)
-        tol = PAD / 2
-        self._advance(p, ~fresh, tol)
-        fresh |= ~fresh & (seg_dist(p, self._anchor, self._wp) > tol)
-        keep = np.flatnonzero(~fresh)
-        fresh[keep[self._legs_blocked(keep, p, off)]] = True
-        off_np = off.double().numpy()
-        for i in np.flatnonzero(fresh).tolist():
-            self._plan_row(i, p[i], t[i], translated_field(self.plan_field, off_np[i]))
-            self._age[i] = -(i % self.replan_every) if first[i] else 0  # rows' periodic re-plans staggered
 
     # ------------------------------------------------------------------ acting
     def forward(self, td: TensorDictBase) -> TensorDictBase:
