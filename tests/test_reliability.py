@@ -44,7 +44,9 @@ def test_sigkill_then_resume_continues_counters(tmp_path):
     assert not (run / "eval.json").exists(), "the run finished before it could be killed"
     killed_at = [int(float(x.split(",")[0])) for x in eval_csv.read_text().splitlines()][-1]
     assert 0 < killed_at < 640
-    p = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=300)
+    # the same command again, in this process (a second process start costs ~8 s; what the kill left on disk
+    # is all the resume reads)
+    p = run_cli("rsac-train", run, *TINY)
     assert p.returncode == 0, p.stderr[-3000:]
     assert "resumed from" in p.stderr + p.stdout
     ev = json.loads((run / "eval.json").read_text())
@@ -58,8 +60,8 @@ def test_sigkill_then_resume_continues_counters(tmp_path):
     curves = json.loads((run / "curves.json").read_text())
     assert [s for s, _ in curves["train/loss"]] == list(range(64, 641, 64))
     # and it continued the robots' episodes where they were: the numbers of the run never killed, bit for bit
-    whole = tmp_path / "whole"  # in this process (no third torch import): a process and main() give the same
-    p = run_cli("rsac-train", whole, *TINY)  # numbers (test_same_seed_same_numbers)
+    whole = tmp_path / "whole"  # in this process too: a process and main() give the same numbers
+    p = run_cli("rsac-train", whole, *TINY)  # (test_same_seed_same_numbers)
     assert p.returncode == 0, p.stderr[-3000:]
     assert _numbers(run) == _numbers(whole)
 

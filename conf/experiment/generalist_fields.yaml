@@ -6,7 +6,9 @@
 # Scored on the shipped fields (conf/fields/) and on held-out generated fields by benchmarks/generalist_fields.py
 # (1,000 random pairs per row, static and moving, alone / shielded / with the planner takeover).
 # Issue #28 (docs/results/policy-alone.md): the labels step along the expert's path, its paths keep what room a
-# tree row has, the networks get the unit vector to the target and the observation the map rays.
+# tree row has, the networks get the unit vector to the target and the observation the map rays (second round);
+# 32 lidar rays and 64 map rays over 60 m on a 0.25 m raster (third round) and five DAgger rounds (fifth round:
+# the policy alone better than the second round on every row, paired by 5 seeds; pre-training about twice as long).
 # Run: rsac-train +experiment=generalist_fields
 experiment: generalist_fields   # tag: rsac-report groups runs by (experiment, arm)
 arm: ${algo.name}
@@ -22,8 +24,13 @@ env:
   max_steps: 600
   obstacle_speed: 0.3             # env=dynamic (scoring); training fields are static
   min_target_distance: 10.0
+  lidar_rays: 32                  # 11.25 degrees apart: a 1 m robot in a 1.8 m tree alley
   map_observation:
-    kind: rays                    # 32 clear ranges to the field's static map, out to 2x the lidar range
+    kind: rays                    # clear ranges to the field's static map
+    rays: 64
+    reach: 60.0                   # m: a 3 m farmyard gate seen from across the yard
+    cell_size: 0.25               # m: the clearance raster the rays trace
+    trace_steps: 32               # sphere-tracing steps: rays through gates and along walls
   random_layout:
     generator: fields
     num_obstacles: 320            # orchards have up to ~300 trees
@@ -34,7 +41,7 @@ expert:
   noise: 0.3
   frames: 150000
   num_envs: 512
-  dagger_rounds: 2
+  dagger_rounds: 5                # the BC actor drives, the expert labels its states, BC again: five times
   dagger_steps: 5000
   label: along_path               # a full step along the path past corners (not one shrinking to each vertex)
   fallback_clearances: [0.5, 0.25, 0.1]  # paths through tree rows keep what room there is
