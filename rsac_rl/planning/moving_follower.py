@@ -5,8 +5,8 @@ an obstacle where it is now, or every ``replan_every`` steps.
 
 :class:`MovingPathFollower` is a mixin of :class:`~rsac_rl.planning.polygon_expert.PolygonExpert`: it reads the
 expert's path cache (``_paths`` ``[B]`` of ``[V, 2]`` vertices, ``_k`` ``[B]`` next vertex, ``_wp``,
-``_anchor`` ``[B, 2]``, ``_tgt`` ``[B, 2]``, ``_age`` ``[B]`` steps since the last plan) and calls its
-``_reset_cache``, ``_advance``, ``_plan_row`` and ``_blocked``.
+``_anchor`` ``[B, 2]``, ``_age`` ``[B]`` steps since the last plan) and calls its ``_unplanned``,
+``_advance``, ``_plan_row`` and ``_blocked``.
 """
 
 from __future__ import annotations
@@ -31,14 +31,12 @@ class MovingPathFollower:
     obstacle_speed: float
     replan_every: int
     plan_field: Any
-    _n: int
     _paths: list[np.ndarray | None]
     _k: np.ndarray
     _wp: np.ndarray
     _anchor: np.ndarray
-    _tgt: np.ndarray
     _age: np.ndarray
-    _reset_cache: Any
+    _unplanned: Any
     _advance: Any
     _plan_row: Any
     _blocked: Any
@@ -68,11 +66,8 @@ class MovingPathFollower:
         """Moving obstacles: a row is planned again (on the field translated to its obstacles' offsets now)
         when its episode starts, its target changes, it left its leg, its next legs are blocked where the
         obstacles are now, or every ``replan_every`` steps; otherwise it follows its path."""
-        if p.shape[0] != self._n:
-            self._reset_cache(p.shape[0])
-        held = np.asarray([x is not None for x in self._paths], dtype=bool)
+        first = self._unplanned(p, t, new)
         self._age += 1
-        first = ~held | new | (self._tgt != t).any(-1)
         fresh = first | (self._age >= self.replan_every)
         tol = PAD / 2
         self._advance(p, ~fresh, tol)

@@ -231,16 +231,22 @@ class PolygonExpert(AlongPathLabels, MovingPathFollower, TensorDictModuleBase):
                 lost.append(i)
         return np.asarray(lost, dtype=np.int64)
 
-    def _follow(self, p: np.ndarray, t: np.ndarray, new: np.ndarray) -> None:
-        """Bring every row's path and next waypoint up to date (static field; ``p``, ``t`` ``[B, 2]``)."""
+    def _unplanned(self, p: np.ndarray, t: np.ndarray, new: np.ndarray) -> np.ndarray:
+        """Rows ``[B]`` bool that need a first plan: no path held, a new episode or another target (the cache
+        is sized to ``p`` ``[B, 2]`` first)."""
         if p.shape[0] != self._n:
             self._reset_cache(p.shape[0])
         held = np.asarray([x is not None for x in self._paths], dtype=bool)
-        fresh = ~held | new | (self._tgt != t).any(-1)
+        return ~held | new | (self._tgt != t).any(-1)
+
+    def _follow(self, p: np.ndarray, t: np.ndarray, new: np.ndarray) -> None:
+        """Bring every row's path and next waypoint up to date (static field; ``p``, ``t`` ``[B, 2]``)."""
+        fresh = self._unplanned(p, t, new)
         tol = PAD / 2
         self._advance(p, ~fresh, tol)
-        drift = ~fresh & (seg_dist(p, self._anchor, self._wp) > tol)
-        far = drift & (seg_dist(p, self._anchor, self._wp) > self.step_length)
+        off_leg = seg_dist(p, self._anchor, self._wp)
+        drift = ~fresh & (off_leg > tol)
+        far = drift & (off_leg > self.step_length)
         lost = self._reconnect(np.flatnonzero(drift & ~far), p)
         for i in sorted({*np.flatnonzero(fresh | far).tolist(), *lost.tolist()}):
             self._plan_row(i, p[i], t[i], self.plan_field)
