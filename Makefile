@@ -14,8 +14,9 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
 $(STAMP): pyproject.toml setup.py | $(BIN)/python
-	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet --no-compile -e '.[dev]'
+	@# uv with pip's configuration (.ci/uv_install.py: about twice as fast on a fresh machine); pip if that fails
+	$(BIN)/python .ci/uv_install.py $(VENV) dev || { $(BIN)/pip install --quiet --upgrade pip && \
+		$(BIN)/pip install --quiet --no-compile -e '.[dev]'; }
 	@# byte-compile on both cores (pip's own pass is serial and took ~90 of ~200 s): without .pyc files every
 	@# process under PYTHONDONTWRITEBYTECODE compiles torch again (~18 s per import instead of ~6); third-party
 	@# test folders are skipped, and a file that does not compile on this Python (torch ships 3.12-only

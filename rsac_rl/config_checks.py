@@ -122,6 +122,12 @@ def validate(cfg: DictConfig) -> None:
                 _fail("algo.bc_online", True, "labels online states for the BC term: needs algo.bc_weight > 0")
             if cfg.expert.kind not in STATELESS_EXPERTS:
                 _fail("expert.kind", cfg.expert.kind, f"algo.bc_online needs a stateless expert: {STATELESS_EXPERTS}")
+        if a.name not in DQN_ALGOS and a.get("progress_reward", "euclidean") != "euclidean" and not a.bc_online:
+            _fail(
+                "algo.progress_reward",
+                a.progress_reward,
+                "the online labels' planner measures it: needs algo.bc_online",
+            )
         if a.name in DQN_ALGOS:
             if cfg.env.get("action") != "discrete":
                 _fail("env.action", cfg.env.get("action"), f"algo.name={a.name} acts on headings: must be discrete")

@@ -209,6 +209,7 @@ class SACConfig(AlgoConfig):
     pretrain_parallel: bool = True  # critics' MC pre-training in a second thread while the actor's BC runs
     bc_weight: float = num(lo=0, lo_incl=True)
     bc_online: bool = MISSING
+    progress_reward: str = choice("euclidean", "euclidean", "geodesic")  # online rows' progress term (bc_online)
     alpha_init: float = num(lo=0)
     target_entropy: Any = MISSING
     target_entropy_weight: float = num(lo=0, hi=1)

@@ -26,6 +26,8 @@ parallel_update: false   # continuous SAC: each RL update's critic half (target,
 expert_ratio: 0.5        # share of each RL batch drawn from the expert demonstrations (0 = none)
 bc_weight: 0.4           # BC term kept in the actor loss during RL, in units of mean|Q| (TD3+BC; 0 = pure SAC)
 bc_online: false         # DAgger during RL: the expert labels every collected state, the BC term covers them too
+progress_reward: euclidean  # online rows' progress term: euclidean (the env's) | geodesic (along the labelling
+                         # planner's path, with bc_online: a detour to a gate is not penalised; issue #28)
 utd_ratio: 0.25          # gradient updates per collected robot-step
 target_update: 0.005     # SoftUpdate tau of the target critics
 alpha_init: 0.05         # initial SAC temperature

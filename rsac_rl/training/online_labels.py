@@ -11,6 +11,15 @@ BC term (same weight, same TD3+BC scale) covers the online rows as well: DAgger'
 The labelling expert is the demonstrations' one (``expert.kind``, ``expert.clearance``) without DART noise;
 it must be stateless (``exact``, ``noisy``, ``headings``): a batch of states from many robots and times is
 labelled at once, which a stateful edge-follower (``bug``) cannot do.
+
+``algo.progress_reward=geodesic`` (issue #28) also measures the reward's progress term along the labelling
+planner's path instead of the straight line: the env rewards ``progress * (d - d') / step_length`` plus
+``closer`` / ``farther`` with ``d`` the distance to the target, so a robot facing a fence with the target
+behind it loses reward on every step of the detour to the gate, and standing in front of the fence is where
+the RL phase leaves it. With the planner's cost-to-go ``g`` (the path length to the goal disk) in place of
+``d`` the detour earns what the straight line would in an open field. The collected rows' rewards are
+rewritten before they are stored; collision steps (their penalty replaces the reward) and rows without a
+path keep the env's reward. The expert demonstrations keep theirs (their states' costs were not recorded).
 """
 
 from __future__ import annotations
@@ -21,8 +30,29 @@ from tensordict import TensorDictBase
 
 from rsac_rl.configs import STATELESS_EXPERTS, expert_options
 from rsac_rl.envs import FieldEnv
+from rsac_rl.envs.reward import RewardConfig
 
-__all__ = ["STATELESS_EXPERTS", "OnlineExpertLabels"]
+__all__ = ["PROGRESS_REWARDS", "STATELESS_EXPERTS", "OnlineExpertLabels", "geodesic_reward"]
+
+PROGRESS_REWARDS = ("euclidean", "geodesic")  # algo.progress_reward
+
+
+def geodesic_reward(
+    data: TensorDictBase, cost: torch.Tensor, cost_next: torch.Tensor, rc: RewardConfig, step_length: float
+) -> torch.Tensor:
+    """``data``'s ``("next", "reward")`` ``[N, T, 1]`` with the progress term and ``closer`` / ``farther``
+    measured by the cost-to-go ``cost`` ``[N, T]`` before and ``cost_next`` ``[N, T]`` after each step instead
+    of the straight-line distance to ``target`` (module docstring); collision steps and steps where either
+    cost is infinite (no path) keep their reward."""
+    reward = data.get(("next", "reward"))
+    tgt = data.get("target")
+    d = (tgt - data.get("position")).norm(dim=-1)
+    d_next = (tgt - data.get(("next", "position"))).norm(dim=-1)
+    flag = lambda now, before: torch.where(now < before, rc.closer, rc.farther)  # noqa: E731
+    delta = rc.progress * ((cost - cost_next) - (d - d_next)) / step_length
+    delta = delta + flag(cost_next, cost) - flag(d_next, d)
+    keep = ~data.get(("next", "collision")).reshape(d.shape) & cost.isfinite() & cost_next.isfinite()
+    return reward + torch.where(keep, delta, 0.0).reshape(reward.shape).to(reward.dtype)
 
 
 class OnlineExpertLabels:
@@ -31,7 +61,7 @@ class OnlineExpertLabels:
     ``velocity`` ``[N, T, 2]`` (a steering robot's expert tracks its path from its pose); writes
     ``expert_action`` shaped like ``action`` and ``bc_label`` ``[N, T]`` bool, True)."""
 
-    def __init__(self, expert_cfg: DictConfig, env: FieldEnv, seed: int) -> None:
+    def __init__(self, expert_cfg: DictConfig, env: FieldEnv, seed: int, progress_reward: str = "euclidean") -> None:
         from rsac_rl.planning.expert import make_expert
 
         if expert_cfg.kind not in STATELESS_EXPERTS:
@@ -39,15 +69,37 @@ class OnlineExpertLabels:
                 f"algo.bc_online needs a stateless expert ({', '.join(STATELESS_EXPERTS)}), got expert.kind="
                 f"{expert_cfg.kind!r}"
             )
+        if progress_reward not in PROGRESS_REWARDS:
+            raise ValueError(f"algo.progress_reward must be one of {PROGRESS_REWARDS}, got {progress_reward!r}")
         e = expert_cfg
         self.expert = make_expert(e.kind, env, e.clearance, seed=seed, **expert_options(e))
+        self.geodesic = progress_reward == "geodesic"
+        self.reward_cfg, self.step_length = env.reward_cfg, env.step_length
 
     @torch.no_grad()
     def __call__(self, data: TensorDictBase) -> TensorDictBase:
         extra = [k for k in ("layout_seed", "heading", "velocity") if k in data.keys()]  # generated fields; steering
         keys = ("position", "target", "obstacles", *extra)
-        flat = data.reshape(-1).select(*keys).clone(False)
-        label = self.expert(flat).get("expert_action").reshape(*data.shape, *data.get("action").shape[data.ndim :])
+        flat = self.expert(data.reshape(-1).select(*keys).clone(False))
+        label = flat.get("expert_action").reshape(*data.shape, *data.get("action").shape[data.ndim :])
         data.set("expert_action", label.to(data.get("action").dtype))
         data.set("bc_label", torch.ones(data.shape, dtype=torch.bool))
+        if self.geodesic:
+            cost = flat.get("expert_cost_to_go").reshape(data.shape)
+            reward = geodesic_reward(data, cost, self._cost_after(data, cost, extra), self.reward_cfg, self.step_length)
+            data.set(("next", "reward"), reward)
         return data
+
+    def _cost_after(self, data: TensorDictBase, cost: torch.Tensor, extra: list[str]) -> torch.Tensor:
+        """The cost-to-go ``[N, T]`` after each step of ``data`` ``[N, T]``: the next row's where the episode
+        goes on inside the batch, else planned from ``("next", "position")`` (the batch's last step, and the
+        steps that end an episode: the next row is then a new episode's start)."""
+        after = torch.full_like(cost, float("nan"))
+        go_on = ~data.get(("next", "done")).reshape(data.shape)[..., :-1]
+        after[..., :-1] = torch.where(go_on, cost[..., 1:], after[..., :-1])
+        todo = after.isnan()
+        sub = data[todo].select("target", "obstacles", *extra).clone(False)
+        for key in ("position", *(k for k in extra if ("next", k) in data.keys(True))):  # a steering robot's pose
+            sub.set(key, data.get(("next", key))[todo])
+        after[todo] = self.expert(sub).get("expert_cost_to_go").reshape(-1).to(after.dtype)
+        return after

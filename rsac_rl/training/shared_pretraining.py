@@ -62,6 +62,7 @@ RL_ONLY_KEYS = (
     "algo.utd_ratio",
     "algo.bc_weight",
     "algo.bc_online",
+    "algo.progress_reward",
     "algo.target_update",
     "algo.per_alpha",
     "algo.per_beta",

@@ -350,7 +350,8 @@ class Trainer(Checkpointing):
             demo_rb.extend(self.demos.select(*LOSS_KEYS, "expert_action"))
         self.batches = MixedBatches(self.replay, demo_rb, a.batch_size, a.expert_ratio, device=self.cfg.device)
         online = a.get("bc_online", False)  # SAC family only (the BC term): DAgger during RL
-        self.labels = OnlineExpertLabels(self.cfg.expert, self.base, self.cfg.seed + 3000) if online else None
+        progress = a.get("progress_reward", "euclidean")  # the online rows' progress term: straight or planned
+        self.labels = OnlineExpertLabels(self.cfg.expert, self.base, self.cfg.seed + 3000, progress) if online else None
 
     def _learner_iteration(self, data: TensorDictBase) -> None:
         """One collector batch ``[N, T]``: store it, run ``utd_ratio`` updates per frame, log, checkpoint."""
