@@ -2,9 +2,10 @@
 
 Clones this checkout at ``--commit`` (default HEAD) into an empty scratch dir and runs ``CI=true bash .ci/run``
 there with a cold inductor cache (``TORCHINDUCTOR_CACHE_DIR`` a new empty dir: a fresh machine compiles
-everything again) and no pip cache (``PIP_NO_CACHE_DIR=1``). Reports the wall time of the whole command, the
-install's share (until pytest starts), pytest's own time, the test counts and the slowest tests (pytest's
-``--durations`` lines, which ``.ci/run`` asks for; a commit whose ``.ci/run`` does not gets them added).
+everything again) and no pip or uv cache (``PIP_NO_CACHE_DIR=1``, a new empty ``UV_CACHE_DIR``). Reports the
+wall time of the whole command, the install's share (until pytest starts), pytest's own time, the test counts
+and the slowest tests (pytest's ``--durations`` lines, which ``.ci/run`` asks for; a commit whose ``.ci/run``
+does not gets them added).
 ``--parse LOG`` reads such a run's log instead (the command's ``time`` output must be in it).
 
     python benchmarks/make_test_time.py [--commit REV] [--keep] [--parse LOG --wall-s S]
@@ -52,6 +53,7 @@ def run_fresh(commit: str, keep: bool) -> dict:
     if "--durations" not in ci.read_text():
         ci.write_text(re.sub(r"(?m)^make test$", 'make test ARGS="--durations=15"', ci.read_text()))
     env = {**os.environ, "CI": "true", "PIP_NO_CACHE_DIR": "1", "TORCHINDUCTOR_CACHE_DIR": str(scratch / "inductor")}
+    env["UV_CACHE_DIR"] = str(scratch / "uv-cache")  # make install's uv (.ci/uv_install.py): cold, as on CI
     env.pop("VIRTUAL_ENV", None)
     t0 = time.perf_counter()
     proc = subprocess.Popen(["bash", str(ci)], cwd=repo, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
