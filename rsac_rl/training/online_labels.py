@@ -99,7 +99,8 @@ class OnlineExpertLabels:
         after[..., :-1] = torch.where(go_on, cost[..., 1:], after[..., :-1])
         todo = after.isnan()
         sub = data[todo].select("target", "obstacles", *extra).clone(False)
-        for key in ("position", *(k for k in extra if ("next", k) in data.keys(True))):  # a steering robot's pose
+        after_keys = ("position", "obstacles", *extra)  # moving obstacles where they went; a steering robot's pose
+        for key in (k for k in after_keys if ("next", k) in data.keys(True)):
             sub.set(key, data.get(("next", key))[todo])
         after[todo] = self.expert(sub).get("expert_cost_to_go").reshape(-1).to(after.dtype)
         return after
