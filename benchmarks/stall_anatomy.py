@@ -14,8 +14,16 @@ pairs; over the last ``window`` steps of each stuck episode:
 
 The same numbers over every step of the successful episodes are the reference (``reference``).
 
+``--dagger RUN`` looks at a training run's last DAgger rollout instead (``checkpoints/demos.pt``: the actor of
+the round before drove, the planner labelled): the states where a robot moved under 2 m in the next ``window``
+steps without its episode ending (``stalled``) against the others, with how often the executed step turns back,
+how much the planner's label changes from one step to the next (cosine of consecutive labels), how often it
+points away from the target, and how well the run's pre-trained actor (``pretrained.pt``, fitted on these rows
+too) agrees with the labels there (cosine).
+
     python benchmarks/stall_anatomy.py --checkpoints RUN/checkpoints/last.pt,RUN/checkpoints/pretrained.pt
         [--fields shipped/farmyard,held_out/farmyard:1000000] [--episodes 200] [--window 20]
+    python benchmarks/stall_anatomy.py --dagger RUN[,RUN...]
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ from typing import Any
 import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from rsac_rl.configs import expert_options
 from rsac_rl.envs import FieldEnv
@@ -113,9 +122,38 @@ def field_row(ckpt: dict[str, Any], actor: Any, env_kw: dict[str, Any], args: ar
     }
 
 
+def dagger_rows(run: Path, window: int) -> dict[str, Any]:
+    """The last DAgger rollout of ``run`` (``--dagger``, module docstring): stalled states against the others."""
+    ckpt = read_checkpoint(run / "checkpoints" / "pretrained.pt")
+    actor, _ = load_policy(ckpt)
+    demos = torch.load(run / "checkpoints" / "demos.pt", weights_only=False)
+    n = int(ckpt["cfg"]["expert"]["num_envs"])
+    d = demos[-n:]  # [n, T]: the last round's rollout
+    T = d.shape[1] - window
+    pos, done = d["position"], d["next", "done"].reshape(d.shape)
+    ends = done.float().cumsum(1)
+    stalled = ((pos[:, window:] - pos[:, :-window]).norm(dim=-1) < 2.0) & (ends[:, window:] == ends[:, :-window])
+    stalled = stalled[:, : T - 1]
+    act, lab = d["action"], d["expert_action"]
+    cos = torch.nn.functional.cosine_similarity
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        fit = actor(d[:, : T - 1].reshape(-1).select("observation").clone())["action"].reshape(n, T - 1, -1)
+    per = {
+        "reversals": cos(act[:, 1:T], act[:, : T - 1], dim=-1) < 0,
+        "label_change_cos": cos(lab[:, 1:T], lab[:, : T - 1], dim=-1),
+        "label_away": cos(lab[:, : T - 1], (d["target"] - pos)[:, : T - 1], dim=-1) < 0,
+        "actor_to_label_cos": cos(fit, lab[:, : T - 1], dim=-1),
+    }
+    out: dict[str, Any] = {"states": int(stalled.numel()), "stalled_share": round(float(stalled.float().mean()), 4)}
+    for name, mask in (("stalled", stalled), ("other", ~stalled)):
+        out[name] = {k: round(float(v[mask].float().mean()), 3) for k, v in per.items()}
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--checkpoints", required=True, help="comma-separated checkpoint paths")
+    parser.add_argument("--checkpoints", default="", help="comma-separated checkpoint paths")
+    parser.add_argument("--dagger", default="", help="comma-separated run dirs: their last DAgger rollout")
     parser.add_argument("--fields", default=DEFAULT, help="comma-separated row names (policy_failures.py)")
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--window", type=int, default=20, help="last steps of a stuck episode looked at")
@@ -123,8 +161,12 @@ def main() -> None:
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     torch.set_num_threads(1)
+    if not args.checkpoints and not args.dagger:
+        parser.error("give --checkpoints, --dagger or both")
     out: dict[str, Any] = {"episodes": args.episodes, "window": args.window, "checkpoints": {}}
-    for path in args.checkpoints.split(","):
+    if args.dagger:
+        out["dagger"] = {run: dagger_rows(Path(run), args.window) for run in args.dagger.split(",")}
+    for path in filter(None, args.checkpoints.split(",")):
         ckpt = read_checkpoint(path)
         actor, _ = load_policy(ckpt)
         kw, _ = base_env(ckpt)
