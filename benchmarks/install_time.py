@@ -17,27 +17,29 @@ import os
 import shutil
 import statistics
 import subprocess
-import tempfile
+import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).parent))
+from make_test_time import ROOT, cold_env, fresh_clone  # noqa: E402
 
 
 def fresh_install(commit: str) -> float:
     """Seconds of ``make install`` in a new clone at ``commit`` with cold caches (it must succeed)."""
-    scratch = Path(tempfile.mkdtemp(prefix="rsac_install_"))
+    scratch, repo = fresh_clone(commit, "rsac_install_")
     try:
-        repo = scratch / "repo"
-        subprocess.run(["git", "clone", "-q", str(ROOT), str(repo)], check=True)
-        subprocess.run(["git", "-C", str(repo), "checkout", "-q", commit], check=True)
-        env = {**os.environ, "PIP_NO_CACHE_DIR": "1", "UV_CACHE_DIR": str(scratch / "uv-cache")}
-        env.pop("VIRTUAL_ENV", None)
         t0 = time.perf_counter()
-        subprocess.run(["make", "install"], cwd=repo, env=env, check=True, capture_output=True)
+        subprocess.run(["make", "install"], cwd=repo, env=cold_env(scratch), check=True, capture_output=True)
         return round(time.perf_counter() - t0, 1)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
+
+
+def short(rev: str) -> str:
+    """``rev``'s short commit hash."""
+    out = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", rev], capture_output=True, text=True)
+    return out.stdout.strip()
 
 
 def main() -> None:
@@ -46,8 +48,6 @@ def main() -> None:
     ap.add_argument("--head", required=True)
     ap.add_argument("--rounds", type=int, default=2)
     args = ap.parse_args()
-    base = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", args.base], capture_output=True, text=True)
-    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", args.head], capture_output=True, text=True)
     times: dict[str, list[float]] = {"base": [], "head": []}
     for r in range(args.rounds):
         order = ("base", "head") if r % 2 == 0 else ("head", "base")
@@ -56,9 +56,9 @@ def main() -> None:
     ratios = [round(h / b, 3) for h, b in zip(times["head"], times["base"], strict=True)]
     out = {
         "benchmark": "install_time",
-        "base": base.stdout.strip(),
-        "head": head.stdout.strip(),
-        "commit": head.stdout.strip(),
+        "base": short(args.base),
+        "head": short(args.head),
+        "commit": short(args.head),
         "cores": os.cpu_count(),
         "make_install_s": times,
         "head_over_base": ratios,

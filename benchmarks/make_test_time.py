@@ -43,18 +43,30 @@ def parse_log(text: str) -> dict:
     return {"pytest_s": float(summary[-1][1]) if summary else None, "counts": counts, "slowest": slowest}
 
 
-def run_fresh(commit: str, keep: bool) -> dict:
-    """Clone at ``commit``, run ``.ci/run`` with cold caches; the log's figures and the wall times."""
-    scratch = Path(tempfile.mkdtemp(prefix="rsac_fresh_"))
+def fresh_clone(commit: str, prefix: str) -> tuple[Path, Path]:
+    """A new scratch dir and this checkout cloned into it at ``commit``: ``(scratch, repo)``."""
+    scratch = Path(tempfile.mkdtemp(prefix=prefix))
     repo = scratch / "repo"
     subprocess.run(["git", "clone", "-q", str(ROOT), str(repo)], check=True)
     subprocess.run(["git", "-C", str(repo), "checkout", "-q", commit], check=True)
+    return scratch, repo
+
+
+def cold_env(scratch: Path) -> dict[str, str]:
+    """This process's environment with no pip or uv cache (``make install``'s uv, ``.ci/uv_install.py``: a new
+    empty ``UV_CACHE_DIR`` under ``scratch``), as on a fresh machine, and no active virtualenv."""
+    env = {**os.environ, "PIP_NO_CACHE_DIR": "1", "UV_CACHE_DIR": str(scratch / "uv-cache")}
+    env.pop("VIRTUAL_ENV", None)
+    return env
+
+
+def run_fresh(commit: str, keep: bool) -> dict:
+    """Clone at ``commit``, run ``.ci/run`` with cold caches; the log's figures and the wall times."""
+    scratch, repo = fresh_clone(commit, "rsac_fresh_")
     ci = repo / ".ci" / "run"
     if "--durations" not in ci.read_text():
         ci.write_text(re.sub(r"(?m)^make test$", 'make test ARGS="--durations=15"', ci.read_text()))
-    env = {**os.environ, "CI": "true", "PIP_NO_CACHE_DIR": "1", "TORCHINDUCTOR_CACHE_DIR": str(scratch / "inductor")}
-    env["UV_CACHE_DIR"] = str(scratch / "uv-cache")  # make install's uv (.ci/uv_install.py): cold, as on CI
-    env.pop("VIRTUAL_ENV", None)
+    env = {**cold_env(scratch), "CI": "true", "TORCHINDUCTOR_CACHE_DIR": str(scratch / "inductor")}
     t0 = time.perf_counter()
     proc = subprocess.Popen(["bash", str(ci)], cwd=repo, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     lines, pytest_started = [], None

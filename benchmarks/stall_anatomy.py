@@ -54,38 +54,43 @@ DEFAULT = "shipped/farmyard,held_out/farmyard:1000000,shipped/orchard"
 MIN_STEP = 0.05  # m: a shorter displacement is standing still (no direction to reverse)
 
 
-def windows(ep: Any, rows: list[int], window: int | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Positions ``[M, 2]`` before each step, the steps ``[M, 2]`` and a mask ``[M - 1]`` of consecutive steps
-    of one episode, over the last ``window`` steps of each episode in ``rows`` (None: all its steps)."""
+def windows(
+    ep: Any, rows: list[int], window: int | None
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Positions ``[M, 2]`` before each step, the steps ``[M, 2]``, the episode ``[M]`` each belongs to and a
+    mask ``[M - 1]`` of consecutive steps of one episode, over the last ``window`` steps of each episode in
+    ``rows`` (None: all its steps)."""
     pos, steps = ep["positions"], ep["steps"].reshape(-1)
-    at, step, pair = [], [], []
+    at, step, row, pair = [], [], [], []
     for i in rows:
         n = int(steps[i])
         lo = 0 if window is None else max(0, n - window)
         p = pos[i, lo : n + 1]
         at.append(p[:-1])
         step.append(p[1:] - p[:-1])
+        row.append(torch.full((len(p) - 1,), i))
         pair.append(torch.cat([torch.ones(len(p) - 2, dtype=torch.bool), torch.zeros(1, dtype=torch.bool)]))
     if not at:
-        return torch.zeros(0, 2), torch.zeros(0, 2), torch.zeros(0, dtype=torch.bool)
-    return torch.cat(at), torch.cat(step), torch.cat(pair)[:-1]
+        return torch.zeros(0, 2), torch.zeros(0, 2), torch.zeros(0, dtype=torch.long), torch.zeros(0, dtype=torch.bool)
+    return torch.cat(at), torch.cat(step), torch.cat(row), torch.cat(pair)[:-1]
 
 
-def labels(expert: Any, env: FieldEnv, at: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """The planner's actions ``[M, 2]`` at positions ``at`` ``[M, 2]`` towards ``target`` ``[M, 2]``."""
-    obstacles = env._s["obstacles"][:1].expand(len(at), -1, -1)
+def labels(expert: Any, obstacles: torch.Tensor, at: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """The planner's actions ``[M, 2]`` at positions ``at`` ``[M, 2]`` towards ``target`` ``[M, 2]`` on the field
+    with ``obstacles`` ``[1, K, 4]``."""
+    obstacles = obstacles.expand(len(at), -1, -1)
     steps = torch.zeros(len(at), 1, dtype=torch.long)  # every state a new episode: a plan from there
     td = TensorDict({"position": at, "target": target, "obstacles": obstacles, "steps": steps}, batch_size=[len(at)])
     return expert(td).get("expert_action").reshape(len(at), 2)
 
 
-def anatomy(expert: Any, env: FieldEnv, ep: Any, rows: list[int], window: int | None) -> dict[str, float]:
+def anatomy(expert: Any, obstacles: torch.Tensor, ep: Any, rows: list[int], window: int | None) -> dict[str, float]:
     """The numbers of the module docstring over the episodes ``rows`` of rollout ``ep``."""
-    at, step, pair = windows(ep, rows, window)
+    at, step, row, pair = windows(ep, rows, window)
     if not len(at):
         return {"episodes": 0}
-    tgt = torch.cat([ep["target"][i].expand(int(min(ep["steps"][i], window or 10**9)), 2) for i in rows])
-    lab = labels(expert, env, at, tgt)
+    tgt = ep["target"][row]
+    lab = labels(expert, obstacles, at, tgt)
     cos = torch.nn.functional.cosine_similarity
     moving = step.norm(dim=-1) >= MIN_STEP
     both = pair & moving[:-1] & moving[1:]
@@ -109,7 +114,7 @@ def field_row(ckpt: dict[str, Any], actor: Any, env_kw: dict[str, Any], args: ar
     ep = res["rollouts"]["random"]
     ok, coll = ep["success"].reshape(-1), ep["collision"].reshape(-1)
     env = FieldEnv(**{**env_kw, "num_envs": 1})
-    env.reset()
+    obstacles = env.reset()["obstacles"]  # [1, K, 4]: the field's
     e = OmegaConf.create(ckpt["cfg"]["expert"])
     expert = make_expert(e.kind, env, e.clearance, seed=0, **expert_options(e))
     stuck = (~ok & ~coll).nonzero().squeeze(-1).tolist()
@@ -117,8 +122,8 @@ def field_row(ckpt: dict[str, Any], actor: Any, env_kw: dict[str, Any], args: ar
     return {
         "success": round(float(ok.float().mean()), 4),
         "collisions": int(coll.sum()),
-        "stuck": anatomy(expert, env, ep, stuck, args.window),
-        "reference": anatomy(expert, env, ep, good, None),
+        "stuck": anatomy(expert, obstacles, ep, stuck, args.window),
+        "reference": anatomy(expert, obstacles, ep, good, None),
     }
 
 

@@ -27,6 +27,7 @@ SAC_ALGOS = ("rsac", "sac")
 DQN_ALGOS = ("dqn", "d3qn")
 ALGOS = SAC_ALGOS + DQN_ALGOS
 STATELESS_EXPERTS = ("exact", "noisy", "headings")  # expert.kind values acting on the state alone (bc_online)
+PROGRESS_REWARDS = ("euclidean", "geodesic")  # algo.progress_reward: the online rows' progress term (bc_online)
 RECOVERY_BY = ("sample", "expert")  # eval.recovery_by: what a stuck robot acts on (rsac_rl.safety.wear)
 LOGGER_BACKENDS = ("csv", "tensorboard", "wandb", "mlflow", "")
 
@@ -209,7 +210,7 @@ class SACConfig(AlgoConfig):
     pretrain_parallel: bool = True  # critics' MC pre-training in a second thread while the actor's BC runs
     bc_weight: float = num(lo=0, lo_incl=True)
     bc_online: bool = MISSING
-    progress_reward: str = choice("euclidean", "euclidean", "geodesic")  # online rows' progress term (bc_online)
+    progress_reward: str = choice("euclidean", *PROGRESS_REWARDS)  # online rows' progress term (bc_online)
     alpha_init: float = num(lo=0)
     target_entropy: Any = MISSING
     target_entropy_weight: float = num(lo=0, hi=1)

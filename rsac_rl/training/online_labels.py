@@ -28,13 +28,11 @@ import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
 
-from rsac_rl.configs import STATELESS_EXPERTS, expert_options
+from rsac_rl.configs import PROGRESS_REWARDS, STATELESS_EXPERTS, expert_options
 from rsac_rl.envs import FieldEnv
-from rsac_rl.envs.reward import RewardConfig
+from rsac_rl.envs.reward import RewardConfig, step_reward
 
 __all__ = ["PROGRESS_REWARDS", "STATELESS_EXPERTS", "OnlineExpertLabels", "geodesic_reward"]
-
-PROGRESS_REWARDS = ("euclidean", "geodesic")  # algo.progress_reward
 
 
 def geodesic_reward(
@@ -48,11 +46,12 @@ def geodesic_reward(
     tgt = data.get("target")
     d = (tgt - data.get("position")).norm(dim=-1)
     d_next = (tgt - data.get(("next", "position"))).norm(dim=-1)
-    flag = lambda now, before: torch.where(now < before, rc.closer, rc.farther)  # noqa: E731
-    delta = rc.progress * ((cost - cost_next) - (d - d_next)) / step_length
-    delta = delta + flag(cost_next, cost) - flag(d_next, d)
-    keep = ~data.get(("next", "collision")).reshape(d.shape) & cost.isfinite() & cost_next.isfinite()
-    return reward + torch.where(keep, delta, 0.0).reshape(reward.shape).to(reward.dtype)
+    # the env's own reward with each distance: the terms that do not read it cancel (a collision's penalty too)
+    collision, none = data.get(("next", "collision")).reshape(d.shape), torch.zeros_like(d, dtype=torch.bool)
+    planned, _ = step_reward(rc, cost, cost_next, none, collision, none, step_length)
+    straight, _ = step_reward(rc, d, d_next, none, collision, none, step_length)
+    keep = cost.isfinite() & cost_next.isfinite()
+    return reward + torch.where(keep, planned - straight, 0.0).reshape(reward.shape).to(reward.dtype)
 
 
 class OnlineExpertLabels:
