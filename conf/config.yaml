@@ -35,6 +35,7 @@ expert:
   dagger_steps: null     # BC steps after each DAgger round (null = algo.pretrain_steps)
   label: waypoint        # waypoint: a label steps to the next path vertex | along_path: a full step along the path (polygon fields)
   fallback_clearances: []  # clearances tried between expert.clearance and 0 where a path has no room for it (metres)
+  slot_lifetime: 0       # generated fields: steps before a demo / DAgger field is replaced (0: env.random_layout's)
 
 eval:
   episodes: 1            # episodes per target (one batched rollout); >1 matters for dynamic fields

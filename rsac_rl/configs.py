@@ -258,6 +258,7 @@ class ExpertConfig:
     dagger_steps: int | None = num(lo=0)
     label: str = choice(MISSING, "waypoint", "along_path")
     fallback_clearances: list[float] = field(default_factory=list)
+    slot_lifetime: int = num(0, lo=0, lo_incl=True)  # generated fields: steps a demo field lives (0: the env's)
 
 
 @dataclass

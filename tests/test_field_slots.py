@@ -148,3 +148,27 @@ def test_generated_names_and_unsupported_uses():
     with pytest.raises(ValueError, match="one field per env"):
         SafetyShield(lambda td: td).bind_env(_env(2, 1))
     np.testing.assert_equal(_env(2, 1).describe()["layout"], "random:fields")
+
+
+def test_expert_slot_lifetime_puts_more_fields_in_the_demos_and_is_checked():
+    """``expert.slot_lifetime``: the demonstrations' env replaces its slots' fields that often (the RL env keeps
+    its own), and the demos record each step's field (``layout_seed``). 2 slots, 7 steps: 3 fields each."""
+    from fixtures.configs import compose_config
+
+    from rsac_rl.config_checks import validate
+    from rsac_rl.configs import ConfigError, env_kwargs
+    from rsac_rl.data.expert_dataset import collect_expert_data
+    from rsac_rl.training.trainer import demo_env_kwargs
+
+    cfg = compose_config("+experiment=generalist_fields", "env.random_layout.field_slots=2", "expert.slot_lifetime=3")
+    validate(cfg)
+    assert env_kwargs(cfg.env)["random_layout"]["slot_lifetime"] == 200  # the RL env's own
+    counts = []
+    for kw in (env_kwargs(cfg.env), demo_env_kwargs(cfg.env, cfg.expert)):
+        data = collect_expert_data(kw, frames=4 * 7, num_envs=4, clearance=1.0, seed=1, progress=False)
+        assert data["layout_seed"].shape == (4, 7, 1)
+        counts.append(data["layout_seed"].unique().numel())
+        assert (data["layout_seed"][:2] != data["layout_seed"][2:]).all()  # each slot its own field
+    assert counts == [2, 2 * 3]  # steps 0-2, 3-5, 6: three fields per slot
+    with pytest.raises(ConfigError, match="expert.slot_lifetime"):
+        validate(compose_config("expert.slot_lifetime=50"))  # the paper map has no slots

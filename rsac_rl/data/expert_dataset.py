@@ -8,7 +8,8 @@
 it fits the env it will train.
 
 Dataset keys (batch ``[N, T]``): ``observation``, ``action`` (executed), ``expert_action`` (label),
-``position``, ``target``, ``("next", observation / reward / done / terminated / truncated / position)``,
+``position``, ``target``, ``layout_seed`` ``[N, T, 1]`` (the field each step ran in; -1 for a fixed layout),
+``("next", observation / reward / done / terminated / truncated / position)``,
 ``episode_complete`` (the transition belongs to an episode that ended inside the rollout, so its Monte
 Carlo return is exact).
 
@@ -34,7 +35,7 @@ from rsac_rl.progress import progress_bar
 
 log = logging.getLogger(__name__)
 
-_KEEP = ("observation", "action", "expert_action", "position", "target")
+_KEEP = ("observation", "action", "expert_action", "position", "target", "layout_seed")
 _KEEP_NEXT = ("observation", "reward", "done", "terminated", "truncated", "position", "success", "collision")
 
 

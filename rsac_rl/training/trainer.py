@@ -72,6 +72,16 @@ warnings.filterwarnings(
 )
 
 
+def demo_env_kwargs(env_cfg: DictConfig, expert_cfg: DictConfig) -> dict[str, Any]:
+    """The env the demonstrations and DAgger rollouts run in: ``env`` with a generated field's slot replaced
+    every ``expert.slot_lifetime`` steps when set (more fields in the same frames; the RL env keeps its own)."""
+    kw = env_kwargs(env_cfg)
+    lifetime = int(expert_cfg.get("slot_lifetime", 0) or 0)
+    if lifetime:
+        kw["random_layout"] = {**kw.get("random_layout", {}), "slot_lifetime": lifetime}
+    return kw
+
+
 def make_env(env_cfg: DictConfig, num_envs: int, seed: int, device: str = "cpu") -> TransformedEnv:
     """The training env: ``FieldEnv`` with ``InitTracker`` and ``RewardSum`` (``episode_reward``)."""
     base = FieldEnv(**env_kwargs(env_cfg, num_envs=num_envs, seed=seed, device=device))
@@ -155,7 +165,7 @@ class Trainer(Checkpointing):
         if e.dataset and behaviour is None:
             return load_dataset(e.dataset, obs_dim=self.base.obs_dim, action=self.base.action_mode).to_tensordict()
         return collect_expert_data(
-            env_kwargs(self.cfg.env),
+            demo_env_kwargs(self.cfg.env, e),
             frames=e.frames,
             num_envs=e.num_envs,
             clearance=e.clearance,
