@@ -3,7 +3,8 @@ shipped fields (``conf/fields/*.geojson``) and on held-out generated fields (``p
 ``farmyard``, seeds from 1,000,000: training draws ``[0, 1000000)``) and on the rectangle world's four
 generators in metres (``rect_world/rects|touching|overlapping|compound``: never seen in training), static and
 moving, ``--pairs`` random start/target pairs per row (a generated row: ``--fields`` fields with
-``pairs / fields`` pairs each).
+``pairs / fields`` pairs each). ``--trained-fields RUN/checkpoints/demos.pt`` adds rows of the fields the run
+trained on (``trained/<kind>``, the most visited first): the gap to the held-out rows is what it memorised.
 
 Columns per row: the policy alone, shielded (``eval.shield=true``) and with the planner taking over stuck
 robots (``eval.shield=true eval.recovery=true eval.recovery_by=expert``): success, collision, timeout and
@@ -106,6 +107,14 @@ def rect_world_field(generator: str, seed: int) -> Field:
     return Field.rectangle(side, spec.height * RECT_SCALE, boxes, name=f"{generator}_m:{seed}")
 
 
+def trained_seeds(demos: Path) -> list[int]:
+    """The generated fields a run's demonstrations (``checkpoints/demos.pt``: its expert demos and DAgger
+    rollouts, with ``layout_seed``) ran in, most visited first: its *training* fields, beside the held-out."""
+    seeds = torch.load(demos, weights_only=False)["layout_seed"].flatten()
+    values, counts = seeds[seeds >= 0].unique(return_counts=True)
+    return [int(values[i]) for i in counts.argsort(descending=True, stable=True)]
+
+
 def rows(args: argparse.Namespace) -> list[tuple[str, list[Any], list[int]]]:
     """``(name, layouts, pairs per layout)`` of every row."""
     out: list[tuple[str, list[Any], list[int]]] = []
@@ -115,6 +124,14 @@ def rows(args: argparse.Namespace) -> list[tuple[str, list[Any], list[int]]]:
         per = [args.pairs // args.fields + (i < args.pairs % args.fields) for i in range(args.fields)]
         for kind in KINDS:
             out.append((f"held_out/{kind}", [f"{kind}:{HELD_OUT + i}" for i in range(args.fields)], per))
+    if args.trained_fields:
+        seeds = trained_seeds(args.trained_fields)
+        per = [args.pairs // args.fields + (i < args.pairs % args.fields) for i in range(args.fields)]
+        for k, kind in enumerate(KINDS):
+            mine = [s for s in seeds if s % len(KINDS) == k][: args.fields]
+            if len(mine) < args.fields:
+                raise SystemExit(f"{args.trained_fields} holds {len(mine)} {kind} fields, fewer than --fields")
+            out.append((f"trained/{kind}", [f"{kind}:{s}" for s in mine], per))
     if args.rows in ("all", "rect_world"):
         per = [args.pairs // args.fields + (i < args.pairs % args.fields) for i in range(args.fields)]
         for gen in GENERATORS:
@@ -219,6 +236,12 @@ def main() -> None:
     parser.add_argument("--pairs", type=int, default=1000, help="random start/target pairs per row")
     parser.add_argument("--fields", type=int, default=20, help="held-out generated fields per kind")
     parser.add_argument("--rows", choices=("all", "fields", "shipped", "generated", "rect_world"), default="all")
+    parser.add_argument(
+        "--trained-fields",
+        type=Path,
+        default=None,
+        help="a run's checkpoints/demos.pt: also score --fields of its training fields per kind",
+    )
     parser.add_argument("--dynamic", choices=("both", "static", "moving"), default="both")
     parser.add_argument("--modes", default="alone,shielded,takeover", help="comma-separated: alone,shielded,takeover")
     parser.add_argument("--seed", type=int, default=12, help="env seed: the same pairs for every mode")
