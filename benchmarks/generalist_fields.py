@@ -118,22 +118,20 @@ def trained_seeds(demos: Path) -> list[int]:
 def rows(args: argparse.Namespace) -> list[tuple[str, list[Any], list[int]]]:
     """``(name, layouts, pairs per layout)`` of every row."""
     out: list[tuple[str, list[Any], list[int]]] = []
+    per = [args.pairs // args.fields + (i < args.pairs % args.fields) for i in range(args.fields)]  # a kind's fields
     if args.rows in ("all", "shipped", "fields"):
         out += [(f"shipped/{n}", [str(ROOT / "conf" / "fields" / f"{n}.geojson")], [args.pairs]) for n in SHIPPED]
     if args.rows in ("all", "generated", "fields"):
-        per = [args.pairs // args.fields + (i < args.pairs % args.fields) for i in range(args.fields)]
         for kind in KINDS:
             out.append((f"held_out/{kind}", [f"{kind}:{HELD_OUT + i}" for i in range(args.fields)], per))
     if args.trained_fields:
         seeds = trained_seeds(args.trained_fields)
-        per = [args.pairs // args.fields + (i < args.pairs % args.fields) for i in range(args.fields)]
         for k, kind in enumerate(KINDS):
             mine = [s for s in seeds if s % len(KINDS) == k][: args.fields]
             if len(mine) < args.fields:
                 raise SystemExit(f"{args.trained_fields} holds {len(mine)} {kind} fields, fewer than --fields")
             out.append((f"trained/{kind}", [f"{kind}:{s}" for s in mine], per))
     if args.rows in ("all", "rect_world"):
-        per = [args.pairs // args.fields + (i < args.pairs % args.fields) for i in range(args.fields)]
         for gen in GENERATORS:
             out.append((f"rect_world/{gen}", [rect_world_field(gen, HELD_OUT + i) for i in range(args.fields)], per))
     return out

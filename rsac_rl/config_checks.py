@@ -106,15 +106,19 @@ def validate(cfg: DictConfig) -> None:
     if over:
         check_section(EnvConfig, over, "eval.env")
         check_section(EnvConfig, eval_env_config(cfg), "eval.env")
-    robot = (cfg.get("env") or {}).get("robot") or {}
+    env = cfg.get("env") or {}
+    robot = env.get("robot") or {}
     if "expert" in cfg and robot.get("kinematics", "holonomic") != "holonomic":
         from rsac_rl.planning.expert import STEERING_KINDS  # a steering robot's expert tracks the planner's path
 
         if cfg.expert.get("kind") not in STEERING_KINDS:
             _fail("expert.kind", cfg.expert.get("kind"), f"a steering robot's expert is one of {STEERING_KINDS}")
-    if "expert" in cfg and cfg.expert.get("slot_lifetime", 0) and not _generated_fields(cfg.get("env") or {}):
-        _fail("expert.slot_lifetime", cfg.expert.slot_lifetime, "only for generated fields (env.layout=random with "
-              "env.random_layout.generator one of the real-field generators): 0")  # fmt: skip
+    if "expert" in cfg and cfg.expert.get("slot_lifetime", 0):
+        from rsac_rl.envs.layouts import draws_generated_fields  # the test FieldEnv itself uses to pick slots
+
+        if not draws_generated_fields(env.get("layout"), env.get("random_layout")):
+            allowed = "only for generated fields (env.layout=random with a real-field env.random_layout.generator): 0"
+            _fail("expert.slot_lifetime", cfg.expert.slot_lifetime, allowed)
     if "algo" in cfg:
         a = cfg.algo
         if a.get("name") not in ALGOS:
@@ -135,14 +139,6 @@ def validate(cfg: DictConfig) -> None:
             if cfg.env.get("action") != "discrete":
                 _fail("env.action", cfg.env.get("action"), f"algo.name={a.name} acts on headings: must be discrete")
             check_epsilon(a.eps_init, a.eps_end)
-
-
-def _generated_fields(env: Mapping[str, Any]) -> bool:
-    """Whether ``env`` draws generated real fields (slots: :mod:`rsac_rl.envs.field_slots`)."""
-    from rsac_rl.fields.generators import FIELD_GENERATORS
-
-    generator = (env.get("random_layout") or {}).get("generator")
-    return env.get("layout") == "random" and generator in FIELD_GENERATORS
 
 
 def check_epsilon(eps_init: float, eps_end: float) -> None:

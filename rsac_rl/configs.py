@@ -366,6 +366,16 @@ def env_kwargs(env_cfg: Mapping[str, Any], **overrides: Any) -> dict[str, Any]:
     return kw
 
 
+def demo_env_kwargs(env_cfg: Mapping[str, Any], expert_cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """The env the demonstrations and DAgger rollouts run in: ``env`` with a generated field's slot replaced
+    every ``expert.slot_lifetime`` steps when set (more fields in the same frames; the RL env keeps its own)."""
+    kw = env_kwargs(env_cfg)
+    lifetime = int(expert_cfg.get("slot_lifetime", 0) or 0)
+    if lifetime:
+        kw["random_layout"] = {**kw.get("random_layout", {}), "slot_lifetime": lifetime}
+    return kw
+
+
 def expert_options(expert_cfg: Mapping[str, Any]) -> dict[str, Any]:
     """The ``expert`` keys :func:`~rsac_rl.planning.expert.make_expert` takes by name: ``kind_noise``,
     ``headings``, ``label`` and ``fallback_clearances`` (the last two with their defaults for configs from

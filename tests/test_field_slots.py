@@ -156,9 +156,8 @@ def test_expert_slot_lifetime_puts_more_fields_in_the_demos_and_is_checked():
     from fixtures.configs import compose_config
 
     from rsac_rl.config_checks import validate
-    from rsac_rl.configs import ConfigError, env_kwargs
+    from rsac_rl.configs import ConfigError, demo_env_kwargs, env_kwargs
     from rsac_rl.data.expert_dataset import collect_expert_data
-    from rsac_rl.training.trainer import demo_env_kwargs
 
     cfg = compose_config("+experiment=generalist_fields", "env.random_layout.field_slots=2", "expert.slot_lifetime=3")
     validate(cfg)

@@ -33,7 +33,7 @@ from torchrl.collectors import Collector
 from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 
 from rsac_rl.algorithms import make_algorithm
-from rsac_rl.configs import env_kwargs, eval_env_config, expert_options, to_plain
+from rsac_rl.configs import demo_env_kwargs, env_kwargs, eval_env_config, expert_options, to_plain
 from rsac_rl.data.batches import LABEL_KEYS, LOSS_KEYS, MixedBatches
 from rsac_rl.data.expert_dataset import collect_expert_data, load_dataset
 from rsac_rl.data.replay import anneal_beta, make_replay_buffer
@@ -70,16 +70,6 @@ warnings.filterwarnings(
     category=DeprecationWarning,
     module=r"torchrl\.data\.replay_buffers\.samplers\.prioritized",
 )
-
-
-def demo_env_kwargs(env_cfg: DictConfig, expert_cfg: DictConfig) -> dict[str, Any]:
-    """The env the demonstrations and DAgger rollouts run in: ``env`` with a generated field's slot replaced
-    every ``expert.slot_lifetime`` steps when set (more fields in the same frames; the RL env keeps its own)."""
-    kw = env_kwargs(env_cfg)
-    lifetime = int(expert_cfg.get("slot_lifetime", 0) or 0)
-    if lifetime:
-        kw["random_layout"] = {**kw.get("random_layout", {}), "slot_lifetime": lifetime}
-    return kw
 
 
 def make_env(env_cfg: DictConfig, num_envs: int, seed: int, device: str = "cpu") -> TransformedEnv:
