@@ -3,8 +3,9 @@
 Fits a fresh actor network (:class:`~rsac_rl.models.residual.ResidualMLP`, the run's depth, input layout and
 target bearing; the continuous actor's action is ``tanh`` of its first two outputs) on every row of one
 run's aggregated ``demos.pt`` (``--train``: the expert's demonstrations and its DAgger rounds) with the
-pre-training's objective and schedule (squared error to the label, Adam, batch 512, the learning rate on a
-cosine to 0) for ``--steps`` steps at each ``--widths``, then reports :func:`bc_fit.block_stats` on
+pre-training's objective (squared error to the label; Adam, batch 512, a constant learning rate of 1e-3, where
+the pre-training decays it on a cosine) for ``--steps`` steps at each ``--widths``, then reports
+:func:`bc_fit.block_stats` on
 
 * the training rows (block 0, the expert's; the last block, the states the run's actor reached), and
 * the rows of another run of the same config and a different seed (``--validate``: other fields, other
