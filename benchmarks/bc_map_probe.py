@@ -10,7 +10,7 @@ view, :class:`~rsac_rl.envs.map_view.MapView`, read from an area-averaged raster
 * ``obs``: the actor's network on the observation alone (as trained today), and
 * ``obs+view``: the same network on the observation beside a small CNN's encoding of the view,
 
-on every row of one run's ``demos.pt`` (``--train``) and scores both on another seed's rows (``--validate``:
+on every row of one or more runs' ``demos.pt`` (``--train``) and scores both on another seed's rows (``--validate``:
 other fields, other pairs) with :func:`bc_fit.block_stats`. The fields are regenerated from each row's
 ``layout_seed``. Neither DAgger nor the env runs: only the network's input differs between the two arms.
 
@@ -126,22 +126,27 @@ def fit(rows: Any, views: torch.Tensor, actor: ViewActor, steps: int, seed: int)
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--train", required=True, help="run dir whose demos.pt is fitted")
+    parser.add_argument("--train", required=True, help="comma-separated run dirs whose demos.pt are fitted")
     parser.add_argument("--validate", required=True, help="run dir of another seed: its rows are held out")
     parser.add_argument("--cells", type=int, default=20)
     parser.add_argument("--cell-size", type=float, default=4.0)
     parser.add_argument("--width", type=int, default=256)
     parser.add_argument("--steps", type=int, default=10000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--arms", default="obs,obs+view", help="obs, obs+view or both")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    ckpt = read_checkpoint(Path(args.train) / "checkpoints" / "pretrained.pt")
+    runs = [Path(r) for r in args.train.split(",")]
+    ckpt = read_checkpoint(runs[0] / "checkpoints" / "pretrained.pt")
     like = load_policy(ckpt)[0].module[0].module[0]  # the run's actor network: input size, depth, bearing index
     per = int(ckpt["cfg"]["expert"]["num_envs"])
-    train = torch.load(Path(args.train) / "checkpoints" / "demos.pt", weights_only=False)
+    every = [torch.load(r / "checkpoints" / "demos.pt", weights_only=False) for r in runs]
+    train = every[0]  # the train_* scores are on the first run's rows
     held = torch.load(Path(args.validate) / "checkpoints" / "demos.pt", weights_only=False)
     held = {"held_block0": held[:per], "held_last": held[held.shape[0] - per :]}
-    flat = train.select("observation", "expert_action", "layout_seed").reshape(-1)
+    flat = torch.cat([d.select("observation", "expert_action", "layout_seed").reshape(-1) for d in every])
+    fields = set(flat["layout_seed"].unique().tolist())
+    shared = fields & set(torch.cat([b["layout_seed"].reshape(-1) for b in held.values()]).unique().tolist())
     views = map_views(flat, args.cells, args.cell_size)
     held_views = {k: map_views(b.reshape(-1), args.cells, args.cell_size) for k, b in held.items()}
     obs_dim = flat["observation"].shape[-1]
@@ -150,12 +155,16 @@ def main() -> None:
         "benchmark": "bc_map_probe",
         "commit": commit.stdout.strip(),
         "command": f"python benchmarks/bc_map_probe.py --train {args.train} --validate {args.validate} "
-        f"--cells {args.cells} --cell-size {args.cell_size} --width {args.width} --steps {args.steps}",
+        f"--cells {args.cells} --cell-size {args.cell_size} --width {args.width} --steps {args.steps} "
+        f"--arms {args.arms}",
         "rows": int(flat.shape[0]),
+        "train_fields": len(fields),
+        "validation_fields_also_trained": len(shared),
         "view": {"cells": args.cells, "cell_size": args.cell_size, "window_m": args.cells * args.cell_size},
         "arms": {},
     }
-    for arm, use_view in (("obs", False), ("obs+view", True)):
+    for arm in args.arms.split(","):
+        use_view = {"obs": False, "obs+view": True}[arm]
         torch.manual_seed(args.seed)
         actor = ViewActor(like, args.width, args.cells, use_view)
         loss, seconds = fit(flat, views, actor, args.steps, args.seed)
