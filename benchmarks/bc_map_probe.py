@@ -169,10 +169,9 @@ def main() -> None:
         actor = ViewActor(like, args.width, args.cells, use_view)
         loss, seconds = fit(flat, views, actor, args.steps, args.seed)
         net = Bound(actor.eval(), obs_dim)
-        scores = {"train_block0": block_stats(net, with_view(train[:per], views[: per * train.shape[1]]))}
-        scores["train_last"] = block_stats(
-            net, with_view(train[train.shape[0] - per :], views[-per * train.shape[1] :])
-        )
+        t, end = train.shape[1], train.shape[0]  # the first run's rows lead ``flat`` (and ``views``)
+        scores = {"train_block0": block_stats(net, with_view(train[:per], views[: per * t]))}
+        scores["train_last"] = block_stats(net, with_view(train[end - per :], views[(end - per) * t : end * t]))
         scores.update({k: block_stats(net, with_view(b, held_views[k])) for k, b in held.items()})
         parameters = sum(p.numel() for p in actor.parameters())
         out["arms"][arm] = {"parameters": parameters, "fit_s": round(seconds, 1), "last_loss": round(loss, 4), **scores}
