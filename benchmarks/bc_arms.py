@@ -14,15 +14,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
 from rsac_rl.evaluation.checkpoint import read_checkpoint
+from rsac_rl.fields.generators import KINDS
 
-ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).parent))
+from bc_fit import head_commit  # noqa: E402
+
 KEYS = ("success_rate", "collision_rate", "stuck_rate", "spl")
-KINDS = ("polygons", "orchard", "farmyard")
 
 
 def last_scalar(run: Path, name: str) -> float | None:
@@ -93,10 +95,9 @@ def main() -> None:
     arms = dict(parse_arm(a) for a in args.arm)
     runs = {name: [read_run(f) for f in files] for name, files in [(base_name, base_files), *arms.items()]}
     base = {r["seed"]: r for r in runs[base_name]}
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT)
     out: dict[str, Any] = {
         "benchmark": args.name,
-        "commit": commit.stdout.strip(),
+        "commit": head_commit(),
         "baseline": base_name,
         "arms": dict(d.partition("=")[::2] for d in args.describe),
         "runs": {name: {f"seed{r['seed']}": r for r in rs} for name, rs in runs.items()},

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -30,12 +29,11 @@ import torch
 
 from rsac_rl.algorithms.pretrain import fit_supervised
 from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint
+from rsac_rl.models.policy import GreedyNet
 from rsac_rl.models.residual import ResidualMLP
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bc_fit import block_stats  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
+from bc_fit import block_stats, head_commit  # noqa: E402
 
 
 class TanhActor(torch.nn.Module):
@@ -50,10 +48,10 @@ class TanhActor(torch.nn.Module):
 
 
 def load_rows(run: Path) -> tuple[Any, dict[str, Any], int]:
-    """A run's demos ``[(R + 1) * E, T]``, its config and ``E`` (robots per block)."""
-    cfg = read_checkpoint(run / "checkpoints" / "pretrained.pt")["cfg"]
+    """A run's demos ``[(R + 1) * E, T]``, its ``pretrained.pt`` and ``E`` (robots per block)."""
+    ckpt = read_checkpoint(run / "checkpoints" / "pretrained.pt")
     demos = torch.load(run / "checkpoints" / "demos.pt", weights_only=False)
-    return demos, cfg, int(cfg["expert"]["num_envs"])
+    return demos, ckpt, int(ckpt["cfg"]["expert"]["num_envs"])
 
 
 def fit_width(rows: Any, like: ResidualMLP, width: int, steps: int, seed: int) -> tuple[TanhActor, float, float]:
@@ -80,17 +78,14 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    train, _, per = load_rows(Path(args.train))
+    train, ckpt, per = load_rows(Path(args.train))
     held, _, per_held = load_rows(Path(args.validate))
-    actor, _ = load_policy(read_checkpoint(Path(args.train) / "checkpoints" / "pretrained.pt"))
-    like = actor.module[0].module[0]  # the run's actor network: its input size, depth and bearing index
+    like = GreedyNet(*load_policy(ckpt)).net  # the run's actor network: its input size, depth and bearing index
     flat = train.select("observation", "expert_action").reshape(-1)
     last, last_held = train.shape[0] // per - 1, held.shape[0] // per_held - 1
     out: dict[str, Any] = {
         "benchmark": "bc_capacity",
-        "commit": subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
-        ).stdout.strip(),
+        "commit": head_commit(),
         "command": f"python benchmarks/bc_capacity.py --train {args.train} --validate {args.validate} "
         f"--widths {args.widths} --steps {args.steps}",
         "rows": int(flat.shape[0]),

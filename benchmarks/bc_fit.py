@@ -38,6 +38,13 @@ from rsac_rl.models.policy import GreedyNet
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def head_commit() -> str:
+    """The checkout's short HEAD commit (what a results file records; the other ``bc_*`` scripts call this)."""
+    return subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
+    ).stdout.strip()
+
+
 def row_stats(
     action: torch.Tensor, label: torch.Tensor, keep: torch.Tensor, to_target: torch.Tensor | None = None
 ) -> dict[str, float]:
@@ -113,10 +120,9 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     blocks = [int(b) for b in args.blocks.split(",")]
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT)
     out = {
         "benchmark": "bc_fit",
-        "commit": commit.stdout.strip(),
+        "commit": head_commit(),
         "command": f"python benchmarks/bc_fit.py --runs RUNS --blocks {args.blocks}"
         + (f" --actor {args.actor}" if args.actor else ""),
         "actor": args.actor,

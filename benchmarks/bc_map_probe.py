@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -34,13 +33,12 @@ from rsac_rl.algorithms.pretrain import fit_supervised
 from rsac_rl.envs.map_view import MapView, field_raster
 from rsac_rl.evaluation.checkpoint import load_policy, read_checkpoint
 from rsac_rl.fields.generators import NAMED_RADIUS, generated_field
+from rsac_rl.models.policy import GreedyNet
 from rsac_rl.models.residual import ResidualMLP
 from rsac_rl.progress import progress_bar
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bc_fit import block_stats  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
+from bc_fit import block_stats, head_commit  # noqa: E402
 
 
 def map_views(rows: Any, cells: int, cell_size: float) -> torch.Tensor:
@@ -138,7 +136,7 @@ def main() -> None:
     torch.set_num_threads(1)
     runs = [Path(r) for r in args.train.split(",")]
     ckpt = read_checkpoint(runs[0] / "checkpoints" / "pretrained.pt")
-    like = load_policy(ckpt)[0].module[0].module[0]  # the run's actor network: input size, depth, bearing index
+    like = GreedyNet(*load_policy(ckpt)).net  # the run's actor network: input size, depth, bearing index
     per = int(ckpt["cfg"]["expert"]["num_envs"])
     every = [torch.load(r / "checkpoints" / "demos.pt", weights_only=False) for r in runs]
     train = every[0]  # the train_* scores are on the first run's rows
@@ -150,10 +148,9 @@ def main() -> None:
     views = map_views(flat, args.cells, args.cell_size)
     held_views = {k: map_views(b.reshape(-1), args.cells, args.cell_size) for k, b in held.items()}
     obs_dim = flat["observation"].shape[-1]
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT)
     out: dict[str, Any] = {
         "benchmark": "bc_map_probe",
-        "commit": commit.stdout.strip(),
+        "commit": head_commit(),
         "command": f"python benchmarks/bc_map_probe.py --train {args.train} --validate {args.validate} "
         f"--cells {args.cells} --cell-size {args.cell_size} --width {args.width} --steps {args.steps} "
         f"--arms {args.arms}",
